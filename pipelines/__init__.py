@@ -1,0 +1,1 @@
+"""Pure image and geometry processing for IIW. Never imports the server, never touches a database."""

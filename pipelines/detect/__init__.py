@@ -1,0 +1,2 @@
+"""Crack detectors. Importing this package registers every built-in detector."""
+from pipelines.detect import baseline  # noqa: F401

@@ -1,0 +1,462 @@
+"""The classical baseline crack detector: thin dark ridges, grouped, measured and filtered by shape.
+
+Steps: grey conversion; multi-scale Hessian ridge response for dark lines on a brighter surface, minus the
+gradient magnitude so that edges, blob rims and the flanks of bright scratches do not respond; the response is
+a fraction of the local background brightness, so it does not depend on exposure or vignetting; hysteresis with
+a threshold that is the larger of a fixed contrast and a multiple of the image's robust noise; long straight
+lines (panel seams) are erased; fragments closer than a gap are merged; each group is kept when its skeleton
+length, elongation and extent look like a crack.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+from pydantic import BaseModel
+
+from pipelines.detect.types import Detection
+from pipelines.errors import ParameterError
+from pipelines.params import slider
+from pipelines.registry import register
+
+# sigma^2 * (second derivative) of a Gaussian-profile dark line of std sigma, seen at scale sigma, is depth / 2^1.5:
+# this factor makes the response read as the line's depth.
+_DEPTH_GAIN = 2.0**1.5
+# Background brightness is averaged over a window this many times the largest ridge scale.
+_BACKGROUND_WINDOW_PER_SIGMA = 8.0
+# Dark areas would blow up a relative contrast: the background is floored at this fraction of its median.
+_BACKGROUND_FLOOR_FRACTION = 0.25
+# The two-sided depth compares a pixel with the surface this many sigmas away on either side of the ridge.
+_SIDE_DISTANCE_PER_SIGMA = 2.5
+# Along the rim of a dark blob of radius R the level lines curve by 1/R, which looks like a ridge across the
+# rim of curvature |gradient| / R; subtracting this many |gradient| / sigma removes rims of blobs wider than
+# sigma / _SLOPE_PENALTY while a line's centre, where the gradient vanishes, keeps its full response.
+_SLOPE_PENALTY = 0.5
+# The least box diagonal of a crack, as a fraction of the minimum crack length.
+_MIN_EXTENT_PER_LENGTH = 0.75
+# 1.4826 * MAD estimates a Gaussian's standard deviation.
+_MAD_TO_SIGMA = 1.4826
+
+
+class BaselineParams(BaseModel):
+    """Parameters of the baseline crack detector."""
+
+    ridge_sigma_min_px: float = slider(
+        1.0, ge=0.5, le=6.0, step=0.1, unit="px", help="Finest ridge scale (Gaussian sigma); about half a crack's width"
+    )
+    ridge_sigma_max_px: float = slider(
+        2.0, ge=0.5, le=8.0, step=0.1, unit="px", help="Coarsest ridge scale (Gaussian sigma); about half the widest crack"
+    )
+    max_width_px: float = slider(
+        5.0, ge=1.0, le=50.0, step=0.5, unit="px", help="Widest crack (dark width at half depth); wider dark areas are not cracks"
+    )
+    scale_count: int = slider(3, ge=1, le=6, step=1, help="Number of ridge scales between the finest and coarsest")
+    contrast_threshold: float = slider(
+        0.06,
+        ge=0.005,
+        le=0.5,
+        step=0.005,
+        unit="fraction",
+        help="Least darkening of a crack relative to the surrounding surface (0.06 = 6 % darker)",
+    )
+    noise_multiple: float = slider(
+        3.0,
+        ge=0.0,
+        le=30.0,
+        step=0.5,
+        help="The threshold is also at least this many times the image's robust noise level (0 turns it off)",
+    )
+    hysteresis_ratio: float = slider(
+        0.5, ge=0.1, le=1.0, step=0.05, help="Weaker pixels down to this fraction of the threshold extend a crack"
+    )
+    min_length_px: float = slider(15.0, ge=1.0, le=500.0, step=1.0, unit="px", help="Shortest crack (skeleton length)")
+    max_length_px: float = slider(
+        300.0, ge=10.0, le=5000.0, step=10.0, unit="px", help="Longest crack; longer dark lines are seams or edges"
+    )
+    max_span_fraction: float = slider(
+        0.5,
+        ge=0.05,
+        le=1.0,
+        step=0.05,
+        unit="fraction",
+        help="Reject lines whose box spans more than this fraction of the image width or height (seams)",
+    )
+    straight_line_px: float = slider(
+        120.0, ge=20.0, le=5000.0, step=10.0, unit="px", help="Straight dark lines at least this long are erased as seams"
+    )
+    merge_gap_px: float = slider(
+        4.0, ge=0.0, le=30.0, step=1.0, unit="px", help="Fragments closer than this are one crack"
+    )
+    min_elongation: float = slider(
+        4.0, ge=1.0, le=100.0, step=0.5, help="Least length / mean width; compact blobs such as paint chips fall below"
+    )
+    min_confidence: float = slider(0.3, ge=0.0, le=1.0, step=0.01, help="Detections below this confidence are dropped")
+
+
+@register("detector", "baseline", BaselineParams)
+def detect_baseline(
+    image: np.ndarray,
+    *,
+    ridge_sigma_min_px: float,
+    ridge_sigma_max_px: float,
+    max_width_px: float,
+    scale_count: int,
+    contrast_threshold: float,
+    noise_multiple: float,
+    hysteresis_ratio: float,
+    min_length_px: float,
+    max_length_px: float,
+    max_span_fraction: float,
+    straight_line_px: float,
+    merge_gap_px: float,
+    min_elongation: float,
+    min_confidence: float,
+) -> list[Detection]:
+    """Thin dark lines (cracks) by multi-scale Hessian ridges, grouped and filtered by length and shape.
+
+    image: (H, W, 3) uint8/uint16 RGB or (H, W) uint8/uint16 grey; not modified.
+    Returns kind 'crack' detections, bbox (x0, y0, x1, y1) in pixels with x1, y1 exclusive, mask of the bbox's
+    shape, sorted by confidence descending (confidence grows with ridge contrast over threshold and with length).
+    """
+    if ridge_sigma_max_px < ridge_sigma_min_px:
+        raise ParameterError(
+            f"detector 'baseline': ridge_sigma_max_px ({ridge_sigma_max_px}) is below ridge_sigma_min_px "
+            f"({ridge_sigma_min_px})"
+        )
+    grey = _grey(image)
+    height, width = grey.shape
+    if height == 0 or width == 0:
+        return []
+    sigmas = np.geomspace(ridge_sigma_min_px, ridge_sigma_max_px, int(scale_count))
+    maps = _ridge_response(grey, sigmas)
+    high = max(contrast_threshold, noise_multiple * maps.noise)
+    region = _hysteresis(maps.response, low=hysteresis_ratio * high, high=high)
+    centre = region & _ridge_centre(maps.response, maps.across)
+    centre[centre] = _line_width(maps.darkness, maps.across, centre, max_width=max_width_px) <= max_width_px
+    seams = _straight_lines(centre, min_length=straight_line_px, thickness=2 * math.ceil(2 * sigmas[-1]) + 1)
+    region &= ~seams
+    centre &= ~seams
+    groups, group_count = _merge_fragments(centre, gap=merge_gap_px)
+    if group_count == 0:
+        return []
+
+    length = _skeleton_length(_thin(centre), groups, group_count)
+    filled = _fill_small_holes(region, max_area=(2.0 * min_length_px) ** 2)
+    area = np.bincount(groups[filled], minlength=group_count + 1).astype(np.float64)
+    elongation = length**2 / np.maximum(area, 1.0)
+    on_centre = groups[centre]
+    strength = np.bincount(on_centre, weights=maps.response[centre], minlength=group_count + 1)
+    strength /= np.maximum(np.bincount(on_centre, minlength=group_count + 1), 1) * high
+    confidence = (1.0 - np.exp(-strength)) * (1.0 - np.exp(-length / min_length_px))
+
+    # The reported pixels: the region within a pixel of the centre line, so a wide response halo is left out.
+    mask = region & cv2.dilate(centre.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & (groups > 0)
+    ys, xs = np.nonzero(mask)
+    x0, y0, x1, y1 = _boxes(xs, ys, groups[ys, xs], group_count)
+    # A tangle of short branches (the centre points of a rivet head) can add up to a long skeleton in a tiny
+    # box; a real crack at least min_length_px long reaches across most of that distance.
+    extent = np.hypot(x1 - x0, y1 - y0)
+    keep = (
+        (length >= min_length_px)
+        & (extent >= _MIN_EXTENT_PER_LENGTH * min_length_px)
+        & (length <= max_length_px)
+        & (elongation >= min_elongation)
+        & (x1 - x0 <= max_span_fraction * width)
+        & (y1 - y0 <= max_span_fraction * height)
+        & (confidence >= min_confidence)
+    )
+    keep[0] = False
+    detections = [
+        Detection(
+            kind="crack",
+            confidence=float(confidence[g]),
+            bbox=(int(x0[g]), int(y0[g]), int(x1[g]), int(y1[g])),
+            mask=(groups[y0[g] : y1[g], x0[g] : x1[g]] == g) & mask[y0[g] : y1[g], x0[g] : x1[g]],
+        )
+        for g in np.flatnonzero(keep)
+    ]
+    return sorted(detections, key=lambda d: d.confidence, reverse=True)
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    """(H, W) float32 grey in 0..255 from (H, W) or (H, W, 3) RGB, uint8 or uint16."""
+    if not isinstance(image, np.ndarray):
+        raise ParameterError(f"detector 'baseline': image must be a numpy array, not {type(image).__name__}")
+    if image.dtype not in (np.uint8, np.uint16):
+        raise ParameterError(f"detector 'baseline': image dtype must be uint8 or uint16, not {image.dtype}")
+    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
+        raise ParameterError(f"detector 'baseline': image must be (H, W) grey or (H, W, 3) RGB, not {image.shape}")
+    scale = 1.0 if image.dtype == np.uint8 else 255.0 / 65535.0
+    grey = image.astype(np.float32) * np.float32(scale)
+    if grey.ndim == 3 and grey.size:
+        grey = cv2.cvtColor(grey, cv2.COLOR_RGB2GRAY)
+    elif grey.ndim == 3:
+        grey = grey[..., 0]
+    return grey
+
+
+def _gaussian_kernels(sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sampled Gaussian, first and second derivative kernels (for correlation), exact on constants, x and x^2/2."""
+    radius = max(1, math.ceil(3.0 * sigma))
+    x = np.arange(-radius, radius + 1, dtype=np.float64)
+    g0 = np.exp(-(x**2) / (2.0 * sigma**2))
+    g0 /= g0.sum()
+    g1 = x * g0
+    g1 /= (g1 * x).sum()
+    g2 = (x**2 - sigma**2) * g0
+    g2 -= g0 * g2.sum()
+    g2 /= (g2 * x**2).sum() / 2.0
+    return g0.astype(np.float32), g1.astype(np.float32), g2.astype(np.float32)
+
+
+class _RidgeMaps(NamedTuple):
+    """response: (H, W) float32 line depth >= 0, a fraction of the surface brightness, best over scales.
+    across: (2, H, W) float32 unit vector (x, y) across the line at the best scale.
+    darkness: (H, W) float32 how much darker than the surface each pixel is (finest scale), a fraction.
+    noise: pixel noise as a fraction of the surface brightness.
+    """
+
+    response: np.ndarray
+    across: np.ndarray
+    darkness: np.ndarray
+    noise: float
+
+
+def _ridge_response(grey: np.ndarray, sigmas: np.ndarray) -> _RidgeMaps:
+    """Dark-line depth as a fraction of the local surface brightness, over scales `sigmas`; grey (H, W) float32.
+
+    Per scale sigma the depth is the smaller of two measures, so that each vetoes what fools the other:
+    - the Hessian ridge strength sigma^2 * (larger eigenvalue - |smaller eigenvalue|) - sigma * |gradient| / 2,
+      zero on blobs, their rims and bright lines;
+    - the two-sided depth: how much darker the smoothed pixel is than both points 2.5 sigma away across the
+      ridge, zero beside edges, on the rims of dark blobs and beside bright scratches.
+    """
+    height, width = grey.shape
+    window = int(2 * round(_BACKGROUND_WINDOW_PER_SIGMA * sigmas[-1]) + 1)
+    # A median ignores thin lines, so the surface brightness is that of the bare surface next to them.
+    background = cv2.medianBlur(np.clip(grey + 0.5, 0, 255).astype(np.uint8), window).astype(np.float32)
+    surface = max(float(np.median(background)), 1.0)
+    inverse_background = 1.0 / np.maximum(background, np.float32(_BACKGROUND_FLOOR_FRACTION * surface))
+
+    columns, rows = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    response = np.zeros_like(grey)
+    across = np.zeros((2, height, width), dtype=np.float32)
+    border = cv2.BORDER_REFLECT
+    darkness = None
+    for sigma in sigmas:
+        g0, g1, g2 = _gaussian_kernels(float(sigma))
+        smoothed = cv2.sepFilter2D(grey, cv2.CV_32F, g0, g0, borderType=border)
+        if darkness is None:
+            darkness = (background - smoothed) * inverse_background
+        ixx = cv2.sepFilter2D(grey, cv2.CV_32F, g2, g0, borderType=border)
+        iyy = cv2.sepFilter2D(grey, cv2.CV_32F, g0, g2, borderType=border)
+        ixy = cv2.sepFilter2D(grey, cv2.CV_32F, g1, g1, borderType=border)
+        ix = cv2.sepFilter2D(grey, cv2.CV_32F, g1, g0, borderType=border)
+        iy = cv2.sepFilter2D(grey, cv2.CV_32F, g0, g1, borderType=border)
+        half_difference = 0.5 * (ixx - iyy)
+        radius = np.sqrt(half_difference**2 + ixy**2)
+        half_trace = 0.5 * (ixx + iyy)
+        curvature = half_trace + radius - np.abs(half_trace - radius)
+        slope = np.float32(_SLOPE_PENALTY / sigma) * np.sqrt(ix**2 + iy**2)
+        ridge = np.float32(sigma**2 * _DEPTH_GAIN) * (curvature - slope)
+
+        # Unit vector across the ridge (eigenvector of the larger eigenvalue) from the double angle.
+        safe_radius = np.maximum(radius, np.float32(1e-12))
+        cos_double = np.where(radius > 0, half_difference / safe_radius, np.float32(1.0))
+        across_x = np.sqrt(np.maximum(0.5 * (1.0 + cos_double), 0.0))
+        across_y = np.copysign(np.sqrt(np.maximum(0.5 * (1.0 - cos_double), 0.0)), ixy)
+        step = np.float32(_SIDE_DISTANCE_PER_SIGMA * sigma)
+        side_a = cv2.remap(smoothed, columns + step * across_x, rows + step * across_y, cv2.INTER_LINEAR,
+                           borderMode=border)
+        side_b = cv2.remap(smoothed, columns - step * across_x, rows - step * across_y, cv2.INTER_LINEAR,
+                           borderMode=border)
+        depth = np.minimum(side_a, side_b) - smoothed
+
+        scale_response = np.minimum(ridge, depth) * inverse_background
+        wins = scale_response > response
+        response[wins] = scale_response[wins]
+        across[0][wins] = across_x[wins]
+        across[1][wins] = across_y[wins]
+    return _RidgeMaps(response, across, darkness, _pixel_noise(grey) / surface)
+
+
+def _pixel_noise(grey: np.ndarray) -> float:
+    """Robust standard deviation of white pixel noise in grey levels (Immerkaer's mask, with a MAD).
+
+    The mask [[1,-2,1],[-2,4,-2],[1,-2,1]] cancels planes and gentle curvature; on white noise of deviation s
+    its output has deviation 6 s.
+    """
+    mask = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float32)
+    filtered = cv2.filter2D(grey, cv2.CV_32F, mask, borderType=cv2.BORDER_REFLECT)[1:-1, 1:-1]
+    if filtered.size == 0:
+        return 0.0
+    return _MAD_TO_SIGMA * float(np.median(np.abs(filtered))) / 6.0
+
+
+def _hysteresis(response: np.ndarray, *, low: float, high: float) -> np.ndarray:
+    """(H, W) bool: 8-connected regions above `low` that reach `high` somewhere."""
+    weak = (response >= low).astype(np.uint8)
+    count, labels = cv2.connectedComponents(weak, connectivity=8)
+    seeded = np.zeros(count, dtype=bool)
+    seeded[labels[response >= high]] = True
+    seeded[0] = False
+    return seeded[labels]
+
+
+def _ridge_centre(response: np.ndarray, across: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels whose response is at least that one pixel to either side across the line."""
+    height, width = response.shape
+    columns, rows = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    centre = response > 0
+    for sign in (1.0, -1.0):
+        beside = cv2.remap(response, columns + sign * across[0], rows + sign * across[1], cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REFLECT)
+        centre &= response >= beside
+    return centre
+
+
+def _line_width(darkness: np.ndarray, across: np.ndarray, centre: np.ndarray, *, max_width: float) -> np.ndarray:
+    """Width in px of the dark line at each `centre` pixel (row-major order), up to a little over `max_width`.
+
+    Counted across the line, in 1 px steps each way, while the darkness stays at least half the centre's
+    (the full width at half maximum).
+    """
+    ys, xs = np.nonzero(centre)
+    half = 0.5 * darkness[ys, xs]
+    width = np.ones(len(ys), dtype=np.float32)
+    steps = math.ceil(max_width / 2.0) + 1
+    for sign in (1.0, -1.0):
+        inside = np.ones(len(ys), dtype=bool)
+        for step in range(1, steps + 1):
+            offset = np.float32(sign * step)
+            map_x = (xs + offset * across[0][ys, xs]).astype(np.float32)[None, :]
+            map_y = (ys + offset * across[1][ys, xs]).astype(np.float32)[None, :]
+            sample = cv2.remap(darkness, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)[0]
+            inside &= sample >= half
+            width += inside
+    return width
+
+
+def _straight_lines(mask: np.ndarray, *, min_length: float, thickness: int) -> np.ndarray:
+    """(H, W) bool bands, `thickness` px wide, along every straight run of `mask` at least `min_length` px long.
+
+    Each band spans the whole image: a seam crosses the view, and where rivets or noise break its line into
+    short pieces those pieces are erased with it.
+    """
+    height, width = mask.shape
+    band = np.zeros(mask.shape, dtype=np.uint8)
+    lines = cv2.HoughLinesP(
+        mask.astype(np.uint8), rho=1, theta=np.pi / 180, threshold=max(1, int(0.5 * min_length)),
+        minLineLength=min_length, maxLineGap=3,
+    )
+    reach = float(width + height)
+    for x_start, y_start, x_end, y_end in ([] if lines is None else lines.reshape(-1, 4)):
+        start, end = np.array([x_start, y_start], dtype=np.float64), np.array([x_end, y_end], dtype=np.float64)
+        direction = (end - start) / max(np.linalg.norm(end - start), 1e-9)
+        first, last = start - reach * direction, start + reach * direction
+        cv2.line(band, (int(first[0]), int(first[1])), (int(last[0]), int(last[1])), 1, thickness)
+    return band.astype(bool)
+
+
+def _fill_small_holes(mask: np.ndarray, *, max_area: float) -> np.ndarray:
+    """`mask` with its enclosed holes of at most `max_area` px filled (a ring-shaped rim becomes a disc)."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats((~mask).astype(np.uint8), connectivity=4)
+    small = stats[:, cv2.CC_STAT_AREA] <= max_area
+    on_border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    small[on_border] = False
+    small[0] = False
+    return mask | small[labels]
+
+
+def _merge_fragments(mask: np.ndarray, *, gap: float) -> tuple[np.ndarray, int]:
+    """(H, W) int32 group id per pixel (0 off the mask's dilation) and the group count.
+
+    Fragments of `mask` whose gap is at most `gap` px share a group (8-connected after dilation by gap / 2).
+    """
+    radius = math.ceil(gap / 2.0)
+    grown = mask.astype(np.uint8)
+    if radius > 0:
+        grown = cv2.dilate(grown, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1)))
+    count, labels = cv2.connectedComponents(grown, connectivity=8)
+    return labels, count - 1
+
+
+def _zhang_suen_tables() -> tuple[np.ndarray, np.ndarray]:
+    """For each 8-neighbour code (bit i = neighbour P(i+2), clockwise from north), may it be removed in pass 1 / 2."""
+    first = np.zeros(256, dtype=bool)
+    second = np.zeros(256, dtype=bool)
+    for code in range(256):
+        p = [(code >> i) & 1 for i in range(8)]  # P2 N, P3 NE, P4 E, P5 SE, P6 S, P7 SW, P8 W, P9 NW
+        neighbours = sum(p)
+        transitions = sum(p[i] == 0 and p[(i + 1) % 8] == 1 for i in range(8))
+        if not (2 <= neighbours <= 6 and transitions == 1):
+            continue
+        north, east, south, west = p[0], p[2], p[4], p[6]
+        first[code] = north * east * south == 0 and east * south * west == 0
+        second[code] = north * east * west == 0 and north * south * west == 0
+    return first, second
+
+
+_REMOVABLE_FIRST, _REMOVABLE_SECOND = _zhang_suen_tables()
+# (dy, dx) of P2..P9, matching the bit order of the tables.
+_NEIGHBOUR_OFFSETS = ((-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1))
+
+
+def _neighbour_codes(padded: np.ndarray) -> np.ndarray:
+    """8-neighbour code of every interior pixel of a 1-px padded uint8 0/1 image."""
+    height, width = padded.shape[0] - 2, padded.shape[1] - 2
+    codes = np.zeros((height, width), dtype=np.uint8)
+    for bit, (dy, dx) in enumerate(_NEIGHBOUR_OFFSETS):
+        codes |= padded[1 + dy : 1 + dy + height, 1 + dx : 1 + dx + width] << np.uint8(bit)
+    return codes
+
+
+def _thin(mask: np.ndarray) -> np.ndarray:
+    """(H, W) bool one-pixel-wide skeleton of `mask` (Zhang-Suen thinning)."""
+    padded = np.pad(mask.astype(np.uint8), 1)
+    interior = padded[1:-1, 1:-1]
+    changed = True
+    while changed:
+        changed = False
+        for table in (_REMOVABLE_FIRST, _REMOVABLE_SECOND):
+            removable = (interior == 1) & table[_neighbour_codes(padded)]
+            if removable.any():
+                interior[removable] = 0
+                changed = True
+    return interior.astype(bool)
+
+
+def _skeleton_length(skeleton: np.ndarray, groups: np.ndarray, group_count: int) -> np.ndarray:
+    """(group_count + 1,) float64 skeleton length per group in px: 1 per orthogonal link, sqrt 2 per diagonal link.
+
+    A diagonal link is not counted where an orthogonal corner already joins its two pixels, and every group
+    with a skeleton gets 1 for its first pixel, so a straight run of n pixels measures n.
+    """
+    s = np.pad(skeleton, 1)
+    centre = s[1:-1, 1:-1]
+    east, south = s[1:-1, 2:], s[2:, 1:-1]
+    west, south_east, south_west = s[1:-1, :-2], s[2:, 2:], s[2:, :-2]
+    links = (centre & east).astype(np.float64) + (centre & south)
+    links += math.sqrt(2.0) * (centre & south_east & ~east & ~south)
+    links += math.sqrt(2.0) * (centre & south_west & ~west & ~south)
+    length = np.bincount(groups.ravel(), weights=links.ravel(), minlength=group_count + 1)
+    has_skeleton = np.bincount(groups[skeleton], minlength=group_count + 1) > 0
+    return length + has_skeleton
+
+
+def _boxes(
+    xs: np.ndarray, ys: np.ndarray, ids: np.ndarray, group_count: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per group id (0..group_count) the tight box x0, y0, x1, y1 (exclusive) of its pixels; 0 for empty groups."""
+    x0 = np.zeros(group_count + 1, dtype=np.int64)
+    y0, x1, y1 = x0.copy(), x0.copy(), x0.copy()
+    order = np.argsort(ids, kind="stable")
+    sorted_ids = ids[order]
+    present, starts = np.unique(sorted_ids, return_index=True)
+    x0[present] = np.minimum.reduceat(xs[order], starts)
+    y0[present] = np.minimum.reduceat(ys[order], starts)
+    x1[present] = np.maximum.reduceat(xs[order], starts) + 1
+    y1[present] = np.maximum.reduceat(ys[order], starts) + 1
+    return x0, y0, x1, y1

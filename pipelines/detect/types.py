@@ -1,0 +1,28 @@
+"""What every detector returns."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One flagged defect in one image.
+
+    kind: class name ('crack', ...). confidence: 0..1.
+    bbox: (x0, y0, x1, y1) integer pixels, x1 and y1 exclusive.
+    mask: (y1 - y0, x1 - x0) bool, True on the defect's pixels inside the box.
+    """
+
+    kind: str
+    confidence: float
+    bbox: tuple[int, int, int, int]
+    mask: np.ndarray
+
+    def full_mask(self, height: int, width: int) -> np.ndarray:
+        """(height, width) bool mask of the defect in image coordinates."""
+        out = np.zeros((height, width), dtype=bool)
+        x0, y0, x1, y1 = self.bbox
+        out[y0:y1, x0:x1] = self.mask
+        return out

@@ -1,0 +1,1 @@
+"""Cameras, poses, back-projection, fusion and structure reconstruction."""

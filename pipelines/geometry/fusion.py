@@ -1,0 +1,69 @@
+"""Duplicate rejection across frames: ACIS Algorithm 1, keeping the duplicates as cluster members.
+
+Observations are taken in order; one within gate_m (ACIS: 150 mm) of an existing cluster of the same kind
+joins the nearest such cluster, otherwise it starts a new one. Distances are to the cluster's current
+position, which is updated as members join.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipelines.errors import ParameterError
+from pipelines.geometry.backproject import Observation
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """One defect seen in one or more observations.
+
+    members: indices into the fused observation list, in order. position: (3,) float64 world metres,
+    the mean of the members that are not truncated (all members when every one is). confidence: the
+    members' maximum. length_m: median length of the same members as the position.
+    """
+
+    members: list[int]
+    kind: str
+    position: np.ndarray
+    confidence: float
+    length_m: float
+
+    @property
+    def observation_count(self) -> int:
+        return len(self.members)
+
+
+def _summarise(members: list[int], observations: Sequence[Observation]) -> Cluster:
+    seen = [observations[i] for i in members]
+    # A box cut by the image border is centred on the visible part only, which biases position and length.
+    whole = [o for o in seen if not o.truncated] or seen
+    return Cluster(
+        members=list(members),
+        kind=seen[0].kind,
+        position=np.mean([o.position for o in whole], axis=0),
+        confidence=max(o.confidence for o in seen),
+        length_m=float(np.median([o.length_m for o in whole])),
+    )
+
+
+def fuse_observations(observations: Sequence[Observation], *, gate_m: float = 0.15) -> list[Cluster]:
+    """Group observations of the same defect. gate_m: metres; an observation joins a cluster of its kind
+    whose position is closer than gate_m (the nearest, if several). Returns clusters in order of creation."""
+    if not gate_m > 0:
+        raise ParameterError(f"gate_m must be a positive distance in metres, not {gate_m!r}")
+    clusters: list[Cluster] = []
+    for index, observation in enumerate(observations):
+        candidates = [
+            (float(np.linalg.norm(cluster.position - observation.position)), number)
+            for number, cluster in enumerate(clusters)
+            if cluster.kind == observation.kind
+        ]
+        close = [candidate for candidate in candidates if candidate[0] < gate_m]
+        if close:
+            _, nearest = min(close)
+            clusters[nearest] = _summarise([*clusters[nearest].members, index], observations)
+        else:
+            clusters.append(_summarise([index], observations))
+    return clusters

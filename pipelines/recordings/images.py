@@ -1,0 +1,75 @@
+"""Decoding the colour and depth images of a recording, with one clear error per bad file."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from pipelines.errors import RecordingError
+
+
+def _decode(path: Path) -> np.ndarray:
+    """The image at `path` as stored (any depth, any channel count); RecordingError if it cannot be decoded."""
+    try:
+        encoded = np.fromfile(path, dtype=np.uint8)
+    except OSError as error:
+        raise RecordingError(path, f"cannot be read ({error.strerror or error})") from error
+    if encoded.size == 0:
+        raise RecordingError(path, "is empty")
+    image = cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise RecordingError(path, "is not a decodable PNG or JPEG image (corrupt or truncated)")
+    return image
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    """(width, height) in pixels of the image at `path`."""
+    height, width = _decode(path).shape[:2]
+    return width, height
+
+
+def _check_size(path: Path, image: np.ndarray, *, width: int, height: int) -> None:
+    if image.shape[:2] != (height, width):
+        raise RecordingError(
+            path, f"is {image.shape[1]}x{image.shape[0]} pixels, but the camera is {width}x{height}"
+        )
+
+
+def load_colour(path: Path, *, width: int, height: int) -> np.ndarray:
+    """(height, width, 3) uint8 RGB from an 8-bit colour PNG or JPEG (an alpha channel is dropped)."""
+    image = _decode(path)
+    if image.dtype != np.uint8:
+        raise RecordingError(path, f"has {image.dtype} samples; colour frames must be 8-bit")
+    if image.ndim != 3 or image.shape[2] not in (3, 4):
+        channels = 1 if image.ndim == 2 else image.shape[2]
+        raise RecordingError(path, f"has {channels} channel(s); colour frames must be RGB")
+    _check_size(path, image, width=width, height=height)
+    return cv2.cvtColor(image[:, :, :3], cv2.COLOR_BGR2RGB)
+
+
+def load_depth(path: Path, *, width: int, height: int, depth_scale: float) -> np.ndarray:
+    """(height, width) float32 metres from a 16-bit single-channel depth PNG: raw / depth_scale, 0 stays 0."""
+    image = _decode(path)
+    if image.ndim != 2:
+        raise RecordingError(path, f"has {image.shape[2]} channels; depth frames must be single-channel")
+    if image.dtype != np.uint16:
+        bits = image.dtype.itemsize * 8
+        raise RecordingError(path, f"is a {bits}-bit image; depth frames must be 16-bit")
+    _check_size(path, image, width=width, height=height)
+    return image.astype(np.float32) / np.float32(depth_scale)
+
+
+def load_still(path: Path) -> np.ndarray:
+    """A still photo for `iiw detect`: (H, W, 3) uint8 RGB from any 8-bit or 16-bit grey or colour image."""
+    image = _decode(Path(path))
+    if image.dtype == np.uint16:
+        # Scale by the brightest sample: 10- and 12-bit sensors stored in 16 bits would otherwise look black.
+        image = np.round(image.astype(np.float32) * (255.0 / max(int(image.max()), 1))).astype(np.uint8)
+    elif image.dtype != np.uint8:
+        raise RecordingError(path, f"has {image.dtype} samples; expected 8-bit or 16-bit")
+    if image.ndim == 2:
+        return cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
+    if image.shape[2] == 4:
+        return cv2.cvtColor(image, cv2.COLOR_BGRA2RGB)
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)

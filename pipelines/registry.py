@@ -1,0 +1,83 @@
+"""The single list of filters and detectors. The API, the browser's sliders and stored provenance all read it."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Literal
+
+from pydantic import BaseModel, ValidationError
+
+from pipelines.errors import ParameterError, UnknownPipelineError
+
+Kind = Literal["filter", "detector"]
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A registered pipeline function with its parameter model.
+
+    The function takes the image first and its parameters keyword-only, exactly the model's fields.
+    """
+
+    kind: Kind
+    name: str
+    params_model: type[BaseModel]
+    function: Callable[..., Any]
+    summary: str
+
+    def schema(self) -> dict[str, Any]:
+        """JSON schema of the parameters (with slider step and unit), as served to the API and browser."""
+        return self.params_model.model_json_schema()
+
+    def validate(self, params: dict[str, Any] | None) -> BaseModel:
+        """Validated parameters; unknown keys or out-of-range values raise ParameterError."""
+        try:
+            return self.params_model.model_validate(params or {})
+        except ValidationError as error:
+            problems = "; ".join(
+                f"{'.'.join(str(p) for p in e['loc']) or 'params'}: {e['msg']}" for e in error.errors()
+            )
+            raise ParameterError(f"{self.kind} {self.name!r}: {problems}") from None
+
+    def run(self, image: Any, params: dict[str, Any] | BaseModel | None = None, **inputs: Any) -> Any:
+        """Validate `params` and call the function on `image` (plus any extra keyword inputs)."""
+        model = params if isinstance(params, BaseModel) else self.validate(params)
+        return self.function(image, **inputs, **model.model_dump())
+
+
+_ENTRIES: dict[tuple[str, str], Entry] = {}
+
+
+def register(kind: Kind, name: str, params_model: type[BaseModel]) -> Callable[[Callable], Callable]:
+    """Decorator: add a filter or detector to the registry under `name`."""
+
+    def decorate(function: Callable) -> Callable:
+        if (kind, name) in _ENTRIES:
+            raise ValueError(f"{kind} {name!r} is registered twice")
+        if "extra" not in params_model.model_config:
+            params_model.model_config["extra"] = "forbid"
+        summary = (function.__doc__ or "").strip().splitlines()[0] if function.__doc__ else name
+        _ENTRIES[(kind, name)] = Entry(kind, name, params_model, function, summary)
+        return function
+
+    return decorate
+
+
+def _load_builtin() -> None:
+    # Importing the modules runs their @register lines.
+    import pipelines.detect  # noqa: F401
+
+
+def get(kind: Kind, name: str) -> Entry:
+    """The entry registered under (kind, name); UnknownPipelineError lists the known names otherwise."""
+    _load_builtin()
+    try:
+        return _ENTRIES[(kind, name)]
+    except KeyError:
+        known = ", ".join(sorted(n for k, n in _ENTRIES if k == kind)) or "none"
+        raise UnknownPipelineError(f"no {kind} named {name!r} (known: {known})") from None
+
+
+def entries(kind: Kind | None = None) -> list[Entry]:
+    """All registered entries, optionally of one kind, sorted by kind then name."""
+    _load_builtin()
+    return sorted((e for e in _ENTRIES.values() if kind in (None, e.kind)), key=lambda e: (e.kind, e.name))

@@ -1,0 +1,1 @@
+"""The catalogue of registered filters and detectors, as the API serves it."""

@@ -1,0 +1,19 @@
+"""What the API says about the registered filters and detectors."""
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+from pipelines.registry import Entry
+
+
+class PipelineEntryOut(BaseModel):
+    kind: str = Field(description="'filter' or 'detector'.")
+    name: str
+    summary: str
+    params: dict[str, Any] = Field(description="JSON schema of the parameters, with slider step and unit.")
+
+    @classmethod
+    def of(cls, entry: Entry) -> PipelineEntryOut:
+        return cls(kind=entry.kind, name=entry.name, summary=entry.summary, params=entry.schema())

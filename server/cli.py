@@ -1,0 +1,100 @@
+"""The `iiw` command. Every deliberate error becomes one line on stderr and a non-zero exit, never a traceback."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from pipelines.errors import PipelineError
+from server.errors import DomainError
+
+EXIT_BAD_INPUT = 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    # OpenCV's own warnings about a bad file would add lines to the one clear message the user gets.
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "run"):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return args.run(args) or 0
+    except (DomainError, PipelineError) as error:
+        print(f"iiw: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as error:
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"iiw: error: {where}{error.strerror or error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("iiw: interrupted; nothing half-written was kept", file=sys.stderr)
+        return 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="iiw", description="IIW remote inspection console: ingest recordings, detect and locate cracks, review them."
+    )
+    commands = parser.add_subparsers(title="commands", metavar="COMMAND")
+
+    def command(name: str, run: Callable, help: str) -> argparse.ArgumentParser:
+        sub = commands.add_parser(name, help=help, description=help)
+        sub.set_defaults(run=run)
+        return sub
+
+    from server import cli_commands as c
+
+    serve = command("serve", c.serve, "Serve the console (web pages, API, 3D scenes) and print its URL.")
+    serve.add_argument("--host", help="address to listen on (default IIW_HOST or 127.0.0.1)")
+    serve.add_argument("--port", type=int, help="port to listen on (default IIW_PORT or 8000)")
+
+    demo = command("demo", c.demo, "Build the sample flight, ingest it if needed, and serve the console.")
+    demo.add_argument("--port", type=int, help="port to listen on (default IIW_PORT or 8000)")
+    demo.add_argument("--no-serve", action="store_true", help="prepare the demo flight and stop")
+
+    sample = command("sample-flight", c.sample_flight, "Write a synthetic riveted-panel RGB-D recording with ground truth.")
+    sample.add_argument("out", type=Path, help="folder to create (must not exist or be empty)")
+    sample.add_argument("--trajectory", choices=["line", "zigzag"], default="line", help="camera path (default line)")
+    sample.add_argument("--seed", type=int, default=0, help="random seed: the same seed writes the same flight")
+    sample.add_argument("--frames", type=int, help="number of frames (default: the trajectory's own)")
+    sample.add_argument("--format", choices=["native", "tum"], default="native", help="layout to write (default native)")
+
+    ingest = command("ingest", c.ingest, "Ingest a recording folder: detect, locate and fuse cracks; prints the flight id.")
+    ingest.add_argument("path", type=Path, help="recording folder (native flight or TUM RGB-D layout)")
+    ingest.add_argument("--format", choices=["auto", "native", "tum"], default="auto", help="layout (default auto)")
+    ingest.add_argument("--intrinsics", type=c.parse_intrinsics, metavar="FX,FY,CX,CY", help="camera intrinsics in pixels")
+    ingest.add_argument("--name", help="flight name (default: the recording's)")
+    ingest.add_argument("--detector", default="baseline", help="registered detector to run (default baseline)")
+    ingest.add_argument("--params", type=c.parse_json_object, default={}, metavar="JSON", help="detector parameters")
+    ingest.add_argument("--gate-mm", type=float, default=150.0, help="duplicate-rejection distance in mm (default 150)")
+
+    findings = command("findings", c.findings, "Export a flight's findings as JSON or CSV.")
+    findings.add_argument("flight", help="flight id or name")
+    findings.add_argument("--format", choices=["json", "csv"], default="json", help="output format (default json)")
+
+    detect = command("detect", c.detect, "Run a registered detector on still images.")
+    detect.add_argument("images", type=Path, nargs="+", metavar="IMAGE", help="image files (PNG, JPEG, ...)")
+    detect.add_argument("--detector", default="baseline", help="registered detector (default baseline)")
+    detect.add_argument("--params", type=c.parse_json_object, default={}, metavar="JSON", help="detector parameters")
+    detect.add_argument("--format", choices=["json", "text"], default="json", help="output format (default json)")
+    detect.add_argument("--masks", type=Path, metavar="DIR", help="write one binary PNG mask per image here")
+
+    db = command("db", None, "Database migrations.")
+    db_commands = db.add_subparsers(title="db commands", metavar="DB_COMMAND")
+    upgrade = db_commands.add_parser("upgrade", help="Upgrade the database to the latest schema.",
+                                     description="Upgrade the database to the latest schema.")
+    upgrade.set_defaults(run=c.db_upgrade)
+    upgrade.add_argument("--revision", default="head", help="target revision (default head)")
+    current = db_commands.add_parser("current", help="Print the database's schema revision and the latest one.",
+                                     description="Print the database's schema revision and the latest one.")
+    current.set_defaults(run=c.db_current)
+    db.set_defaults(run=lambda _args: db.print_help() or EXIT_BAD_INPUT)
+    return parser
+
+
+if __name__ == "__main__":
+    sys.exit(main())

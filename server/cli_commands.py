@@ -1,0 +1,187 @@
+"""What each `iiw` command does. Parsing lives in server.cli; the work lives in the services."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from server.config import Settings, get_settings
+from server.errors import BadInput
+
+DEMO_FLIGHT = "sample-line-s0"
+
+
+def parse_intrinsics(text: str) -> tuple[float, float, float, float]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4:
+        raise argparse.ArgumentTypeError(f"expected four numbers fx,fy,cx,cy, got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def parse_json_object(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"not valid JSON ({error.msg} at character {error.pos}): {text!r}")
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"threshold\": 0.5}}', got {text!r}")
+    return value
+
+
+def _progress(description: str) -> Progress:
+    return Progress(
+        TextColumn(description), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+        console=None, transient=False, redirect_stdout=False,
+    )
+
+
+def _session_factory(settings: Settings):
+    from server.db import prepare_database, session_factory
+
+    return session_factory(prepare_database(settings))
+
+
+def sample_flight(args: argparse.Namespace) -> int:
+    path = write_sample_flight(args.out, trajectory=args.trajectory, seed=args.seed, frames=args.frames, layout=args.format)
+    print(path)
+    return 0
+
+
+def write_sample_flight(out: Path, *, trajectory: str, seed: int, frames: int | None, layout: str) -> Path:
+    from pipelines.recordings.writers import write_native, write_tum
+    from pipelines.sample import generate_flight
+
+    if frames is not None and frames < 1:
+        raise BadInput(f"--frames must be at least 1, not {frames}")
+    flight = generate_flight(trajectory=trajectory, seed=seed, frames=frames)
+    with _progress(f"rendering {flight.name}") as bar:
+        task = bar.add_task("render", total=flight.frame_count)
+        advance = lambda _i: bar.advance(task)  # noqa: E731
+        if layout == "tum":
+            return write_tum(out, camera=flight.camera, frames=flight.frames(), ground_truth=flight.ground_truth,
+                             progress=advance)
+        return write_native(out, name=flight.name, structure=flight.structure, camera=flight.camera,
+                            frames=flight.frames(), ground_truth=flight.ground_truth, progress=advance)
+
+
+def ingest(args: argparse.Namespace) -> int:
+    from pipelines.recordings import open_recording
+    from server.flights.ingest import PipelineChoice, ingest_recording
+
+    settings = get_settings()
+    if args.gate_mm <= 0:
+        raise BadInput(f"--gate-mm must be positive, not {args.gate_mm}")
+    recording = open_recording(args.path, format=args.format, intrinsics=args.intrinsics)
+    choice = PipelineChoice(detector=args.detector, params=args.params, gate_m=args.gate_mm / 1000.0)
+    factory = _session_factory(settings)
+    if recording.skipped:
+        print(f"{args.path}: {recording.skipped} listed frame(s) have no image file and were skipped", file=sys.stderr)
+    with _progress(f"ingesting {recording.name}") as bar:
+        task = bar.add_task("ingest", total=recording.frame_count)
+        flight_id = ingest_recording(
+            factory, recording=recording, data_dir=settings.data_dir, choice=choice, name=args.name,
+            progress=lambda done, _total: bar.update(task, completed=done),
+        )
+    print(flight_id)
+    return 0
+
+
+def findings(args: argparse.Namespace) -> int:
+    from server.findings.service import export_csv, export_json
+    from server.flights.service import get_flight
+
+    factory = _session_factory(get_settings())
+    with factory() as session:
+        flight = get_flight(session, args.flight)
+        if args.format == "csv":
+            sys.stdout.write(export_csv(session, flight=flight))
+        else:
+            print(json.dumps(export_json(session, flight=flight), indent=2))
+    return 0
+
+
+def detect(args: argparse.Namespace) -> int:
+    from server.detect_stills import detect_stills
+
+    results = detect_stills(args.images, detector=args.detector, params=args.params, masks_dir=args.masks)
+    if args.format == "json":
+        print(json.dumps({"results": results}, indent=2))
+    else:
+        for result in results:
+            print(f"{result['image']}: {len(result['detections'])} detection(s)")
+            for d in result["detections"]:
+                print(f"  {d['kind']} {d['confidence']:.2f} bbox={d['bbox']}")
+    return 0
+
+
+def db_upgrade(args: argparse.Namespace) -> int:
+    from server.db import current_revision, make_engine, upgrade
+
+    settings = get_settings()
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    url = settings.resolved_database_url
+    upgrade(url, args.revision)
+    print(f"database at revision {current_revision(make_engine(url))}")
+    return 0
+
+
+def db_current(_args: argparse.Namespace) -> int:
+    from server.db import current_revision, head_revision, make_engine
+
+    engine = make_engine(get_settings().resolved_database_url)
+    print(f"current: {current_revision(engine) or 'none'}  latest: {head_revision()}")
+    return 0
+
+
+def serve(args: argparse.Namespace) -> int:
+    settings = get_settings()
+    _serve(settings, host=args.host or settings.host, port=args.port or settings.port)
+    return 0
+
+
+def demo(args: argparse.Namespace) -> int:
+    """Prepare the demo flight (build and ingest it once) then serve the console."""
+    from pipelines.recordings import open_recording
+    from server.flights.ingest import ingest_recording
+    from server.flights.service import list_flights
+
+    settings = get_settings()
+    factory = _session_factory(settings)
+    with factory() as session:
+        existing = [f for f in list_flights(session) if f.name == DEMO_FLIGHT and f.status == "complete"]
+    if existing:
+        flight_id = existing[0].id
+    else:
+        recording_dir = settings.data_dir / "recordings" / DEMO_FLIGHT
+        if not (recording_dir / "manifest.json").is_file():
+            write_sample_flight(recording_dir, trajectory="line", seed=0, frames=None, layout="native")
+        recording = open_recording(recording_dir)
+        with _progress(f"ingesting {recording.name}") as bar:
+            task = bar.add_task("ingest", total=recording.frame_count)
+            flight_id = ingest_recording(factory, recording=recording, data_dir=settings.data_dir,
+                                         progress=lambda done, _t: bar.update(task, completed=done))
+    if args.no_serve:
+        print(flight_id)
+        return 0
+    port = args.port or settings.port
+    print(f"demo flight: http://{settings.host}:{port}/flights/{flight_id}")
+    _serve(settings, host=settings.host, port=port)
+    return 0
+
+
+def _serve(settings: Settings, *, host: str, port: int) -> None:
+    import uvicorn
+
+    from server.db import prepare_database
+    from server.main import create_app
+
+    prepare_database(settings)  # fail here, with one line, rather than inside uvicorn's startup
+    print(f"IIW console: http://{host}:{port}/  (API docs at /docs; Ctrl+C stops)", flush=True)
+    uvicorn.run(create_app(settings), host=host, port=port, log_level="warning")

@@ -1,0 +1,36 @@
+"""Settings, read from the environment with the IIW_ prefix (IIW_DATA_DIR, IIW_DATABASE_URL, ...)."""
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="IIW_", extra="ignore")
+
+    data_dir: Path = Field(Path("./iiw-data"), description="Frames, artefacts and the default SQLite database.")
+    database_url: str | None = Field(None, description="SQLAlchemy URL; default: SQLite file in the data dir.")
+    host: str = Field("127.0.0.1", description="Address the console listens on.")
+    port: int = Field(8000, description="Port of the console.")
+    viser_host: str = Field("127.0.0.1", description="Address the viser 3D scene servers listen on.")
+    viser_port: int = Field(8090, description="First port tried for a flight's 3D scene server.")
+    shared_data_dir: Path = Field(Path("../shared/data"), description="Public data sets used by tests and benchmarks.")
+
+    @property
+    def embedded_database(self) -> bool:
+        """True when no database URL is configured and IIW keeps its own SQLite file."""
+        return self.database_url is None
+
+    @property
+    def resolved_database_url(self) -> str:
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'iiw.sqlite3').resolve()}"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

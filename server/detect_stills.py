@@ -1,0 +1,47 @@
+"""`iiw detect`: a registered detector on still images, with optional binary mask PNGs."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from pipelines import registry
+from pipelines.recordings.images import load_still
+from server.errors import BadInput
+
+
+def detect_stills(
+    images: list[Path], *, detector: str, params: dict[str, Any], masks_dir: Path | None
+) -> list[dict[str, Any]]:
+    """Detections per image (pixels); with `masks_dir`, writes <image stem>.png there (255 = defect).
+
+    Every image is read before any mask is written, so a bad file leaves no partial output.
+    """
+    entry = registry.get("detector", detector)
+    validated = entry.validate(params)
+    stems = [path.stem for path in images]
+    if masks_dir is not None and len(set(stems)) != len(stems):
+        raise BadInput("two images share a file name stem, so their masks would overwrite each other")
+    loaded = [(path, load_still(path)) for path in images]
+    results, masks = [], []
+    for path, image in loaded:
+        detections = entry.run(image, validated)
+        height, width = image.shape[:2]
+        mask = np.zeros((height, width), dtype=bool)
+        for detection in detections:
+            mask |= detection.full_mask(height, width)
+        masks.append((path.stem, mask))
+        results.append({
+            "image": str(path), "width": width, "height": height,
+            "detections": [
+                {"kind": d.kind, "confidence": round(float(d.confidence), 4), "bbox": [int(v) for v in d.bbox]}
+                for d in detections
+            ],
+        })
+    if masks_dir is not None:
+        masks_dir.mkdir(parents=True, exist_ok=True)
+        for stem, mask in masks:
+            cv2.imwrite(str(masks_dir / f"{stem}.png"), mask.astype(np.uint8) * 255)
+    return results

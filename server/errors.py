@@ -1,0 +1,24 @@
+"""Domain errors. Services raise them; the API and the CLI map them to a status or a message once, at the edge."""
+from __future__ import annotations
+
+
+class DomainError(Exception):
+    """Base of the server's deliberate errors; `status` is the HTTP status the API answers with."""
+
+    status = 400
+
+
+class NotFound(DomainError):
+    status = 404
+
+
+class Conflict(DomainError):
+    status = 409
+
+
+class BadInput(DomainError):
+    status = 422
+
+
+class SchemaOutOfDate(DomainError):
+    status = 503

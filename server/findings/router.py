@@ -1,0 +1,55 @@
+"""Findings: a flight's list and exports, and one finding with its observations."""
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from fastapi import APIRouter, Response
+from fastapi.responses import JSONResponse
+
+from server.api import SessionDep
+from server.findings.schemas import FindingDetail, FindingOut
+from server.findings.service import export_csv, export_json, get_finding, list_findings
+from server.flights.service import get_flight
+
+router = APIRouter(tags=["findings"])
+
+SortKey = Literal["confidence", "length", "id"]
+# Most severe first: high confidence, long cracks (unmeasured ones last); ids in the order they were found.
+_SORTS = {
+    "confidence": lambda f: (-f.confidence, f.id),
+    "length": lambda f: (f.length_mm is None, -(f.length_mm or 0.0), f.id),
+    "id": lambda f: f.id,
+}
+
+
+@router.get("/api/flights/{flight_id}/findings", response_model=list[FindingOut], summary="A flight's findings")
+def findings(flight_id: str, session: SessionDep, sort: SortKey = "confidence") -> list[FindingOut]:
+    found = list_findings(session, flight_id=get_flight(session, flight_id).id)
+    return [FindingOut.of(f) for f in sorted(found, key=_SORTS[sort])]
+
+
+@router.get("/api/flights/{flight_id}/findings.json", summary="Export a flight's findings as JSON")
+def findings_json(flight_id: str, session: SessionDep) -> Response:
+    flight = get_flight(session, flight_id)
+    return _download(export_json(session, flight=flight), filename=f"{flight.name}-findings.json")
+
+
+@router.get("/api/flights/{flight_id}/findings.csv", response_class=Response,
+            responses={200: {"content": {"text/csv": {}}}}, summary="Export a flight's findings as CSV")
+def findings_csv(flight_id: str, session: SessionDep) -> Response:
+    flight = get_flight(session, flight_id)
+    return Response(export_csv(session, flight=flight), media_type="text/csv; charset=utf-8",
+                    headers=_attachment(f"{flight.name}-findings.csv"))
+
+
+@router.get("/api/findings/{finding_id}", response_model=FindingDetail, summary="One finding with its observations")
+def finding(finding_id: int, session: SessionDep) -> FindingDetail:
+    return FindingDetail.of_finding(get_finding(session, finding_id=finding_id))
+
+
+def _download(body: dict[str, Any], *, filename: str) -> Response:
+    return JSONResponse(body, headers=_attachment(filename))
+
+
+def _attachment(filename: str) -> dict[str, str]:
+    return {"Content-Disposition": f'attachment; filename="{filename}"'}

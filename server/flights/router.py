@@ -1,0 +1,23 @@
+"""GET /api/flights and /api/flights/{flight_id}."""
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from server.api import SessionDep
+from server.flights.schemas import FlightDetail, FlightSummary
+from server.flights.service import get_flight, list_flights
+from server.frames.service import detection_counts
+
+router = APIRouter(prefix="/api/flights", tags=["flights"])
+
+
+@router.get("", response_model=list[FlightSummary], summary="Every flight, newest first")
+def flights(session: SessionDep) -> list[FlightSummary]:
+    return [FlightSummary.of(flight) for flight in list_flights(session)]
+
+
+@router.get("/{flight_id}", response_model=FlightDetail, summary="One flight by id or name")
+def flight(flight_id: str, session: SessionDep) -> FlightDetail:
+    found = get_flight(session, flight_id)
+    detections = sum(detection_counts(session, flight_id=found.id).values())
+    return FlightDetail.of_flight(found, detection_count=detections)

@@ -1,0 +1,48 @@
+"""GET /api/flights/{flight_id}/frames..., the frame list, images, overlays and detections."""
+from __future__ import annotations
+
+from fastapi import APIRouter, Response
+
+from server.api import SessionDep, SettingsDep
+from server.flights.service import get_flight
+from server.frames.schemas import DetectionOut, FrameOut
+from server.frames.service import (
+    camera_position, detection_counts, frame_detections, frame_jpeg, get_frame, list_frames, overlay_jpeg,
+)
+
+router = APIRouter(prefix="/api/flights/{flight_id}/frames", tags=["frames"])
+JPEG = {"content": {"image/jpeg": {}}, "description": "JPEG image"}
+
+
+@router.get("", response_model=list[FrameOut], summary="The frames of a flight, in order")
+def frames(flight_id: str, session: SessionDep) -> list[FrameOut]:
+    flight = get_flight(session, flight_id)
+    counts = detection_counts(session, flight_id=flight.id)
+    return [
+        FrameOut(
+            index=frame.index,
+            timestamp=frame.timestamp,
+            position=None if flight.camera is None else camera_position(frame, flight.camera),
+            detection_count=counts.get(frame.index, 0),
+        )
+        for frame in list_frames(session, flight_id=flight.id)
+    ]
+
+
+@router.get("/{index}/image", response_class=Response, responses={200: JPEG}, summary="The stored colour frame")
+def image(flight_id: str, index: int, session: SessionDep, settings: SettingsDep) -> Response:
+    frame = get_frame(session, flight_id=get_flight(session, flight_id).id, index=index)
+    return Response(frame_jpeg(data_dir=settings.data_dir, frame=frame), media_type="image/jpeg")
+
+
+@router.get("/{index}/overlay", response_class=Response, responses={200: JPEG},
+            summary="The colour frame with its detections drawn")
+def overlay(flight_id: str, index: int, session: SessionDep, settings: SettingsDep) -> Response:
+    frame = get_frame(session, flight_id=get_flight(session, flight_id).id, index=index)
+    return Response(overlay_jpeg(session, data_dir=settings.data_dir, frame=frame), media_type="image/jpeg")
+
+
+@router.get("/{index}/detections", response_model=list[DetectionOut], summary="A frame's detections")
+def detections(flight_id: str, index: int, session: SessionDep) -> list[DetectionOut]:
+    frame = get_frame(session, flight_id=get_flight(session, flight_id).id, index=index)
+    return [DetectionOut.of(item) for item in frame_detections(session, frame=frame)]

@@ -1,0 +1,85 @@
+"""Frames of a flight: listing, their stored images, their detections and the annotated overlay."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from server.errors import NotFound
+from server.frames.overlay import OverlayMark, draw_marks
+from server.frames.storage import decode_mask_png, encode_jpeg, load_colour, read_bytes
+from server.models import Camera, Detection, FindingDetection, Frame
+
+
+@dataclass(frozen=True)
+class FrameDetection:
+    """A stored detection with the finding it was fused into (None when it was not)."""
+
+    detection: Detection
+    finding_id: int | None
+
+
+def list_frames(session: Session, *, flight_id: int) -> list[Frame]:
+    return list(session.scalars(select(Frame).where(Frame.flight_id == flight_id).order_by(Frame.index)))
+
+
+def detection_counts(session: Session, *, flight_id: int) -> dict[int, int]:
+    """Frame index -> number of detections, for the frames of a flight that have any."""
+    query = (
+        select(Frame.index, func.count(Detection.id))
+        .join(Detection, Detection.frame_id == Frame.id)
+        .where(Frame.flight_id == flight_id)
+        .group_by(Frame.index)
+    )
+    return {index: count for index, count in session.execute(query)}
+
+
+def get_frame(session: Session, *, flight_id: int, index: int) -> Frame:
+    frame = session.scalar(select(Frame).where(Frame.flight_id == flight_id, Frame.index == index))
+    if frame is None:
+        count = session.scalar(select(func.count(Frame.id)).where(Frame.flight_id == flight_id))
+        raise NotFound(f"flight {flight_id} has no frame {index} (it has {count} frames, from 0)")
+    return frame
+
+
+def camera_position(frame: Frame, camera: Camera) -> list[float]:
+    """World position (metres) of the camera at `frame`: translation of body_to_world @ camera_to_body."""
+    camera_to_world = np.asarray(frame.body_to_world, dtype=np.float64) @ np.asarray(camera.camera_to_body)
+    return [float(v) for v in camera_to_world[:3, 3]]
+
+
+def frame_detections(session: Session, *, frame: Frame) -> list[FrameDetection]:
+    """A frame's detections, most confident first, each with its finding id."""
+    query = (
+        select(Detection, FindingDetection.finding_id)
+        .outerjoin(FindingDetection, FindingDetection.detection_id == Detection.id)
+        .where(Detection.frame_id == frame.id)
+        .order_by(Detection.confidence.desc(), Detection.id)
+    )
+    return [FrameDetection(detection, finding_id) for detection, finding_id in session.execute(query)]
+
+
+def frame_jpeg(*, data_dir: Path, frame: Frame) -> bytes:
+    return read_bytes(data_dir, frame.colour_path)
+
+
+def overlay_jpeg(session: Session, *, data_dir: Path, frame: Frame) -> bytes:
+    """The frame as JPEG with its detections drawn.
+
+    A finding seen several times in the frame is labelled once (finding id and confidence), at its most confident
+    detection, so the labels stay legible; unfused detections are labelled with their confidence alone.
+    """
+    marks = []
+    labelled: set[int] = set()
+    for item in frame_detections(session, frame=frame):
+        d = item.detection
+        label: str | None = f"{d.confidence:.0%}"
+        if item.finding_id is not None:
+            label = None if item.finding_id in labelled else f"F{item.finding_id} {d.confidence:.0%}"
+            labelled.add(item.finding_id)
+        marks.append(OverlayMark(bbox=(d.x0, d.y0, d.x1, d.y1), mask=decode_mask_png(d.mask_png), label=label,
+                                 fused=item.finding_id is not None))
+    return encode_jpeg(draw_marks(load_colour(data_dir, frame.colour_path), marks=marks))

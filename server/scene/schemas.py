@@ -1,0 +1,10 @@
+"""What the API says about a flight's 3D scene."""
+from __future__ import annotations
+
+from pydantic import BaseModel, Field
+
+
+class SceneOut(BaseModel):
+    url: str = Field(description="The scene's viewer, served and proxied by this app (same origin).")
+    port: int = Field(description="Port of the flight's own viser server.")
+    direct_url: str = Field(description="The viser server itself, for a browser on a machine that can reach it.")

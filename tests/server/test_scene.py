@@ -1,0 +1,117 @@
+"""The per-flight viser scene: what it holds, and that a client reaches it directly and through the app's proxy."""
+from __future__ import annotations
+
+import math
+import urllib.request
+
+import numpy as np
+import pytest
+import viser
+from fastapi.testclient import TestClient
+from websockets.sync.client import connect
+
+from server.db import make_engine, session_factory
+from server.errors import Conflict
+from server.frames.storage import FlightStore
+from server.main import create_app
+from server.models import Flight
+from server.scene.service import FRUSTUM_COUNT, SceneServers, load_scene_content
+
+VISER_PROTOCOL = f"viser-v{viser.__version__}"
+
+
+@pytest.fixture(scope="module")
+def db(ingested):
+    engine = make_engine(ingested[0].resolved_database_url)
+    with session_factory(engine)() as session:
+        yield session
+    engine.dispose()
+
+
+@pytest.fixture(scope="module")
+def flight(ingested, db) -> Flight:
+    return db.get(Flight, ingested[1])
+
+
+@pytest.fixture(scope="module")
+def scene(ingested, db, flight):
+    settings, _ = ingested
+    servers = SceneServers(host="127.0.0.1", first_port=settings.viser_port + 50)
+    opened = servers.open(db, data_dir=settings.data_dir, flight=flight)
+    yield servers, opened
+    servers.stop_all()
+
+
+def test_point_cloud_is_the_flights_structure(ingested, flight, scene):
+    points, colours = FlightStore(ingested[0].data_dir, flight.artefact_dir).load_structure()
+    _, opened = scene
+    assert opened.point_cloud.points.shape == points.shape
+    np.testing.assert_allclose(opened.point_cloud.points, points, atol=1e-6)
+    np.testing.assert_array_equal(opened.point_cloud.colors, colours)
+
+
+def test_one_marker_per_finding_at_its_position(flight, scene):
+    _, opened = scene
+    assert sorted(opened.markers) == sorted(f.id for f in flight.findings)
+    for finding in flight.findings:
+        np.testing.assert_allclose(opened.markers[finding.id].position, [finding.x, finding.y, finding.z], atol=1e-9)
+
+
+def test_frustums_sit_on_the_camera_poses(flight, scene):
+    _, opened = scene
+    step = max(1, math.ceil(len(flight.frames) / FRUSTUM_COUNT))
+    shown = flight.frames[::step]
+    assert len(opened.frustums) == len(shown)
+    camera_to_body = np.array(flight.camera.camera_to_body)
+    for handle, frame in zip(opened.frustums, shown):
+        camera_to_world = np.array(frame.body_to_world) @ camera_to_body
+        np.testing.assert_allclose(handle.position, camera_to_world[:3, 3], atol=1e-9)
+        rotation = viser.transforms.SO3(np.asarray(handle.wxyz)).as_matrix()
+        np.testing.assert_allclose(rotation, camera_to_world[:3, :3], atol=1e-6)
+        assert handle.fov == pytest.approx(2 * math.atan(flight.camera.height / (2 * flight.camera.fy)))
+    assert opened.trajectory is not None and len(opened.trajectory.points) == len(flight.frames) - 1
+
+
+def test_selecting_a_marker_describes_the_finding(flight, scene):
+    _, opened = scene
+    finding = max(flight.findings, key=lambda f: f.confidence)
+    opened.select(finding.id)
+    assert f"F{finding.id}" in opened.selection.content
+    assert f"{finding.confidence:.0%}" in opened.selection.content and finding.kind in opened.selection.content
+
+
+def test_a_scene_starts_once_per_flight(ingested, db, flight, scene):
+    servers, opened = scene
+    assert servers.open(db, data_dir=ingested[0].data_dir, flight=flight) is opened
+    assert servers.running(flight.id) is opened
+
+
+def test_a_client_reaches_the_scene_server_directly(scene):
+    _, opened = scene
+    with urllib.request.urlopen(f"http://127.0.0.1:{opened.port}/", timeout=5) as page:
+        assert b"<html" in page.read(2000).lower()
+    with connect(f"ws://127.0.0.1:{opened.port}", subprotocols=[VISER_PROTOCOL], open_timeout=5) as socket:
+        assert socket.subprotocol == VISER_PROTOCOL
+        assert isinstance(socket.recv(timeout=5), bytes)
+
+
+def test_the_app_serves_and_proxies_the_scene(ingested, flight):
+    settings, flight_id = ingested
+    with TestClient(create_app(settings)) as client:
+        located = client.get(f"/api/flights/{flight_id}/scene").json()
+        assert located["url"] == f"/scene/{flight_id}/"
+        page = client.get(located["url"])
+        assert page.status_code == 200 and "<html" in page.text[:2000].lower()
+        with client.websocket_connect(f"/scene/{flight_id}", subprotocols=[VISER_PROTOCOL]) as socket:
+            assert socket.accepted_subprotocol == VISER_PROTOCOL
+            assert len(socket.receive_bytes()) > 0
+        scene = client.app.state.scenes.running(flight_id)
+        port = scene.port
+    with pytest.raises(OSError):
+        connect(f"ws://127.0.0.1:{port}", subprotocols=[VISER_PROTOCOL], open_timeout=2)
+
+
+def test_a_flight_that_is_not_complete_has_no_scene(tmp_path):
+    ingesting = Flight(name="half-done", status="ingesting", artefact_dir="flights/x")
+    with pytest.raises(Conflict, match="ingesting"):
+        load_scene_content(None, data_dir=tmp_path, flight=ingesting)
