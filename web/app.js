@@ -58,7 +58,9 @@ async function flightListPage() {
 
 // ---- One flight --------------------------------------------------------------------------------
 
-const state = { flight: null, frames: [], frameIndex: 0, overlay: true, selected: null, sort: "confidence" };
+const state = {
+  flight: null, frames: [], frameIndex: 0, overlay: true, selected: null, sort: "confidence", sceneReady: false,
+};
 
 async function flightPage() {
   const ref = decodeURIComponent(window.location.pathname.split("/").filter(Boolean)[1]);
@@ -191,6 +193,7 @@ async function loadFindings() {
       el("td", { class: "num" }, fmt.metres(z)),
       el("td", {}, chip(f.status)));
     row.addEventListener("click", () => selectFinding(f.id));
+    row.title = "Show its best view and turn the 3D view to it";
     row.addEventListener("keydown", (event) => { if (event.key === "Enter") selectFinding(f.id); });
     if (f.id === state.selected) row.classList.add("selected");
     return row;
@@ -208,7 +211,9 @@ function confidenceBar(confidence) {
 async function selectFinding(id, { jump = true } = {}) {
   state.selected = id;
   for (const row of document.querySelectorAll("#findings tbody tr")) {
-    row.classList.toggle("selected", Number(row.dataset.findingId) === id);
+    const chosen = Number(row.dataset.findingId) === id;
+    row.classList.toggle("selected", chosen);
+    if (chosen) row.scrollIntoView({ block: "nearest" });
   }
   const finding = await api(`/api/findings/${id}`);
   const [x, y, z] = finding.position;
@@ -224,7 +229,7 @@ async function selectFinding(id, { jump = true } = {}) {
   ]);
   const body = document.querySelector("#observations tbody");
   body.replaceChildren(...finding.observation_list.map((o) => {
-    const row = el("tr", { class: o.frame_index === finding.best_frame_index ? "best" : "" },
+    const row = el("tr", { class: o.detection_id === finding.best_detection_id ? "best" : "" },
       el("td", { class: "num" }, String(o.frame_index + 1)),
       el("td", { class: "num" }, fmt.percent(o.confidence)),
       el("td", { class: "num" }, fmt.mm(o.length_mm) + (o.truncated ? " ≥" : "")),
@@ -233,6 +238,9 @@ async function selectFinding(id, { jump = true } = {}) {
     return row;
   }));
   if (jump && finding.best_frame_index !== null) showFrameByIndex(finding.best_frame_index);
+  if (state.sceneReady) {
+    fetch(`/api/flights/${state.flight.id}/scene/focus/${id}`, { method: "POST" });
+  }
 }
 
 function showFrameByIndex(frameIndex) {
@@ -247,6 +255,7 @@ async function startScene() {
   try {
     const scene = await api(`/api/flights/${state.flight.id}/scene`);
     document.getElementById("scene").src = scene.url;
+    state.sceneReady = true;
     status.textContent = "drag to orbit · click a marker for its facts";
   } catch (error) {
     status.textContent = `unavailable: ${error.message}`;

@@ -3,7 +3,7 @@
 Steps: grey conversion; multi-scale Hessian ridge response for dark lines on a brighter surface, minus the
 gradient magnitude so that edges, blob rims and the flanks of bright scratches do not respond; the response is
 a fraction of the local background brightness, so it does not depend on exposure or vignetting; hysteresis with
-a threshold that is the larger of a fixed contrast and a multiple of the image's robust noise; long straight
+a threshold that is the larger of a fixed contrast and a multiple of the image's clutter (noise and texture); long straight
 lines (panel seams) are erased; fragments closer than a gap are merged; each group is kept when its skeleton
 length, elongation and extent look like a crack.
 """
@@ -34,10 +34,9 @@ _SIDE_DISTANCE_PER_SIGMA = 2.5
 # rim of curvature |gradient| / R; subtracting this many |gradient| / sigma removes rims of blobs wider than
 # sigma / _SLOPE_PENALTY while a line's centre, where the gradient vanishes, keeps its full response.
 _SLOPE_PENALTY = 0.5
-# The least box diagonal of a crack, as a fraction of the minimum crack length.
-_MIN_EXTENT_PER_LENGTH = 0.75
-# 1.4826 * MAD estimates a Gaussian's standard deviation.
-_MAD_TO_SIGMA = 1.4826
+# Cracks cover a few per cent of an image at most, so this quantile of the response measures the clutter
+# (noise, texture) rather than the cracks.
+_CLUTTER_QUANTILE = 0.9
 
 
 class BaselineParams(BaseModel):
@@ -61,12 +60,13 @@ class BaselineParams(BaseModel):
         unit="fraction",
         help="Least darkening of a crack relative to the surrounding surface (0.06 = 6 % darker)",
     )
-    noise_multiple: float = slider(
+    clutter_multiple: float = slider(
         3.0,
         ge=0.0,
         le=30.0,
         step=0.5,
-        help="The threshold is also at least this many times the image's robust noise level (0 turns it off)",
+        help="The threshold is also at least this many times the image's clutter level, the 90th percentile of "
+        "the response (noise and surface texture); 0 turns this off",
     )
     hysteresis_ratio: float = slider(
         0.5, ge=0.1, le=1.0, step=0.05, help="Weaker pixels down to this fraction of the threshold extend a crack"
@@ -104,7 +104,7 @@ def detect_baseline(
     max_width_px: float,
     scale_count: int,
     contrast_threshold: float,
-    noise_multiple: float,
+    clutter_multiple: float,
     hysteresis_ratio: float,
     min_length_px: float,
     max_length_px: float,
@@ -131,7 +131,7 @@ def detect_baseline(
         return []
     sigmas = np.geomspace(ridge_sigma_min_px, ridge_sigma_max_px, int(scale_count))
     maps = _ridge_response(grey, sigmas)
-    high = max(contrast_threshold, noise_multiple * maps.noise)
+    high = max(contrast_threshold, clutter_multiple * float(np.quantile(maps.response, _CLUTTER_QUANTILE)))
     region = _hysteresis(maps.response, low=hysteresis_ratio * high, high=high)
     centre = region & _ridge_centre(maps.response, maps.across)
     centre[centre] = _line_width(maps.darkness, maps.across, centre, max_width=max_width_px) <= max_width_px
@@ -149,18 +149,17 @@ def detect_baseline(
     on_centre = groups[centre]
     strength = np.bincount(on_centre, weights=maps.response[centre], minlength=group_count + 1)
     strength /= np.maximum(np.bincount(on_centre, minlength=group_count + 1), 1) * high
-    confidence = (1.0 - np.exp(-strength)) * (1.0 - np.exp(-length / min_length_px))
 
     # The reported pixels: the region within a pixel of the centre line, so a wide response halo is left out.
     mask = region & cv2.dilate(centre.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & (groups > 0)
     ys, xs = np.nonzero(mask)
     x0, y0, x1, y1 = _boxes(xs, ys, groups[ys, xs], group_count)
-    # A tangle of short branches (the centre points of a rivet head) can add up to a long skeleton in a tiny
-    # box; a real crack at least min_length_px long reaches across most of that distance.
+    # How far a crack reaches, rather than its skeleton length, decides whether it is long enough: the
+    # centre points on a rivet head form a tangle whose skeleton is long but which spans only the rivet.
     extent = np.hypot(x1 - x0, y1 - y0)
+    confidence = (1.0 - np.exp(-strength)) * (1.0 - np.exp(-extent / min_length_px))
     keep = (
-        (length >= min_length_px)
-        & (extent >= _MIN_EXTENT_PER_LENGTH * min_length_px)
+        (extent >= min_length_px)
         & (length <= max_length_px)
         & (elongation >= min_elongation)
         & (x1 - x0 <= max_span_fraction * width)
@@ -215,13 +214,11 @@ class _RidgeMaps(NamedTuple):
     """response: (H, W) float32 line depth >= 0, a fraction of the surface brightness, best over scales.
     across: (2, H, W) float32 unit vector (x, y) across the line at the best scale.
     darkness: (H, W) float32 how much darker than the surface each pixel is (finest scale), a fraction.
-    noise: pixel noise as a fraction of the surface brightness.
     """
 
     response: np.ndarray
     across: np.ndarray
     darkness: np.ndarray
-    noise: float
 
 
 def _ridge_response(grey: np.ndarray, sigmas: np.ndarray) -> _RidgeMaps:
@@ -279,20 +276,7 @@ def _ridge_response(grey: np.ndarray, sigmas: np.ndarray) -> _RidgeMaps:
         response[wins] = scale_response[wins]
         across[0][wins] = across_x[wins]
         across[1][wins] = across_y[wins]
-    return _RidgeMaps(response, across, darkness, _pixel_noise(grey) / surface)
-
-
-def _pixel_noise(grey: np.ndarray) -> float:
-    """Robust standard deviation of white pixel noise in grey levels (Immerkaer's mask, with a MAD).
-
-    The mask [[1,-2,1],[-2,4,-2],[1,-2,1]] cancels planes and gentle curvature; on white noise of deviation s
-    its output has deviation 6 s.
-    """
-    mask = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float32)
-    filtered = cv2.filter2D(grey, cv2.CV_32F, mask, borderType=cv2.BORDER_REFLECT)[1:-1, 1:-1]
-    if filtered.size == 0:
-        return 0.0
-    return _MAD_TO_SIGMA * float(np.median(np.abs(filtered))) / 6.0
+    return _RidgeMaps(response, across, darkness)
 
 
 def _hysteresis(response: np.ndarray, *, low: float, high: float) -> np.ndarray:

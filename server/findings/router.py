@@ -1,31 +1,24 @@
 """Findings: a flight's list and exports, and one finding with its observations."""
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
 from fastapi import APIRouter, Response
 from fastapi.responses import JSONResponse
 
 from server.api import SessionDep
 from server.findings.schemas import FindingDetail, FindingOut
-from server.findings.service import export_csv, export_json, get_finding, list_findings
+from server.findings.service import SortKey, export_csv, export_json, get_finding, list_findings
 from server.flights.service import get_flight
 
 router = APIRouter(tags=["findings"])
 
-SortKey = Literal["confidence", "length", "id"]
-# Most severe first: high confidence, long cracks (unmeasured ones last); ids in the order they were found.
-_SORTS = {
-    "confidence": lambda f: (-f.confidence, f.id),
-    "length": lambda f: (f.length_mm is None, -(f.length_mm or 0.0), f.id),
-    "id": lambda f: f.id,
-}
 
 
 @router.get("/api/flights/{flight_id}/findings", response_model=list[FindingOut], summary="A flight's findings")
 def findings(flight_id: str, session: SessionDep, sort: SortKey = "confidence") -> list[FindingOut]:
-    found = list_findings(session, flight_id=get_flight(session, flight_id).id)
-    return [FindingOut.of(f) for f in sorted(found, key=_SORTS[sort])]
+    found = list_findings(session, flight_id=get_flight(session, flight_id).id, sort=sort)
+    return [FindingOut.of(f) for f in found]
 
 
 @router.get("/api/flights/{flight_id}/findings.json", summary="Export a flight's findings as JSON")

@@ -51,6 +51,7 @@ class ObservationOut(BaseModel):
 
 class FindingDetail(FindingOut):
     observation_list: list[ObservationOut] = Field(description="The fused detections, in frame order.")
+    best_detection_id: int | None = Field(description="The most confident observation.")
     best_frame_index: int | None = Field(description="Frame of the most confident observation.")
 
     @classmethod
@@ -60,5 +61,6 @@ class FindingDetail(FindingOut):
         return cls(
             **FindingOut.of(finding).model_dump(),
             observation_list=observations,
+            best_detection_id=None if best is None else best.detection_id,
             best_frame_index=None if best is None else best.frame_index,
         )

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import csv
 import io
-from typing import Any
+from typing import Any, Literal
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -14,9 +14,18 @@ from server.models import Finding, Flight
 EXPORT_COLUMNS = ("id", "kind", "x", "y", "z", "confidence", "observations", "length_mm", "status")
 
 
-def list_findings(session: Session, *, flight_id: int) -> list[Finding]:
-    """A flight's findings, most confident first."""
-    query = select(Finding).where(Finding.flight_id == flight_id).order_by(Finding.confidence.desc(), Finding.id)
+SortKey = Literal["confidence", "length", "id"]
+# Most severe first: high confidence, long cracks (unmeasured ones last); ids in the order they were found.
+_ORDER = {
+    "confidence": (Finding.confidence.desc(), Finding.id),
+    "length": (Finding.length_mm.is_(None), Finding.length_mm.desc(), Finding.id),
+    "id": (Finding.id,),
+}
+
+
+def list_findings(session: Session, *, flight_id: int, sort: SortKey = "confidence") -> list[Finding]:
+    """A flight's findings in the order `sort` names (default: most confident first)."""
+    query = select(Finding).where(Finding.flight_id == flight_id).order_by(*_ORDER[sort])
     return list(session.scalars(query))
 
 

@@ -24,6 +24,13 @@ def scene(flight_id: str, request: Request, session: SessionDep, settings: Setti
                     direct_url=f"http://{settings.viser_host}:{running.port}/")
 
 
+@router.post("/api/flights/{flight_id}/scene/focus/{finding_id}", status_code=204,
+             summary="Select a finding in the 3D scene and turn its viewers' cameras to it")
+def focus(flight_id: str, finding_id: int, request: Request, session: SessionDep, settings: SettingsDep) -> None:
+    scenes: SceneServers = request.app.state.scenes
+    scenes.open(session, data_dir=settings.data_dir, flight=get_flight(session, flight_id)).focus(finding_id)
+
+
 @router.get("/scene/{flight_id}", include_in_schema=False)
 def scene_page_redirect(flight_id: int) -> RedirectResponse:
     # The viewer derives its WebSocket address from its own URL minus the trailing slash.

@@ -14,7 +14,7 @@ import viser
 import viser.transforms as vtf
 from sqlalchemy.orm import Session
 
-from server.errors import Conflict
+from server.errors import Conflict, NotFound
 from server.findings.service import list_findings
 from server.frames.service import list_frames
 from server.frames.storage import FlightStore
@@ -78,7 +78,8 @@ def load_scene_content(session: Session, *, data_dir: Path, flight: Flight) -> S
     points, colours = FlightStore(data_dir, flight.artefact_dir).load_structure()
     camera = flight.camera
     camera_to_body = np.asarray(camera.camera_to_body, dtype=np.float64)
-    poses = [np.asarray(f.body_to_world, dtype=np.float64) @ camera_to_body for f in list_frames(session, flight_id=flight.id)]
+    frames = list_frames(session, flight_id=flight.id)
+    poses = [np.asarray(f.body_to_world, dtype=np.float64) @ camera_to_body for f in frames]
     markers = [
         Marker(f.id, f.kind, f.confidence, f.length_mm, f.status, (f.x, f.y, f.z))
         for f in list_findings(session, flight_id=flight.id)
@@ -104,6 +105,7 @@ class FlightScene:
     frustums: list[viser.CameraFrustumHandle]
     markers: dict[int, viser.IcosphereHandle]
     selection: viser.GuiMarkdownHandle
+    view_offset: np.ndarray  # (3,) metres from a looked-at point to the eye, for focusing on a finding
     descriptions: dict[int, str] = field(default_factory=dict)
 
     @property
@@ -113,6 +115,18 @@ class FlightScene:
     def select(self, finding_id: int) -> None:
         """Show one finding's facts in the scene's side panel."""
         self.selection.content = self.descriptions[finding_id]
+
+    def focus(self, finding_id: int) -> None:
+        """Select a finding and turn every connected viewer's camera to look at it from close by."""
+        if finding_id not in self.markers:
+            raise NotFound(f"finding {finding_id} is not in the 3D scene of flight {self.flight_id}")
+        self.select(finding_id)
+        target = np.asarray(self.markers[finding_id].position, dtype=np.float64)
+        for client in self.server.get_clients().values():
+            # Setting the position drags look_at along with it, so look_at comes second.
+            with client.atomic():
+                client.camera.position = target + self.view_offset
+                client.camera.look_at = target
 
 
 def build_scene(server: viser.ViserServer, *, flight_id: int, content: SceneContent) -> FlightScene:
@@ -139,11 +153,12 @@ def build_scene(server: viser.ViserServer, *, flight_id: int, content: SceneCont
         for index, pose in list(enumerate(content.camera_to_world))[::step]
     ]
     selection = server.gui.add_markdown("Click a finding marker to see its details.")
-    scene = FlightScene(flight_id, server, cloud, trajectory, frustums, {}, selection)
+    eye_direction = _aim_initial_camera(server, content)
+    scene = FlightScene(flight_id, server, cloud, trajectory, frustums, {}, selection,
+                        view_offset=eye_direction * scale / 6.0)
     for marker in content.markers:
         scene.markers[marker.finding_id] = _add_marker(server, marker, scale=scale, on_select=scene.select)
         scene.descriptions[marker.finding_id] = marker.describe()
-    _aim_initial_camera(server, content)
     return scene
 
 
@@ -151,7 +166,7 @@ def _add_marker(server: viser.ViserServer, marker: Marker, *, scale: float, on_s
     # Longer cracks get slightly bigger markers so they stand out, capped so none hides the structure.
     growth = 1.0 + min(marker.length_mm or 0.0, 200.0) / 200.0
     handle = server.scene.add_icosphere(
-        f"/findings/F{marker.finding_id}", radius=scale / 120.0 * growth,
+        f"/findings/F{marker.finding_id}", radius=scale / 180.0 * growth,
         color=STATUS_COLOURS.get(marker.status, UNKNOWN_STATUS_COLOUR), position=marker.position,
     )
     server.scene.add_label(
@@ -179,10 +194,12 @@ def _scene_scale(content: SceneContent) -> float:
     return diagonal if diagonal > 0 else 1.0
 
 
-def _aim_initial_camera(server: viser.ViserServer, content: SceneContent) -> None:
-    # Look at the structure from behind the recording cameras, with image-up as up, as the inspector saw it.
+def _aim_initial_camera(server: viser.ViserServer, content: SceneContent) -> np.ndarray:
+    """Look at the structure from behind the recording cameras, with image-up as up, as the inspector saw it.
+
+    Returns the (3,) unit direction from the structure towards that eye (+z without cameras)."""
     if len(content.camera_to_world) == 0:
-        return
+        return np.array([0.0, 0.0, 1.0])
     target = content.points.mean(axis=0) if len(content.points) else content.camera_to_world[:, :3, 3].mean(axis=0)
     mean_camera = content.camera_to_world[:, :3, 3].mean(axis=0)
     up = -content.camera_to_world[:, :3, 1].mean(axis=0)
@@ -190,7 +207,10 @@ def _aim_initial_camera(server: viser.ViserServer, content: SceneContent) -> Non
         up = up / np.linalg.norm(up)
         server.scene.set_up_direction(tuple(float(v) for v in up))
     server.initial_camera.look_at = tuple(float(v) for v in target)
-    server.initial_camera.position = tuple(float(v) for v in target + 1.6 * (mean_camera - target))
+    server.initial_camera.position = tuple(float(v) for v in target + 1.3 * (mean_camera - target))
+    towards_eye = mean_camera - target
+    length = np.linalg.norm(towards_eye)
+    return towards_eye / length if length > 1e-9 else np.array([0.0, 0.0, 1.0])
 
 
 class SceneServers:

@@ -11,11 +11,11 @@ from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
 from server.config import Settings
-from server.db import head_revision, make_engine, session_factory
+from server.db import head_revision, make_engine, session_factory, transaction
 from server.errors import SchemaOutOfDate
 from server.frames.storage import decode_mask_png
 from server.main import create_app
-from server.models import Detection, Finding, FindingDetection, Flight, Frame
+from server.models import Detection, Finding, FindingDetection, Flight, Frame, Structure
 
 
 @pytest.fixture(scope="module")
@@ -86,19 +86,16 @@ def test_frames_list_positions_and_detection_counts(client, db, flight):
     for listed, row in zip(frames, rows):
         expected = (np.array(row.body_to_world) @ camera_to_body)[:3, 3]
         np.testing.assert_allclose(listed["position"], expected, atol=1e-9)
-        assert listed["detection_count"] == db.scalar(select(func.count(Detection.id)).where(Detection.frame_id == row.id))
+        detections = db.scalar(select(func.count(Detection.id)).where(Detection.frame_id == row.id))
+        assert listed["detection_count"] == detections
         assert listed["timestamp"] == pytest.approx(row.timestamp)
 
 
-def test_frame_image_is_the_stored_jpeg_at_the_camera_size(client, flight):
+def test_frame_image_is_the_stored_jpeg_at_the_camera_size(client, ingested, flight):
     response = client.get(f"/api/flights/{flight.id}/frames/0/image")
     assert response.status_code == 200 and response.headers["content-type"] == "image/jpeg"
     assert decode_jpeg(response.content).shape == (flight.camera.height, flight.camera.width, 3)
-    assert response.content == (flight_data_dir(client) / flight.frames[0].colour_path).read_bytes()
-
-
-def flight_data_dir(client):
-    return client.app.state.settings.data_dir
+    assert response.content == (ingested[0].data_dir / flight.frames[0].colour_path).read_bytes()
 
 
 def test_overlay_tints_the_detection_masks_and_leaves_the_rest(client, flight, busiest_frame):
@@ -199,7 +196,8 @@ def test_pages_and_openapi_are_served(client, flight):
     assert 'id="flights"' in client.get("/").text
     page = client.get(f"/flights/{flight.id}")
     assert page.status_code == 200 and 'id="findings"' in page.text and 'id="scene"' in page.text
-    assert client.get("/static/app.js").headers["content-type"].startswith(("text/javascript", "application/javascript"))
+    script = client.get("/static/app.js")
+    assert script.headers["content-type"].startswith(("text/javascript", "application/javascript"))
     assert "/api/flights/{flight_id}/findings" in client.get("/openapi.json").json()["paths"]
     assert client.get("/docs").status_code == 200
 
@@ -215,3 +213,17 @@ def test_startup_refuses_a_database_not_at_the_migration_head(tmp_path):
     with pytest.raises(SchemaOutOfDate, match="iiw db upgrade"):
         with TestClient(create_app(settings)):
             pass
+
+
+def test_a_flight_still_ingesting_is_listed_but_has_no_scene(migrated_settings):
+    engine = make_engine(migrated_settings.resolved_database_url)
+    with transaction(session_factory(engine)) as session:
+        session.add(Flight(name="half-done", structure=Structure(kind="bridge", identifier="span-2"),
+                           source_path="/nowhere", source_format="native", status="ingesting",
+                           artefact_dir="flights/none", pipeline={}, fusion_gate_m=0.15))
+    engine.dispose()
+    with TestClient(create_app(migrated_settings)) as app:
+        (listed,) = app.get("/api/flights").json()
+        assert (listed["status"], listed["ready"], listed["finding_count"]) == ("ingesting", False, 0)
+        scene = app.get(f"/api/flights/{listed['id']}/scene")
+        assert scene.status_code == 409 and "ingesting" in scene.json()["detail"]

@@ -11,7 +11,7 @@ from fastapi.testclient import TestClient
 from websockets.sync.client import connect
 
 from server.db import make_engine, session_factory
-from server.errors import Conflict
+from server.errors import Conflict, NotFound
 from server.frames.storage import FlightStore
 from server.main import create_app
 from server.models import Flight
@@ -78,6 +78,15 @@ def test_selecting_a_marker_describes_the_finding(flight, scene):
     opened.select(finding.id)
     assert f"F{finding.id}" in opened.selection.content
     assert f"{finding.confidence:.0%}" in opened.selection.content and finding.kind in opened.selection.content
+
+
+def test_focusing_selects_a_finding_and_refuses_an_unknown_one(flight, scene):
+    _, opened = scene
+    finding = min(flight.findings, key=lambda f: f.confidence)
+    opened.focus(finding.id)
+    assert f"F{finding.id}" in opened.selection.content
+    with pytest.raises(NotFound, match="not in the 3D scene"):
+        opened.focus(max(opened.markers) + 1)
 
 
 def test_a_scene_starts_once_per_flight(ingested, db, flight, scene):

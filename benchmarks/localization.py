@@ -1,0 +1,105 @@
+"""Localization benchmark: sample flights rendered in the TUM layout, ingested with --format tum and --intrinsics,
+scored against their ground truth (recall within 150 mm, mean 3D error, per-axis RMSE, extra findings, speed).
+
+    .venv/bin/python benchmarks/localization.py [--seeds 100 101 102] [--frames 40]
+
+Seeds from 100 up are kept for evaluation: nothing was tuned on them.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import tempfile
+import time
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+from pipelines.geometry.evaluation import score_localization, visible_defects
+from pipelines.recordings import open_recording
+from server.cli_commands import write_sample_flight
+from server.db import make_engine, session_factory, upgrade
+from server.findings.service import export_json
+from server.flights.ingest import ingest_recording
+from server.flights.service import get_flight
+from pipelines.sample import SAMPLE_CAMERA
+
+
+def run_one(root: Path, *, trajectory: str, seed: int, frames: int) -> dict:
+    recording_dir = write_sample_flight(root / f"{trajectory}-{seed}", trajectory=trajectory, seed=seed,
+                                        frames=frames, layout="tum")
+    intrinsics = (SAMPLE_CAMERA.fx, SAMPLE_CAMERA.fy, SAMPLE_CAMERA.cx, SAMPLE_CAMERA.cy)
+    recording = open_recording(recording_dir, format="tum", intrinsics=intrinsics)
+    url = f"sqlite:///{root / f'{trajectory}-{seed}.sqlite3'}"
+    upgrade(url)
+    factory = session_factory(make_engine(url))
+    started = time.perf_counter()
+    flight_id = ingest_recording(factory, recording=recording, data_dir=root / "data")
+    seconds = time.perf_counter() - started
+    with factory() as session:
+        findings = export_json(session, flight=get_flight(session, flight_id))["findings"]
+    poses = [f.camera_to_world(recording.camera) for f in recording.frames()]
+    cracks = [d for d in recording.ground_truth["defects"] if d["kind"] == "crack"]
+    shown = visible_defects(cracks, camera=recording.camera, camera_to_world=poses)
+    crack_findings = [f for f in findings if f["kind"] == "crack"]
+    score = score_localization([f["position"] for f in crack_findings], [d["position"] for d in shown])
+    matched_axes = _axis_errors(crack_findings, shown)
+    return {
+        "trajectory": trajectory, "seed": seed, "frames": recording.frame_count, "cracks_shown": len(shown),
+        "found": score.matched, "recall": score.recall, "mean_error_mm": score.mean_error_m * 1000,
+        "rmse_xyz_mm": matched_axes, "extra_findings": score.unmatched_findings,
+        "seconds_per_frame": seconds / recording.frame_count,
+    }
+
+
+def _axis_errors(findings: list[dict], shown: list[dict]) -> list[float]:
+    """Per-axis RMSE (mm) over each shown crack's nearest finding within 150 mm."""
+    diffs = []
+    for defect in shown:
+        truth = np.asarray(defect["position"])
+        candidates = [np.asarray(f["position"]) - truth for f in findings]
+        if candidates:
+            best = min(candidates, key=np.linalg.norm)
+            if np.linalg.norm(best) < 0.15:
+                diffs.append(best)
+    if not diffs:
+        return [float("nan")] * 3
+    return [float(v) for v in np.sqrt(np.mean(np.square(diffs), axis=0)) * 1000]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[100, 101, 102])
+    parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument("--out", type=Path, default=Path(__file__).with_name("results") / "localization.json")
+    args = parser.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for trajectory in ("line", "zigzag"):
+            for seed in args.seeds:
+                rows.append(run_one(Path(tmp), trajectory=trajectory, seed=seed, frames=args.frames))
+                r = rows[-1]
+                print(f"{trajectory:6} seed {seed}: {r['found']}/{r['cracks_shown']} cracks within 150 mm, "
+                      f"mean error {r['mean_error_mm']:.1f} mm, RMSE x/y/z {r['rmse_xyz_mm'][0]:.0f}/"
+                      f"{r['rmse_xyz_mm'][1]:.0f}/{r['rmse_xyz_mm'][2]:.0f} mm, {r['extra_findings']} extra findings, "
+                      f"{r['seconds_per_frame']:.2f} s/frame", flush=True)
+    found, shown = sum(r["found"] for r in rows), sum(r["cracks_shown"] for r in rows)
+    errors = [r["mean_error_mm"] * r["found"] for r in rows]
+    summary = {
+        "date": date.today().isoformat(), "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, "
+        f"{__import__('os').cpu_count()} cores, Python {platform.python_version()}",
+        "recall": found / shown, "mean_error_mm": sum(errors) / max(found, 1),
+        "extra_findings_per_flight": float(np.mean([r["extra_findings"] for r in rows])),
+        "seconds_per_frame": float(np.mean([r["seconds_per_frame"] for r in rows])), "runs": rows,
+    }
+    print(f"\nall: {found}/{shown} cracks within 150 mm ({summary['recall']:.1%}), mean 3D error "
+          f"{summary['mean_error_mm']:.1f} mm, {summary['extra_findings_per_flight']:.1f} extra findings per flight, "
+          f"{summary['seconds_per_frame']:.2f} s per frame")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(summary, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,150 @@
+"""The console in Debian's headless chromium: flight list -> flight page with findings, frame and 3D view."""
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from server.db import make_engine, session_factory, transaction
+from server.main import create_app
+from server.models import Flight, Structure
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+SCREENSHOT = Path("/tmp/flight_page.png")
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not CHROMIUM.exists(), reason=f"Debian's chromium is not installed at {CHROMIUM}"),
+]
+sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+class LiveServer:
+    """The real app under uvicorn in a background thread."""
+
+    def __init__(self, settings):
+        import uvicorn
+
+        self.app = create_app(settings)
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.server = uvicorn.Server(uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="warning"))
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+
+    def __enter__(self) -> LiveServer:
+        self.thread.start()
+        deadline = time.monotonic() + 20
+        while not self.server.started:
+            if not self.thread.is_alive() or time.monotonic() > deadline:
+                raise RuntimeError("the console did not start")
+            time.sleep(0.05)
+        return self
+
+    def __exit__(self, *_) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout=20)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with sync_playwright() as playwright:
+        launched = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield launched
+        launched.close()
+
+
+FRAME_LOADED = "() => { const i = document.getElementById('frame'); return i.complete && i.naturalWidth > 0; }"
+FRAME_SIZE = "() => [document.getElementById('frame').naturalWidth, document.getElementById('frame').naturalHeight]"
+
+
+def wait_for(condition, *, timeout_s: float, what: str):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def test_inspector_opens_a_flight_and_sees_findings_frame_and_scene(ingested, browser):
+    settings, flight_id = ingested
+    with LiveServer(settings) as live:
+        page = browser.new_page(viewport={"width": 1600, "height": 1250})
+        findings = httpx.get(f"{live.url}/api/flights/{flight_id}/findings").json()
+        flight = httpx.get(f"{live.url}/api/flights/{flight_id}").json()
+
+        page.goto(live.url + "/")
+        link = page.locator(f"#flights tbody tr[data-flight-id='{flight_id}'] a")
+        assert link.inner_text() == flight["name"]
+        link.click()
+        page.wait_for_url(f"**/flights/{flight_id}")
+
+        page.wait_for_function("n => document.querySelectorAll('#findings tbody tr').length === n", arg=len(findings))
+        assert page.locator("#findings tbody tr").count() == len(findings) > 0
+        page.wait_for_function(FRAME_LOADED)
+        size = page.evaluate(FRAME_SIZE)
+        assert size == [flight["camera"]["width"], flight["camera"]["height"]]
+
+        scene = wait_for(lambda: live.app.state.scenes.running(flight_id), timeout_s=20, what="the scene to start")
+        wait_for(lambda: len(scene.server.get_clients()) >= 1, timeout_s=30, what="the viser client to connect")
+        assert page.locator("iframe#scene").get_attribute("src") == f"/scene/{flight_id}/"
+        assert page.frame_locator("iframe#scene").locator("canvas").first.is_visible()
+
+        chosen = findings[min(1, len(findings) - 1)]
+        detail = httpx.get(f"{live.url}/api/findings/{chosen['id']}").json()
+        page.locator(f"#findings tbody tr[data-finding-id='{chosen['id']}']").click()
+        page.wait_for_function(
+            "src => document.getElementById('frame').src.endsWith(src)",
+            arg=f"/frames/{detail['best_frame_index']}/overlay",
+        )
+        assert f"F{chosen['id']}" in page.locator("#finding-facts").inner_text()
+        (viewer,) = scene.server.get_clients().values()
+        wait_for(lambda: np.allclose(viewer.camera.look_at, chosen["position"], atol=1e-6), timeout_s=10,
+                 what="the 3D view to turn to the chosen finding")
+        assert page.locator("#observations tbody tr").count() == detail["observations"]
+
+        page.locator("#overlay-toggle").uncheck()
+        page.wait_for_function("() => document.getElementById('frame').src.endsWith('/image')")
+        page.locator("#overlay-toggle").check()
+        page.wait_for_function(FRAME_LOADED)
+        page.wait_for_timeout(1500)  # let the 3D view draw its first frames before the screenshot
+        page.screenshot(path=str(SCREENSHOT))
+        page.close()
+
+
+def test_a_flight_still_ingesting_is_listed_but_not_ready(migrated_settings, browser):
+    engine = make_engine(migrated_settings.resolved_database_url)
+    with transaction(session_factory(engine)) as session:
+        flight = Flight(name="still-ingesting", structure=Structure(kind="aircraft", identifier="N-TEST"),
+                        source_path="/nowhere", source_format="native", status="ingesting",
+                        artefact_dir="flights/none", pipeline={}, fusion_gate_m=0.15)
+        session.add(flight)
+        session.flush()
+        flight_id = flight.id
+    engine.dispose()
+    with LiveServer(migrated_settings) as live:
+        page = browser.new_page()
+        page.goto(live.url + "/")
+        row = page.locator(f"#flights tbody tr[data-flight-id='{flight_id}']")
+        row.wait_for()
+        assert "ingesting" in row.inner_text().lower()
+        row.locator("a").click()
+        notice = page.locator("#not-ready")
+        notice.wait_for(state="visible")
+        assert "not ready" in notice.inner_text()
+        assert page.locator("#inspection").is_hidden()
+        page.close()
