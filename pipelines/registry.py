@@ -53,8 +53,9 @@ def register(kind: Kind, name: str, params_model: type[BaseModel]) -> Callable[[
     def decorate(function: Callable) -> Callable:
         if (kind, name) in _ENTRIES:
             raise ValueError(f"{kind} {name!r} is registered twice")
-        if "extra" not in params_model.model_config:
-            params_model.model_config["extra"] = "forbid"
+        # A misspelt parameter must be an error, not silently ignored: the model itself has to forbid extras.
+        if params_model.model_config.get("extra") != "forbid":
+            raise ValueError(f"{params_model.__name__} must set model_config = ConfigDict(extra='forbid')")
         summary = (function.__doc__ or "").strip().splitlines()[0] if function.__doc__ else name
         _ENTRIES[(kind, name)] = Entry(kind, name, params_model, function, summary)
         return function

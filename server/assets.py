@@ -1,7 +1,7 @@
 """Where the shipped web/ and alembic/ folders are, in a checkout or an installed wheel."""
 from __future__ import annotations
 
-from importlib import resources
+import importlib
 from pathlib import Path
 
 _CHECKOUT = Path(__file__).resolve().parent.parent
@@ -12,4 +12,5 @@ def asset_dir(name: str) -> Path:
     local = _CHECKOUT / name
     if local.is_dir():
         return local
-    return Path(str(resources.files(f"iiw_{name}")))
+    # The data packages have no __init__.py, so they import as namespace packages with a one-entry __path__.
+    return Path(next(iter(importlib.import_module(f"iiw_{name}").__path__)))

@@ -1,11 +1,11 @@
-"""The classical baseline crack detector: thin dark ridges, grouped, measured and filtered by shape.
+"""The classical baseline crack detector: thin dark lines found by multi-scale ridge filtering, measured by shape.
 
-Steps: grey conversion; multi-scale Hessian ridge response for dark lines on a brighter surface, minus the
-gradient magnitude so that edges, blob rims and the flanks of bright scratches do not respond; the response is
-a fraction of the local background brightness, so it does not depend on exposure or vignetting; hysteresis with
-a threshold that is the larger of a fixed contrast and a multiple of the image's clutter (noise and texture); long straight
-lines (panel seams) are erased; fragments closer than a gap are merged; each group is kept when its skeleton
-length, elongation and extent look like a crack.
+Grey conversion; per scale a Hessian ridge strength and a two-sided depth test (the line must be darker than
+the surface on both sides), taken as a fraction of the local surface brightness so that exposure, vignetting
+and contrast do not matter; hysteresis at the larger of a fixed contrast and a multiple of the image's clutter;
+the centre line by non-maximum suppression across the line, keeping only lines no wider than a crack; long
+straight lines (panel seams) erased; fragments closer than a gap merged; groups kept when long enough, thin
+and elongated, and not spanning the image.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import cv2
 import numpy as np
-from pydantic import BaseModel
+from pydantic import BaseModel, ConfigDict, model_validator
 
 from pipelines.detect.types import Detection
 from pipelines.errors import ParameterError
@@ -24,7 +24,7 @@ from pipelines.registry import register
 # sigma^2 * (second derivative) of a Gaussian-profile dark line of std sigma, seen at scale sigma, is depth / 2^1.5:
 # this factor makes the response read as the line's depth.
 _DEPTH_GAIN = 2.0**1.5
-# Background brightness is averaged over a window this many times the largest ridge scale.
+# The surface brightness is the median over a window this many times the largest ridge scale.
 _BACKGROUND_WINDOW_PER_SIGMA = 8.0
 # Dark areas would blow up a relative contrast: the background is floored at this fraction of its median.
 _BACKGROUND_FLOOR_FRACTION = 0.25
@@ -42,57 +42,60 @@ _CLUTTER_QUANTILE = 0.9
 class BaselineParams(BaseModel):
     """Parameters of the baseline crack detector."""
 
+    model_config = ConfigDict(extra="forbid")
+
     ridge_sigma_min_px: float = slider(
-        1.0, ge=0.5, le=6.0, step=0.1, unit="px", help="Finest ridge scale (Gaussian sigma); about half a crack's width"
+        1.0, ge=0.5, le=6.0, step=0.1, unit="px", help="Finest ridge scale (Gaussian sigma), about a thin crack's width"
     )
     ridge_sigma_max_px: float = slider(
-        2.0, ge=0.5, le=8.0, step=0.1, unit="px", help="Coarsest ridge scale (Gaussian sigma); about half the widest crack"
+        2.0, ge=0.5, le=8.0, step=0.1, unit="px", help="Coarsest ridge scale (Gaussian sigma), half the widest crack"
     )
-    max_width_px: float = slider(
-        5.0, ge=1.0, le=50.0, step=0.5, unit="px", help="Widest crack (dark width at half depth); wider dark areas are not cracks"
-    )
-    scale_count: int = slider(3, ge=1, le=6, step=1, help="Number of ridge scales between the finest and coarsest")
+    scale_count: int = slider(3, ge=1, le=6, step=1, help="Number of ridge scales from the finest to the coarsest")
     contrast_threshold: float = slider(
-        0.06,
-        ge=0.005,
-        le=0.5,
-        step=0.005,
-        unit="fraction",
-        help="Least darkening of a crack relative to the surrounding surface (0.06 = 6 % darker)",
+        0.06, ge=0.005, le=0.5, step=0.005, unit="fraction",
+        help="Least depth of a crack relative to the surrounding surface brightness (0.06: 6 % darker)",
     )
     clutter_multiple: float = slider(
-        3.0,
-        ge=0.0,
-        le=30.0,
-        step=0.5,
-        help="The threshold is also at least this many times the image's clutter level, the 90th percentile of "
-        "the response (noise and surface texture); 0 turns this off",
+        3.0, ge=0.0, le=30.0, step=0.5,
+        help="The threshold is also at least this many times the image's clutter, the 90th percentile of the "
+        "response (noise and surface texture); 0 turns this off",
     )
     hysteresis_ratio: float = slider(
         0.5, ge=0.1, le=1.0, step=0.05, help="Weaker pixels down to this fraction of the threshold extend a crack"
     )
-    min_length_px: float = slider(15.0, ge=1.0, le=500.0, step=1.0, unit="px", help="Shortest crack (skeleton length)")
+    max_width_px: float = slider(
+        5.0, ge=1.0, le=50.0, step=0.5, unit="px",
+        help="Widest crack (dark width at half depth); wider dark areas such as paint chips are not cracks",
+    )
+    min_length_px: float = slider(
+        15.0, ge=1.0, le=500.0, step=1.0, unit="px", help="Shortest crack, by how far it reaches (its box diagonal)"
+    )
     max_length_px: float = slider(
-        300.0, ge=10.0, le=5000.0, step=10.0, unit="px", help="Longest crack; longer dark lines are seams or edges"
+        300.0, ge=10.0, le=5000.0, step=10.0, unit="px",
+        help="Longest crack (skeleton length); longer dark lines are seams or edges",
     )
     max_span_fraction: float = slider(
-        0.5,
-        ge=0.05,
-        le=1.0,
-        step=0.05,
-        unit="fraction",
-        help="Reject lines whose box spans more than this fraction of the image width or height (seams)",
+        0.5, ge=0.05, le=1.0, step=0.05, unit="fraction",
+        help="Lines whose box spans more than this fraction of the image width or height are seams",
     )
     straight_line_px: float = slider(
-        120.0, ge=20.0, le=5000.0, step=10.0, unit="px", help="Straight dark lines at least this long are erased as seams"
+        120.0, ge=20.0, le=5000.0, step=10.0, unit="px",
+        help="Straight dark lines at least this long are seams: erased, with their extension across the image",
     )
-    merge_gap_px: float = slider(
-        4.0, ge=0.0, le=30.0, step=1.0, unit="px", help="Fragments closer than this are one crack"
-    )
+    merge_gap_px: float = slider(4.0, ge=0.0, le=30.0, step=1.0, unit="px", help="Fragments this close are one crack")
     min_elongation: float = slider(
-        4.0, ge=1.0, le=100.0, step=0.5, help="Least length / mean width; compact blobs such as paint chips fall below"
+        4.0, ge=1.0, le=100.0, step=0.5, help="Least skeleton length / mean width; compact blobs fall below"
     )
     min_confidence: float = slider(0.3, ge=0.0, le=1.0, step=0.01, help="Detections below this confidence are dropped")
+
+    @model_validator(mode="after")
+    def _scales_in_order(self) -> BaselineParams:
+        if self.ridge_sigma_max_px < self.ridge_sigma_min_px:
+            raise ValueError(
+                f"ridge_sigma_max_px ({self.ridge_sigma_max_px}) must not be below ridge_sigma_min_px "
+                f"({self.ridge_sigma_min_px})"
+            )
+        return self
 
 
 @register("detector", "baseline", BaselineParams)
@@ -101,11 +104,11 @@ def detect_baseline(
     *,
     ridge_sigma_min_px: float,
     ridge_sigma_max_px: float,
-    max_width_px: float,
     scale_count: int,
     contrast_threshold: float,
     clutter_multiple: float,
     hysteresis_ratio: float,
+    max_width_px: float,
     min_length_px: float,
     max_length_px: float,
     max_span_fraction: float,
@@ -114,22 +117,19 @@ def detect_baseline(
     min_elongation: float,
     min_confidence: float,
 ) -> list[Detection]:
-    """Thin dark lines (cracks) by multi-scale Hessian ridges, grouped and filtered by length and shape.
+    """Thin dark lines (cracks) by multi-scale ridge filtering, grouped and filtered by length and shape.
 
-    image: (H, W, 3) uint8/uint16 RGB or (H, W) uint8/uint16 grey; not modified.
-    Returns kind 'crack' detections, bbox (x0, y0, x1, y1) in pixels with x1, y1 exclusive, mask of the bbox's
-    shape, sorted by confidence descending (confidence grows with ridge contrast over threshold and with length).
+    image: (H, W, 3) uint8/uint16 RGB or (H, W) uint8/uint16 grey; not modified. Parameters: BaselineParams.
+    Returns kind 'crack' detections: bbox (x0, y0, x1, y1) pixels with x1, y1 exclusive; mask (y1 - y0, x1 - x0)
+    bool on the crack's pixels; confidence in 0..1, rising with the line's depth over the threshold and with
+    its extent over min_length_px. Sorted by confidence, highest first.
     """
-    if ridge_sigma_max_px < ridge_sigma_min_px:
-        raise ParameterError(
-            f"detector 'baseline': ridge_sigma_max_px ({ridge_sigma_max_px}) is below ridge_sigma_min_px "
-            f"({ridge_sigma_min_px})"
-        )
     grey = _grey(image)
     height, width = grey.shape
     if height == 0 or width == 0:
         return []
-    sigmas = np.geomspace(ridge_sigma_min_px, ridge_sigma_max_px, int(scale_count))
+    # Called directly (not through the registry) the scales may come in either order.
+    sigmas = np.geomspace(*sorted((ridge_sigma_min_px, ridge_sigma_max_px)), int(scale_count))
     maps = _ridge_response(grey, sigmas)
     high = max(contrast_threshold, clutter_multiple * float(np.quantile(maps.response, _CLUTTER_QUANTILE)))
     region = _hysteresis(maps.response, low=hysteresis_ratio * high, high=high)
@@ -138,17 +138,19 @@ def detect_baseline(
     seams = _straight_lines(centre, min_length=straight_line_px, thickness=2 * math.ceil(2 * sigmas[-1]) + 1)
     region &= ~seams
     centre &= ~seams
-    groups, group_count = _merge_fragments(centre, gap=merge_gap_px)
-    if group_count == 0:
+    grown = _grow(centre, radius=math.ceil(merge_gap_px / 2.0))
+    # A group owns the small holes it encloses, so a closed ring (a rivet's groove) measures as a disc.
+    enclosed = _fill_small_holes(grown, max_area=(2.0 * min_length_px) ** 2) & ~grown
+    group_count, groups = cv2.connectedComponents((grown | enclosed).astype(np.uint8), connectivity=8)
+    if group_count <= 1:
         return []
 
     length = _skeleton_length(_thin(centre), groups, group_count)
-    filled = _fill_small_holes(region, max_area=(2.0 * min_length_px) ** 2)
-    area = np.bincount(groups[filled], minlength=group_count + 1).astype(np.float64)
+    area = np.bincount(groups[region | enclosed], minlength=group_count).astype(np.float64)
     elongation = length**2 / np.maximum(area, 1.0)
     on_centre = groups[centre]
-    strength = np.bincount(on_centre, weights=maps.response[centre], minlength=group_count + 1)
-    strength /= np.maximum(np.bincount(on_centre, minlength=group_count + 1), 1) * high
+    strength = np.bincount(on_centre, weights=maps.response[centre], minlength=group_count)
+    strength /= np.maximum(np.bincount(on_centre, minlength=group_count), 1) * high
 
     # The reported pixels: the region within a pixel of the centre line, so a wide response halo is left out.
     mask = region & cv2.dilate(centre.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & (groups > 0)
@@ -308,6 +310,8 @@ def _line_width(darkness: np.ndarray, across: np.ndarray, centre: np.ndarray, *,
     (the full width at half maximum).
     """
     ys, xs = np.nonzero(centre)
+    if len(ys) == 0:
+        return np.zeros(0, dtype=np.float32)
     half = 0.5 * darkness[ys, xs]
     width = np.ones(len(ys), dtype=np.float32)
     steps = math.ceil(max_width / 2.0) + 1
@@ -331,9 +335,11 @@ def _straight_lines(mask: np.ndarray, *, min_length: float, thickness: int) -> n
     """
     height, width = mask.shape
     band = np.zeros(mask.shape, dtype=np.uint8)
+    # Thickened by a pixel each way, so that a seam's centre line that jogs by a pixel still counts as one line.
+    thick = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
     lines = cv2.HoughLinesP(
-        mask.astype(np.uint8), rho=1, theta=np.pi / 180, threshold=max(1, int(0.5 * min_length)),
-        minLineLength=min_length, maxLineGap=3,
+        thick, rho=1, theta=np.pi / 180, threshold=max(1, int(0.5 * min_length)), minLineLength=min_length,
+        maxLineGap=3,
     )
     reach = float(width + height)
     for x_start, y_start, x_end, y_end in ([] if lines is None else lines.reshape(-1, 4)):
@@ -354,17 +360,12 @@ def _fill_small_holes(mask: np.ndarray, *, max_area: float) -> np.ndarray:
     return mask | small[labels]
 
 
-def _merge_fragments(mask: np.ndarray, *, gap: float) -> tuple[np.ndarray, int]:
-    """(H, W) int32 group id per pixel (0 off the mask's dilation) and the group count.
-
-    Fragments of `mask` whose gap is at most `gap` px share a group (8-connected after dilation by gap / 2).
-    """
-    radius = math.ceil(gap / 2.0)
-    grown = mask.astype(np.uint8)
-    if radius > 0:
-        grown = cv2.dilate(grown, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1)))
-    count, labels = cv2.connectedComponents(grown, connectivity=8)
-    return labels, count - 1
+def _grow(mask: np.ndarray, *, radius: int) -> np.ndarray:
+    """`mask` dilated by a disc of `radius` px: fragments up to 2 * radius apart touch afterwards."""
+    if radius <= 0:
+        return mask.copy()
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    return cv2.dilate(mask.astype(np.uint8), disc).astype(bool)
 
 
 def _zhang_suen_tables() -> tuple[np.ndarray, np.ndarray]:
@@ -413,7 +414,7 @@ def _thin(mask: np.ndarray) -> np.ndarray:
 
 
 def _skeleton_length(skeleton: np.ndarray, groups: np.ndarray, group_count: int) -> np.ndarray:
-    """(group_count + 1,) float64 skeleton length per group in px: 1 per orthogonal link, sqrt 2 per diagonal link.
+    """(group_count,) float64 skeleton length per group in px: 1 per orthogonal link, sqrt 2 per diagonal link.
 
     A diagonal link is not counted where an orthogonal corner already joins its two pixels, and every group
     with a skeleton gets 1 for its first pixel, so a straight run of n pixels measures n.
@@ -425,16 +426,16 @@ def _skeleton_length(skeleton: np.ndarray, groups: np.ndarray, group_count: int)
     links = (centre & east).astype(np.float64) + (centre & south)
     links += math.sqrt(2.0) * (centre & south_east & ~east & ~south)
     links += math.sqrt(2.0) * (centre & south_west & ~west & ~south)
-    length = np.bincount(groups.ravel(), weights=links.ravel(), minlength=group_count + 1)
-    has_skeleton = np.bincount(groups[skeleton], minlength=group_count + 1) > 0
+    length = np.bincount(groups.ravel(), weights=links.ravel(), minlength=group_count)
+    has_skeleton = np.bincount(groups[skeleton], minlength=group_count) > 0
     return length + has_skeleton
 
 
 def _boxes(
     xs: np.ndarray, ys: np.ndarray, ids: np.ndarray, group_count: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per group id (0..group_count) the tight box x0, y0, x1, y1 (exclusive) of its pixels; 0 for empty groups."""
-    x0 = np.zeros(group_count + 1, dtype=np.int64)
+    """Per group id (0..group_count - 1) the tight box x0, y0, x1, y1 (exclusive) of its pixels; 0 for empty groups."""
+    x0 = np.zeros(group_count, dtype=np.int64)
     y0, x1, y1 = x0.copy(), x0.copy(), x0.copy()
     order = np.argsort(ids, kind="stable")
     sorted_ids = ids[order]

@@ -111,11 +111,13 @@ def test_inspector_opens_a_flight_and_sees_findings_frame_and_scene(ingested, br
             "src => document.getElementById('frame').src.endsWith(src)",
             arg=f"/frames/{detail['best_frame_index']}/overlay",
         )
-        assert f"F{chosen['id']}" in page.locator("#finding-facts").inner_text()
+        page.wait_for_function("t => document.getElementById('finding-facts').innerText.includes(t)",
+                               arg=f"F{chosen['id']}")
         (viewer,) = scene.server.get_clients().values()
         wait_for(lambda: np.allclose(viewer.camera.look_at, chosen["position"], atol=1e-6), timeout_s=10,
                  what="the 3D view to turn to the chosen finding")
-        assert page.locator("#observations tbody tr").count() == detail["observations"]
+        page.wait_for_function("n => document.querySelectorAll('#observations tbody tr').length === n",
+                               arg=detail["observations"])
 
         page.locator("#overlay-toggle").uncheck()
         page.wait_for_function("() => document.getElementById('frame').src.endsWith('/image')")

@@ -135,9 +135,10 @@ def test_findings_of_unknown_flight(tmp_path):
 
 
 def test_detect_prints_boxes_and_writes_masks(tmp_path):
-    """A dark line drawn on a grey image is found: box around it and mask pixels on it."""
+    """A dark zig-zag crack drawn on a grey image is found: box around it and mask pixels on it."""
     image = np.full((240, 320, 3), 170, np.uint8)
-    cv2.line(image, (60, 100), (200, 140), (60, 60, 60), 2)
+    crack = np.array([(60, 100), (90, 112), (115, 108), (140, 125), (165, 122)], np.int32)
+    cv2.polylines(image, [crack], False, (60, 60, 60), 2)
     path = tmp_path / "panel.png"
     cv2.imwrite(str(path), image)
     result = run_iiw("detect", str(path), "--detector", "baseline", "--masks", str(tmp_path / "masks"),
@@ -147,10 +148,10 @@ def test_detect_prints_boxes_and_writes_masks(tmp_path):
     assert (entry["width"], entry["height"]) == (320, 240)
     assert len(entry["detections"]) == 1
     x0, y0, x1, y1 = entry["detections"][0]["bbox"]
-    assert x0 <= 62 and y0 <= 102 and x1 >= 198 and y1 >= 138
+    assert x0 <= 62 and y0 <= 102 and x1 >= 163 and y1 >= 124
     mask = cv2.imread(str(tmp_path / "masks" / "panel.png"), cv2.IMREAD_GRAYSCALE)
     assert mask.shape == (240, 320) and set(np.unique(mask)) <= {0, 255}
-    assert mask[120, 130] == 255 or mask[119:122, 128:133].any()
+    assert mask[108:118, 100:106].any()  # on the segment from (90, 112) to (115, 108)
     assert mask[20, 20] == 0
 
 

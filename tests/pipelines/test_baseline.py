@@ -1,0 +1,296 @@
+"""The baseline crack detector on images drawn here with known answers, on the sample flight's ground truth and
+on real crack photos (CrackForest, skipped when ../shared/data is absent)."""
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from pipelines import registry
+from pipelines.detect.baseline import BaselineParams, detect_baseline
+from pipelines.errors import ParameterError
+
+SHARED_DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+CRACKFOREST = SHARED_DATA / "cfd_crackforest"
+SURFACE = 150.0
+
+
+def _defaults(**changes) -> dict:
+    return BaselineParams(**changes).model_dump()
+
+
+def _detect(image: np.ndarray, **changes):
+    return detect_baseline(image, **_defaults(**changes))
+
+
+def _surface(shape=(240, 320), *, noise=2.5, seed=0) -> np.ndarray:
+    """(H, W) float32 painted surface: SURFACE grey, a mild vignette and Gaussian noise."""
+    height, width = shape
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[:height, :width]
+    vignette = 1.0 - 0.2 * (((x - width / 2) / width) ** 2 + ((y - height / 2) / height) ** 2)
+    return (SURFACE * vignette + rng.normal(0.0, noise, shape)).astype(np.float32)
+
+
+def _to_uint8(image: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+
+
+def _drawn_line(shape, start, end, thickness) -> np.ndarray:
+    """(H, W) bool pixels that cv2.line covers; the reference the detector's boxes and masks are checked on."""
+    canvas = np.zeros(shape, dtype=np.uint8)
+    cv2.line(canvas, start, end, 1, thickness)
+    return canvas.astype(bool)
+
+
+def _darken(image: np.ndarray, where: np.ndarray, by: float) -> np.ndarray:
+    out = image.copy()
+    out[where] -= by
+    return out
+
+
+def _near(mask: np.ndarray, pixels: int) -> np.ndarray:
+    size = 2 * pixels + 1
+    return cv2.dilate(mask.astype(np.uint8), np.ones((size, size), np.uint8)).astype(bool)
+
+
+def _box_of(mask: np.ndarray) -> tuple[int, int, int, int]:
+    ys, xs = np.nonzero(mask)
+    return int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
+
+
+CRACK_START, CRACK_END = (60, 80), (110, 112)
+
+
+@pytest.fixture(scope="module")
+def crack_scene():
+    """A 2 px dark line about 59 px long on a noisy surface, and the pixels it was drawn on."""
+    surface = _surface()
+    line = _drawn_line(surface.shape, CRACK_START, CRACK_END, 2)
+    return _to_uint8(_darken(surface, line, 50.0)), line
+
+
+def test_a_dark_line_is_found_with_its_box_and_pixels(crack_scene):
+    image, line = crack_scene
+    detections = _detect(image)
+    assert len(detections) == 1
+    found = detections[0]
+    assert found.kind == "crack"
+    assert 0.0 < found.confidence <= 1.0
+    assert np.allclose(found.bbox, _box_of(line), atol=2), (found.bbox, _box_of(line))
+    assert found.mask.shape == (found.bbox[3] - found.bbox[1], found.bbox[2] - found.bbox[0])
+    assert found.mask.dtype == bool
+    pixels = found.full_mask(*image.shape)
+    # Nearly every reported pixel is on the line, and the line's drawn pixels are nearly all reported.
+    assert (pixels & _near(line, 1)).sum() >= 0.95 * pixels.sum()
+    assert (line & _near(pixels, 1)).sum() >= 0.9 * line.sum()
+
+
+def test_the_input_is_not_modified(crack_scene):
+    image, _ = crack_scene
+    before = image.copy()
+    _detect(image)
+    assert np.array_equal(image, before)
+
+
+def test_a_bright_scratch_is_not_a_crack():
+    surface = _surface()
+    scratch = _drawn_line(surface.shape, (60, 60), (120, 100), 2)
+    assert _detect(_to_uint8(_darken(surface, scratch, -60.0))) == []
+    # The same stroke, dark, is a crack.
+    assert len(_detect(_to_uint8(_darken(surface, scratch, 60.0)))) == 1
+
+
+def test_a_compact_dark_blob_is_not_a_crack():
+    surface = _surface()
+    blob = np.zeros(surface.shape, dtype=np.uint8)
+    cv2.ellipse(blob, (160, 120), (9, 6), 30.0, 0, 360, 1, -1)
+    assert _detect(_to_uint8(_darken(surface, blob.astype(bool), 60.0))) == []
+
+
+@pytest.mark.parametrize("start, end", [((0, 100), (319, 100)), ((0, 30), (319, 200)), ((150, 0), (152, 239))])
+def test_a_seam_across_the_image_is_not_a_crack(start, end):
+    surface = _surface()
+    seam = _drawn_line(surface.shape, start, end, 2)
+    assert _detect(_to_uint8(_darken(surface, seam, 45.0))) == []
+
+
+def test_a_crack_beside_a_seam_is_still_found():
+    surface = _surface()
+    seam = _drawn_line(surface.shape, (0, 40), (319, 40), 2)
+    crack = _drawn_line(surface.shape, (200, 90), (230, 150), 2)
+    image = _to_uint8(_darken(_darken(surface, seam, 45.0), crack, 50.0))
+    detections = _detect(image)
+    assert len(detections) == 1
+    assert np.allclose(detections[0].bbox, _box_of(crack), atol=2)
+
+
+def test_a_blank_or_noise_only_image_gives_nothing():
+    assert _detect(np.full((120, 160), 128, dtype=np.uint8)) == []
+    assert _detect(np.zeros((120, 160, 3), dtype=np.uint8)) == []
+    assert _detect(_to_uint8(_surface(noise=6.0, seed=5))) == []
+    assert _detect(np.zeros((1, 1), dtype=np.uint8)) == []
+    assert _detect(np.zeros((0, 7), dtype=np.uint8)) == []
+
+
+def test_a_line_shorter_than_the_minimum_length_is_dropped():
+    surface = _surface()
+    short = _drawn_line(surface.shape, (100, 100), (108, 104), 2)
+    image = _to_uint8(_darken(surface, short, 50.0))
+    assert _detect(image) == []
+    assert len(_detect(image, min_length_px=6.0)) == 1
+
+
+def test_fragments_across_a_gap_up_to_merge_gap_are_one_crack():
+    surface = _surface()
+    first = _drawn_line(surface.shape, (40, 120), (90, 120), 2)
+    second = _drawn_line(surface.shape, (100, 120), (150, 121), 2)
+    image = _to_uint8(_darken(surface, first | second, 50.0))
+    merged = _detect(image, merge_gap_px=12.0)
+    assert len(merged) == 1
+    assert np.allclose(merged[0].bbox, _box_of(first | second), atol=2)
+    apart = sorted(d.bbox for d in _detect(image, merge_gap_px=0.0))
+    assert len(apart) == 2
+    assert np.allclose(apart, [_box_of(first), _box_of(second)], atol=2)
+
+
+def test_detections_are_sorted_by_confidence_deeper_first():
+    surface = _surface()
+    faint = _drawn_line(surface.shape, (30, 60), (90, 90), 2)
+    deep = _drawn_line(surface.shape, (180, 150), (260, 190), 2)
+    detections = _detect(_to_uint8(_darken(_darken(surface, faint, 20.0), deep, 70.0)))
+    assert len(detections) == 2
+    assert detections[0].confidence > detections[1].confidence
+    assert np.allclose(detections[0].bbox, _box_of(deep), atol=2)
+
+
+def test_a_dim_exposure_finds_the_same_crack(crack_scene):
+    image, line = crack_scene
+    dim = _to_uint8(image.astype(np.float32) * 0.35)
+    detections = _detect(dim)
+    assert len(detections) == 1
+    assert np.allclose(detections[0].bbox, _box_of(line), atol=2)
+
+
+def test_grey_colour_and_uint16_inputs_agree(crack_scene):
+    image, _ = crack_scene
+    grey = _detect(image)
+    colour = _detect(np.dstack([image, image, image]))
+    deep = _detect(image.astype(np.uint16) * 257)
+    for other in (colour, deep):
+        assert [d.bbox for d in other] == [d.bbox for d in grey]
+        assert all(np.array_equal(a.mask, b.mask) for a, b in zip(other, grey))
+        assert np.allclose([d.confidence for d in other], [d.confidence for d in grey], atol=1e-3)
+
+
+@pytest.mark.parametrize(
+    "image, problem",
+    [
+        (np.zeros((20, 20), dtype=np.float32), "dtype"),
+        (np.zeros((20, 20, 4), dtype=np.uint8), "(H, W, 3)"),
+        ([[0, 1], [2, 3]], "numpy array"),
+    ],
+)
+def test_bad_images_raise_a_parameter_error(image, problem):
+    with pytest.raises(ParameterError, match=problem.replace("(", r"\(").replace(")", r"\)")):
+        _detect(image)
+
+
+def test_the_registry_validates_and_runs_the_parameters(crack_scene):
+    entry = registry.get("detector", "baseline")
+    assert entry.params_model is BaselineParams
+    assert entry.validate({"min_length_px": 20}).min_length_px == 20
+    for bad in ({"min_length_px": 0.5}, {"contrast_threshold": 0.9}, {"scale_count": 0}, {"no_such": 1},
+                {"ridge_sigma_min_px": 3.0, "ridge_sigma_max_px": 1.5}):
+        with pytest.raises(ParameterError):
+            entry.validate(bad)
+    image, line = crack_scene
+    assert [d.bbox for d in entry.run(image)] == [d.bbox for d in _detect(image)]
+    schema = entry.schema()["properties"]["min_length_px"]
+    assert schema["widget"] == "slider" and schema["unit"] == "px"
+
+
+def test_keyword_arguments_are_exactly_the_parameter_fields():
+    parameters = inspect.signature(detect_baseline).parameters
+    keywords = {name for name, p in parameters.items() if p.kind is inspect.Parameter.KEYWORD_ONLY}
+    assert keywords == set(BaselineParams.model_fields)
+    assert all(parameters[name].default is inspect.Parameter.empty for name in keywords)
+
+
+def _project(points_world: np.ndarray, frame, camera) -> np.ndarray:
+    """(N, 2) pixels of (N, 3) world points: world -> body -> camera -> intrinsics."""
+    world_to_camera = np.linalg.inv(camera.camera_to_body) @ np.linalg.inv(frame.body_to_world)
+    in_camera = points_world @ world_to_camera[:3, :3].T + world_to_camera[:3, 3]
+    pixels = in_camera @ camera.matrix.T
+    return pixels[:, :2] / pixels[:, 2:]
+
+
+def _densified(polyline: np.ndarray, step: float = 0.5) -> np.ndarray:
+    pieces = [polyline[:1]]
+    for a, b in zip(polyline[:-1], polyline[1:]):
+        count = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+        pieces.append(a + (b - a) * np.linspace(0.0, 1.0, count + 1)[1:, None])
+    return np.concatenate(pieces)
+
+
+def test_sample_flight_cracks_are_found_and_little_else():
+    """Seed 0, both trajectories, 3 frames each: ground-truth cracks fully in view must be found (a detection
+    covers at least 30 % of the crack's projected polyline within 3 px), and detections touching no crack
+    are false. Measured while tuning (seeds 0-3, 10 frames each): recall 0.98, 0.01 false per frame."""
+    from pipelines.sample import generate_flight
+
+    cracks = found = false = frames = 0
+    for trajectory in ("line", "zigzag"):
+        flight = generate_flight(trajectory=trajectory, seed=0, frames=3)
+        for frame in flight.frames():
+            height, width = frame.colour.shape[:2]
+            detected = np.zeros((height, width), dtype=bool)
+            near_any_crack = np.zeros((height, width), dtype=bool)
+            detections = _detect(frame.colour)
+            for detection in detections:
+                detected |= detection.full_mask(height, width)
+            near_detected = _near(detected, 3)
+            for defect in flight.ground_truth["defects"]:
+                if defect["kind"] != "crack":
+                    continue
+                pixels = np.rint(_densified(_project(np.array(defect["polyline"]), frame, flight.camera)))
+                inside = (pixels[:, 0] >= 0) & (pixels[:, 0] < width) & (pixels[:, 1] >= 0) & (pixels[:, 1] < height)
+                columns, rows = pixels[inside, 0].astype(int), pixels[inside, 1].astype(int)
+                near_any_crack[rows, columns] = True
+                if inside.all():
+                    cracks += 1
+                    found += near_detected[rows, columns].mean() >= 0.3
+            near_any_crack = _near(near_any_crack, 3)
+            false += sum(not (d.full_mask(height, width) & near_any_crack).any() for d in detections)
+            frames += 1
+    assert cracks > 20
+    assert found / cracks >= 0.9, (found, cracks)
+    assert false / frames <= 0.5, (false, frames)
+
+
+@pytest.mark.shared_data
+@pytest.mark.skipif(not CRACKFOREST.is_dir(), reason=f"{CRACKFOREST} is absent")
+def test_real_road_cracks_crackforest_pixel_precision_and_recall():
+    """CrackForest's cracks cross the whole photo, so the seam limits (span, length, straight lines) are lifted.
+
+    Pixel precision and recall with a 2 px tolerance over the first 20 images of the shared half; measured
+    0.79 and 0.72 (all 59 images: 0.85 and 0.71; with the aircraft-panel defaults 0.79 and 0.48).
+    """
+    params = _defaults(max_span_fraction=1.0, max_length_px=5000.0, straight_line_px=5000.0)
+    hit_reported = reported = hit_truth = truth = 0
+    for path in sorted((CRACKFOREST / "images").glob("*.jpg"))[:20]:
+        image = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
+        expected = cv2.imread(str(CRACKFOREST / "masks" / f"{path.stem}.png"), cv2.IMREAD_GRAYSCALE) > 127
+        predicted = np.zeros(expected.shape, dtype=bool)
+        for detection in detect_baseline(image, **params):
+            predicted |= detection.full_mask(*expected.shape)
+        hit_reported += (predicted & _near(expected, 2)).sum()
+        reported += predicted.sum()
+        hit_truth += (expected & _near(predicted, 2)).sum()
+        truth += expected.sum()
+    precision, recall = hit_reported / reported, hit_truth / truth
+    assert precision >= 0.65, precision
+    assert recall >= 0.6, recall
