@@ -45,28 +45,12 @@ def run_one(root: Path, *, trajectory: str, seed: int, frames: int) -> dict:
     shown = visible_defects(cracks, camera=recording.camera, camera_to_world=poses)
     crack_findings = [f for f in findings if f["kind"] == "crack"]
     score = score_localization([f["position"] for f in crack_findings], [d["position"] for d in shown])
-    matched_axes = _axis_errors(crack_findings, shown)
     return {
         "trajectory": trajectory, "seed": seed, "frames": recording.frame_count, "cracks_shown": len(shown),
         "found": score.matched, "recall": score.recall, "mean_error_mm": score.mean_error_m * 1000,
-        "rmse_xyz_mm": matched_axes, "extra_findings": score.unmatched_findings,
+        "rmse_xyz_mm": [float(v) * 1000 for v in score.rmse_xyz_m], "extra_findings": score.unmatched_findings,
         "seconds_per_frame": seconds / recording.frame_count,
     }
-
-
-def _axis_errors(findings: list[dict], shown: list[dict]) -> list[float]:
-    """Per-axis RMSE (mm) over each shown crack's nearest finding within 150 mm."""
-    diffs = []
-    for defect in shown:
-        truth = np.asarray(defect["position"])
-        candidates = [np.asarray(f["position"]) - truth for f in findings]
-        if candidates:
-            best = min(candidates, key=np.linalg.norm)
-            if np.linalg.norm(best) < 0.15:
-                diffs.append(best)
-    if not diffs:
-        return [float("nan")] * 3
-    return [float(v) for v in np.sqrt(np.mean(np.square(diffs), axis=0)) * 1000]
 
 
 def main() -> None:

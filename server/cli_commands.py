@@ -82,7 +82,7 @@ def ingest(args: argparse.Namespace) -> int:
     choice = PipelineChoice(detector=args.detector, params=args.params, gate_m=args.gate_mm / 1000.0)
     factory = _session_factory(settings)
     if recording.skipped:
-        print(f"{args.path}: {recording.skipped} listed frame(s) have no image file and were skipped", file=sys.stderr)
+        print(f"{args.path}: skipped {recording.skipped} listed frame(s) with no image file or no pose", file=sys.stderr)
     with _progress(f"ingesting {recording.name}") as bar:
         task = bar.add_task("ingest", total=recording.frame_count)
         flight_id = ingest_recording(

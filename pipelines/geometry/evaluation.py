@@ -12,13 +12,28 @@ from pipelines.geometry.poses import transform_points
 
 @dataclass(frozen=True)
 class LocalizationScore:
-    """truth_count: defects scored; matched: those with a finding within the gate (one finding each);
-    errors_m: 3D distance of each match in metres; unmatched_findings: findings left over (false alarms or duplicates)."""
+    """truth_count: defects scored; offsets_m: (M, 3) finding minus truth, metres, one row per matched defect;
+    unmatched_findings: findings left over (false alarms or duplicates)."""
 
     truth_count: int
-    matched: int
-    errors_m: tuple[float, ...]
+    offsets_m: np.ndarray
     unmatched_findings: int
+
+    @property
+    def matched(self) -> int:
+        return len(self.offsets_m)
+
+    @property
+    def errors_m(self) -> np.ndarray:
+        """(M,) 3D distance of each match in metres."""
+        return np.linalg.norm(self.offsets_m, axis=1)
+
+    @property
+    def rmse_xyz_m(self) -> np.ndarray:
+        """(3,) root-mean-square error per world axis over the matches, metres (NaN without a match)."""
+        if not self.matched:
+            return np.full(3, np.nan)
+        return np.sqrt(np.mean(np.square(self.offsets_m), axis=0))
 
     @property
     def recall(self) -> float:
@@ -26,7 +41,7 @@ class LocalizationScore:
 
     @property
     def mean_error_m(self) -> float:
-        return float(np.mean(self.errors_m)) if self.errors_m else float("nan")
+        return float(np.mean(self.errors_m)) if self.matched else float("nan")
 
 
 def visible_defects(
@@ -59,7 +74,7 @@ def score_localization(
     f = np.asarray(findings, dtype=np.float64).reshape(-1, 3)
     t = np.asarray(truths, dtype=np.float64).reshape(-1, 3)
     distances = np.linalg.norm(f[:, None, :] - t[None, :, :], axis=2) if len(f) and len(t) else np.zeros((len(f), len(t)))
-    used_f, used_t, errors = set(), set(), []
+    used_f, used_t, offsets = set(), set(), []
     for flat in np.argsort(distances, axis=None):
         i, j = np.unravel_index(flat, distances.shape)
         if distances[i, j] > gate_m:
@@ -68,5 +83,5 @@ def score_localization(
             continue
         used_f.add(i)
         used_t.add(j)
-        errors.append(float(distances[i, j]))
-    return LocalizationScore(len(t), len(errors), tuple(errors), len(f) - len(used_f))
+        offsets.append(f[i] - t[j])
+    return LocalizationScore(len(t), np.reshape(offsets, (-1, 3)), len(f) - len(used_f))

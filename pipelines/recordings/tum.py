@@ -167,7 +167,12 @@ def _camera(folder: Path, intrinsics: Intrinsics | None, first_colour: Path) -> 
 
 
 def _standard_sources(folder: Path) -> tuple[list[FrameSource], int]:
-    """Frames of the rgb.txt/depth.txt/groundtruth.txt layout and the count of absent colour files."""
+    """Frames of the rgb.txt/depth.txt/groundtruth.txt layout, and the count of listed frames left out.
+
+    A frame is left out when its colour file is absent or, as the TUM association tools do, when no pose lies
+    within the tolerance (the motion capture covers less time than the camera); a recording left with no frame
+    at all is an error.
+    """
     rgb_index = folder / "rgb.txt"
     listed = _read_index_file(rgb_index)
     depth_entries = [(t, name) for t, name in _read_index_file(folder / "depth.txt") if (folder / name).is_file()]
@@ -182,13 +187,15 @@ def _standard_sources(folder: Path) -> tuple[list[FrameSource], int]:
         depth_at = nearest_within(depth_times, timestamp, tolerance_s=DEPTH_TOLERANCE_S)
         pose = track.nearest(timestamp, tolerance_s=POSE_TOLERANCE_S)
         if pose is None:
-            raise RecordingError(
-                track.path, f"has no pose within {POSE_TOLERANCE_S} s of colour frame {name} (t = {timestamp:.6f})"
-            )
+            skipped += 1
+            continue
         depth = None if depth_at is None else folder / depth_entries[depth_at][1]
         sources.append(FrameSource(timestamp=timestamp, colour=colour, depth=depth, body_to_world=pose))
     if not sources:
-        raise RecordingError(rgb_index, f"lists {len(listed)} colour frames but none of their files is present")
+        raise RecordingError(
+            rgb_index, f"lists {len(listed)} colour frames but none has both its image file and a pose within "
+            f"{POSE_TOLERANCE_S} s in {track.path.name}",
+        )
     return sources, skipped
 
 

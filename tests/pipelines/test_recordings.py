@@ -370,7 +370,7 @@ def test_tum_bad_intrinsics_file(tum: Path):
 def test_tum_no_present_frame(tum: Path):
     for path in (tum / "rgb").iterdir():
         path.unlink()
-    with raises_naming(r"rgb\.txt: lists 4 colour frames but none of their files is present"):
+    with raises_naming(r"rgb\.txt: lists 4 colour frames but none has both its image file and a pose"):
         open_recording(tum)
 
 
@@ -386,9 +386,17 @@ def test_tum_bad_groundtruth_line(tum: Path):
         open_recording(tum)
 
 
-def test_tum_frame_without_pose(tum: Path):
+def test_tum_frame_without_pose_is_left_out(tum: Path):
+    """Frame 10.06 has no pose within 0.05 s: it is skipped, as the TUM association tools do."""
     (tum / "groundtruth.txt").write_text("10.0 0 0 0 0 0 0 1\n")
-    with raises_naming(r"groundtruth\.txt: has no pose within 0.05 s of colour frame rgb/10.060000.png"):
+    recording = open_recording(tum)
+    assert [s.timestamp for s in recording.sources] == [10.03]
+    assert recording.skipped == 3
+
+
+def test_tum_with_no_posed_frame(tum: Path):
+    (tum / "groundtruth.txt").write_text("20.0 0 0 0 0 0 0 1\n")
+    with raises_naming(r"rgb\.txt: lists 4 colour frames but none has both its image file and a pose within 0.05 s"):
         open_recording(tum)
 
 
