@@ -19,12 +19,12 @@ import numpy as np
 
 from pipelines.geometry.evaluation import score_localization, visible_defects
 from pipelines.recordings import open_recording
+from pipelines.sample import SAMPLE_CAMERA
 from server.cli_commands import write_sample_flight
 from server.db import make_engine, session_factory, upgrade
 from server.findings.service import export_json
 from server.flights.ingest import ingest_recording
 from server.flights.service import get_flight
-from pipelines.sample import SAMPLE_CAMERA
 
 
 def run_one(root: Path, *, trajectory: str, seed: int, frames: int) -> dict:

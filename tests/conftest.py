@@ -96,3 +96,20 @@ def ingested(tmp_path_factory, sample_recording) -> tuple[Settings, int]:
     factory = session_factory(make_engine(url))
     flight_id = ingest_recording(factory, recording=open_recording(sample_recording), data_dir=settings.data_dir)
     return settings, flight_id
+
+
+@pytest.fixture(scope="module")
+def db(ingested):
+    """A read-only session on the `ingested` database."""
+    engine = make_engine(ingested[0].resolved_database_url)
+    with session_factory(engine)() as session:
+        yield session
+    engine.dispose()
+
+
+@pytest.fixture(scope="module")
+def flight(ingested, db):
+    """The `ingested` flight's row."""
+    from server.models import Flight
+
+    return db.get(Flight, ingested[1])

@@ -72,6 +72,7 @@ def ingest_recording(
                 source_path=str(Path(recording.path).resolve()),
                 source_format=recording.format,
                 status="ingesting",
+                created_at=utcnow(),
                 artefact_dir=f"flights/{folder}",
                 pipeline=pipeline,
                 fusion_gate_m=choice.gate_m,

@@ -7,7 +7,13 @@ from server.api import SessionDep, SettingsDep
 from server.flights.service import get_flight
 from server.frames.schemas import DetectionOut, FrameOut
 from server.frames.service import (
-    camera_position, detection_counts, frame_detections, frame_jpeg, get_frame, list_frames, overlay_jpeg,
+    camera_position,
+    detection_counts,
+    frame_detections,
+    frame_jpeg,
+    get_frame,
+    list_frames,
+    overlay_jpeg,
 )
 
 router = APIRouter(prefix="/api/flights/{flight_id}/frames", tags=["frames"])

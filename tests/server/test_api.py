@@ -26,20 +26,6 @@ def client(ingested):
 
 
 @pytest.fixture(scope="module")
-def db(ingested):
-    settings, _ = ingested
-    engine = make_engine(settings.resolved_database_url)
-    with session_factory(engine)() as session:
-        yield session
-    engine.dispose()
-
-
-@pytest.fixture(scope="module")
-def flight(ingested, db) -> Flight:
-    return db.get(Flight, ingested[1])
-
-
-@pytest.fixture(scope="module")
 def busiest_frame(db, flight) -> Frame:
     """The frame with the most detections."""
     query = (select(Frame).join(Detection).where(Frame.flight_id == flight.id).group_by(Frame.id)

@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 from sqlalchemy import func, select
 
-from pipelines.frames import CameraModel
 from pipelines.geometry.evaluation import score_localization, visible_defects
 from pipelines.recordings import open_recording
 from server.db import make_engine, upgrade

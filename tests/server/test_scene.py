@@ -10,7 +10,6 @@ import viser
 from fastapi.testclient import TestClient
 from websockets.sync.client import connect
 
-from server.db import make_engine, session_factory
 from server.errors import Conflict, NotFound
 from server.frames.storage import FlightStore
 from server.main import create_app
@@ -18,19 +17,6 @@ from server.models import Flight
 from server.scene.service import FRUSTUM_COUNT, SceneServers, load_scene_content
 
 VISER_PROTOCOL = f"viser-v{viser.__version__}"
-
-
-@pytest.fixture(scope="module")
-def db(ingested):
-    engine = make_engine(ingested[0].resolved_database_url)
-    with session_factory(engine)() as session:
-        yield session
-    engine.dispose()
-
-
-@pytest.fixture(scope="module")
-def flight(ingested, db) -> Flight:
-    return db.get(Flight, ingested[1])
 
 
 @pytest.fixture(scope="module")
