@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import tempfile
 import time
 from datetime import date
 from pathlib import Path
 
 import numpy as np
+from machine import machine_description
 
 from pipelines.geometry.evaluation import score_localization, visible_defects
 from pipelines.recordings import open_recording
@@ -25,6 +25,8 @@ from server.db import make_engine, session_factory, upgrade
 from server.findings.service import export_json
 from server.flights.ingest import ingest_recording
 from server.flights.service import get_flight
+
+GATE_M = 0.15
 
 
 def run_one(root: Path, *, trajectory: str, seed: int, frames: int) -> dict:
@@ -45,10 +47,17 @@ def run_one(root: Path, *, trajectory: str, seed: int, frames: int) -> dict:
     shown = visible_defects(cracks, camera=recording.camera, camera_to_world=poses)
     crack_findings = [f for f in findings if f["kind"] == "crack"]
     score = score_localization([f["position"] for f in crack_findings], [d["position"] for d in shown])
+    truth = np.array([d["position"] for d in cracks])
+    missed = [d for d, found in zip(shown, score.truth_matched) if not found]
+    # A missed crack with another crack closer than the duplicate-rejection gate was most likely fused into it.
+    missed_beside_another = sum(
+        int(np.sum(np.linalg.norm(truth - np.asarray(d["position"]), axis=1) < GATE_M) > 1) for d in missed
+    )
     return {
         "trajectory": trajectory, "seed": seed, "frames": recording.frame_count, "cracks_shown": len(shown),
         "found": score.matched, "recall": score.recall, "mean_error_mm": score.mean_error_m * 1000,
         "rmse_xyz_mm": [float(v) * 1000 for v in score.rmse_xyz_m], "extra_findings": score.unmatched_findings,
+        "missed_within_gate_of_another_crack": missed_beside_another,
         "seconds_per_frame": seconds / recording.frame_count,
     }
 
@@ -68,19 +77,22 @@ def main() -> None:
                 print(f"{trajectory:6} seed {seed}: {r['found']}/{r['cracks_shown']} cracks within 150 mm, "
                       f"mean error {r['mean_error_mm']:.1f} mm, RMSE x/y/z {r['rmse_xyz_mm'][0]:.0f}/"
                       f"{r['rmse_xyz_mm'][1]:.0f}/{r['rmse_xyz_mm'][2]:.0f} mm, {r['extra_findings']} extra findings, "
-                      f"{r['seconds_per_frame']:.2f} s/frame", flush=True)
+                      f"{r['seconds_per_frame']:.2f} s/frame; {r['missed_within_gate_of_another_crack']} of the "
+                      f"{r['cracks_shown'] - r['found']} missed lie within 150 mm of another crack", flush=True)
     found, shown = sum(r["found"] for r in rows), sum(r["cracks_shown"] for r in rows)
+    beside = sum(r["missed_within_gate_of_another_crack"] for r in rows)
     errors = [r["mean_error_mm"] * r["found"] for r in rows]
     summary = {
-        "date": date.today().isoformat(), "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, "
-        f"{__import__('os').cpu_count()} cores, Python {platform.python_version()}",
+        "date": date.today().isoformat(), "machine": machine_description(),
         "recall": found / shown, "mean_error_mm": sum(errors) / max(found, 1),
         "extra_findings_per_flight": float(np.mean([r["extra_findings"] for r in rows])),
-        "seconds_per_frame": float(np.mean([r["seconds_per_frame"] for r in rows])), "runs": rows,
+        "seconds_per_frame": float(np.mean([r["seconds_per_frame"] for r in rows])),
+        "missed_within_gate_of_another_crack": beside, "runs": rows,
     }
     print(f"\nall: {found}/{shown} cracks within 150 mm ({summary['recall']:.1%}), mean 3D error "
           f"{summary['mean_error_mm']:.1f} mm, {summary['extra_findings_per_flight']:.1f} extra findings per flight, "
-          f"{summary['seconds_per_frame']:.2f} s per frame")
+          f"{summary['seconds_per_frame']:.2f} s per frame; {beside} of the {shown - found} missed cracks lie within "
+          f"150 mm of another crack")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(summary, indent=2) + "\n")
 

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from server.config import Settings, get_settings
@@ -36,9 +37,10 @@ def parse_json_object(text: str) -> dict[str, Any]:
 
 
 def _progress(description: str) -> Progress:
+    """A terminal progress bar on stderr, so that stdout carries only the result (a path, a flight id)."""
     return Progress(
         TextColumn(description), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-        console=None, transient=False, redirect_stdout=False,
+        console=Console(stderr=True), transient=False, redirect_stdout=False,
     )
 
 

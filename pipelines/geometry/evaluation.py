@@ -12,12 +12,16 @@ from pipelines.geometry.poses import transform_points
 
 @dataclass(frozen=True)
 class LocalizationScore:
-    """truth_count: defects scored; offsets_m: (M, 3) finding minus truth, metres, one row per matched defect;
-    unmatched_findings: findings left over (false alarms or duplicates)."""
+    """truth_matched: (T,) bool, which true defects found a finding; offsets_m: (M, 3) finding minus truth,
+    metres, one row per match; unmatched_findings: findings left over (false alarms or duplicates)."""
 
-    truth_count: int
+    truth_matched: np.ndarray
     offsets_m: np.ndarray
     unmatched_findings: int
+
+    @property
+    def truth_count(self) -> int:
+        return len(self.truth_matched)
 
     @property
     def matched(self) -> int:
@@ -84,4 +88,6 @@ def score_localization(
         used_f.add(i)
         used_t.add(j)
         offsets.append(f[i] - t[j])
-    return LocalizationScore(len(t), np.reshape(offsets, (-1, 3)), len(f) - len(used_f))
+    matched = np.zeros(len(t), dtype=bool)
+    matched[list(used_t)] = True
+    return LocalizationScore(matched, np.reshape(offsets, (-1, 3)), len(f) - len(used_f))

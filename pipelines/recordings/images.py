@@ -37,15 +37,10 @@ def _check_size(path: Path, image: np.ndarray, *, width: int, height: int) -> No
 
 
 def load_colour(path: Path, *, width: int, height: int) -> np.ndarray:
-    """(height, width, 3) uint8 RGB from an 8-bit colour PNG or JPEG (an alpha channel is dropped)."""
-    image = _decode(path)
-    if image.dtype != np.uint8:
-        raise RecordingError(path, f"has {image.dtype} samples; colour frames must be 8-bit")
-    if image.ndim != 3 or image.shape[2] not in (3, 4):
-        channels = 1 if image.ndim == 2 else image.shape[2]
-        raise RecordingError(path, f"has {channels} channel(s); colour frames must be RGB")
+    """(height, width, 3) uint8 RGB from a colour or grey, 8- or 16-bit PNG or JPEG (an alpha channel is dropped)."""
+    image = load_still(path)
     _check_size(path, image, width=width, height=height)
-    return cv2.cvtColor(image[:, :, :3], cv2.COLOR_BGR2RGB)
+    return image
 
 
 def load_depth(path: Path, *, width: int, height: int, depth_scale: float) -> np.ndarray:
@@ -61,7 +56,7 @@ def load_depth(path: Path, *, width: int, height: int, depth_scale: float) -> np
 
 
 def load_still(path: Path) -> np.ndarray:
-    """A still photo for `iiw detect`: (H, W, 3) uint8 RGB from any 8-bit or 16-bit grey or colour image."""
+    """(H, W, 3) uint8 RGB from any 8-bit or 16-bit grey or colour image (a grey camera's frames become grey RGB)."""
     image = _decode(Path(path))
     if image.dtype == np.uint16:
         # Scale by the brightest sample: 10- and 12-bit sensors stored in 16 bits would otherwise look black.

@@ -41,7 +41,7 @@ def finding_record(finding: Finding) -> dict[str, Any]:
     return {
         "id": finding.id,
         "kind": finding.kind,
-        "position": [finding.x, finding.y, finding.z],
+        "position": [round(v, 5) for v in (finding.x, finding.y, finding.z)],  # 0.01 mm is well below any error
         "confidence": round(finding.confidence, 4),
         "observations": finding.observation_count,
         "length_mm": None if finding.length_mm is None else round(finding.length_mm, 1),

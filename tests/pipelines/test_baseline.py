@@ -3,7 +3,6 @@ on real crack photos (CrackForest, skipped when ../shared/data is absent)."""
 from __future__ import annotations
 
 import inspect
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -11,10 +10,10 @@ import pytest
 
 from pipelines import registry
 from pipelines.detect.baseline import BaselineParams, detect_baseline
+from pipelines.detect.evaluation import PixelScore, within
 from pipelines.errors import ParameterError
+from tests.conftest import shared_data
 
-SHARED_DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-CRACKFOREST = SHARED_DATA / "cfd_crackforest"
 SURFACE = 150.0
 
 
@@ -52,11 +51,6 @@ def _darken(image: np.ndarray, where: np.ndarray, by: float) -> np.ndarray:
     return out
 
 
-def _near(mask: np.ndarray, pixels: int) -> np.ndarray:
-    size = 2 * pixels + 1
-    return cv2.dilate(mask.astype(np.uint8), np.ones((size, size), np.uint8)).astype(bool)
-
-
 def _box_of(mask: np.ndarray) -> tuple[int, int, int, int]:
     ys, xs = np.nonzero(mask)
     return int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
@@ -85,8 +79,8 @@ def test_a_dark_line_is_found_with_its_box_and_pixels(crack_scene):
     assert found.mask.dtype == bool
     pixels = found.full_mask(*image.shape)
     # Nearly every reported pixel is on the line, and the line's drawn pixels are nearly all reported.
-    assert (pixels & _near(line, 1)).sum() >= 0.95 * pixels.sum()
-    assert (line & _near(pixels, 1)).sum() >= 0.9 * line.sum()
+    assert (pixels & within(line, 1)).sum() >= 0.95 * pixels.sum()
+    assert (line & within(pixels, 1)).sum() >= 0.9 * line.sum()
 
 
 def test_the_input_is_not_modified(crack_scene):
@@ -252,7 +246,7 @@ def test_sample_flight_cracks_are_found_and_little_else():
             detections = _detect(frame.colour)
             for detection in detections:
                 detected |= detection.full_mask(height, width)
-            near_detected = _near(detected, 3)
+            near_detected = within(detected, 3)
             for defect in flight.ground_truth["defects"]:
                 if defect["kind"] != "crack":
                     continue
@@ -263,7 +257,7 @@ def test_sample_flight_cracks_are_found_and_little_else():
                 if inside.all():
                     cracks += 1
                     found += near_detected[rows, columns].mean() >= 0.3
-            near_any_crack = _near(near_any_crack, 3)
+            near_any_crack = within(near_any_crack, 3)
             false += sum(not (d.full_mask(height, width) & near_any_crack).any() for d in detections)
             frames += 1
     assert cracks > 20
@@ -272,25 +266,21 @@ def test_sample_flight_cracks_are_found_and_little_else():
 
 
 @pytest.mark.shared_data
-@pytest.mark.skipif(not CRACKFOREST.is_dir(), reason=f"{CRACKFOREST} is absent")
 def test_real_road_cracks_crackforest_pixel_precision_and_recall():
     """CrackForest's cracks cross the whole photo, so the seam limits (span, length, straight lines) are lifted.
 
     Pixel precision and recall with a 2 px tolerance over the first 20 images of the shared half; measured
     0.79 and 0.72 (all 59 images: 0.85 and 0.71; with the aircraft-panel defaults 0.79 and 0.48).
     """
+    crackforest = shared_data("cfd_crackforest")
     params = _defaults(max_span_fraction=1.0, max_length_px=5000.0, straight_line_px=5000.0)
-    hit_reported = reported = hit_truth = truth = 0
-    for path in sorted((CRACKFOREST / "images").glob("*.jpg"))[:20]:
+    score = PixelScore()
+    for path in sorted((crackforest / "images").glob("*.jpg"))[:20]:
         image = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
-        expected = cv2.imread(str(CRACKFOREST / "masks" / f"{path.stem}.png"), cv2.IMREAD_GRAYSCALE) > 127
+        expected = cv2.imread(str(crackforest / "masks" / f"{path.stem}.png"), cv2.IMREAD_GRAYSCALE) > 127
         predicted = np.zeros(expected.shape, dtype=bool)
         for detection in detect_baseline(image, **params):
             predicted |= detection.full_mask(*expected.shape)
-        hit_reported += (predicted & _near(expected, 2)).sum()
-        reported += predicted.sum()
-        hit_truth += (expected & _near(predicted, 2)).sum()
-        truth += expected.sum()
-    precision, recall = hit_reported / reported, hit_truth / truth
-    assert precision >= 0.65, precision
-    assert recall >= 0.6, recall
+        score.add(predicted, expected, tolerance_px=2)
+    assert score.precision >= 0.65, score
+    assert score.recall >= 0.6, score

@@ -13,6 +13,7 @@ def test_matching_is_one_to_one_closest_first_within_the_gate():
     score = score_localization(findings, truths, gate_m=0.15)
     # (0,0,0) takes the finding 0.05 away; the one 0.10 away is then left over; (1,0,0) matches at 0.12.
     assert score.truth_count == 3 and score.matched == 2
+    assert score.truth_matched.tolist() == [True, True, False]
     assert np.allclose(sorted(score.errors_m), [0.05, 0.12])
     assert score.unmatched_findings == 2
     assert np.isclose(score.recall, 2 / 3)

@@ -171,3 +171,12 @@ def test_serve_refuses_a_database_behind_head(tmp_path):
     upgraded = run_iiw("db", "upgrade", env_dir=tmp_path, database_url=url)
     assert upgraded.returncode == 0, upgraded.stderr
     assert "0001" in run_iiw("db", "current", env_dir=tmp_path, database_url=url).stdout
+
+
+def test_a_malformed_flag_is_one_line_naming_it(tmp_path):
+    result = run_iiw("ingest", str(tmp_path), "--intrinsics", "600,600,424", env_dir=tmp_path)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        "iiw ingest: error: argument --intrinsics: expected four numbers fx,fy,cx,cy, got '600,600,424' "
+        "(see iiw ingest --help)"
+    ]

@@ -1,0 +1,63 @@
+"""Baseline detector on real crack photos: pixel precision and recall (2 px tolerance) against their masks.
+
+    .venv/bin/python benchmarks/detector_photos.py [--shared-data ../shared/data]
+
+Two settings: the defaults (tuned for riveted aircraft panels, which reject long straight dark lines as seams)
+and the same with the seam limits lifted, since road and concrete cracks often cross the whole photo.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from datetime import date
+from pathlib import Path
+
+import cv2
+import numpy as np
+from machine import machine_description
+
+from pipelines import registry
+from pipelines.detect.evaluation import PixelScore
+from pipelines.recordings.images import load_still
+
+SETS = {"cfd_crackforest": "*.jpg", "deepcrack_samples": "*.png", "uav75": "*.jpg"}
+SEAM_LIMITS_LIFTED = {"max_span_fraction": 1.0, "max_length_px": 5000.0, "straight_line_px": 5000.0}
+
+
+def score_set(folder: Path, pattern: str, params: dict) -> PixelScore:
+    detector = registry.get("detector", "baseline")
+    score = PixelScore()
+    for path in sorted((folder / "images").glob(pattern)):
+        image = load_still(path)
+        expected = cv2.imread(str(folder / "masks" / f"{path.stem}.png"), cv2.IMREAD_GRAYSCALE) > 127
+        predicted = np.zeros(expected.shape, dtype=bool)
+        for detection in detector.run(image, params):
+            predicted |= detection.full_mask(*expected.shape)
+        score.add(predicted, expected, tolerance_px=2)
+    return score
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--shared-data", type=Path, default=Path(__file__).resolve().parents[1] / "../shared/data")
+    parser.add_argument("--out", type=Path, default=Path(__file__).with_name("results") / "detector_photos.json")
+    args = parser.parse_args()
+    rows = []
+    for name, pattern in SETS.items():
+        folder = args.shared_data / name
+        if not folder.is_dir():
+            print(f"{name}: absent, skipped")
+            continue
+        images = len(list((folder / "images").glob(pattern)))
+        for setting, params in (("defaults", {}), ("seam limits lifted", SEAM_LIMITS_LIFTED)):
+            score = score_set(folder, pattern, params)
+            rows.append({"set": name, "images": images, "setting": setting,
+                         "precision": score.precision, "recall": score.recall})
+            print(f"{name:18} {images:3} images, {setting:18}: precision {score.precision:.2f}, recall {score.recall:.2f}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"date": date.today().isoformat(), "machine": machine_description(),
+                                    "rows": rows}, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
