@@ -37,11 +37,25 @@ def parse_json_object(text: str) -> dict[str, Any]:
 
 
 def _progress(description: str) -> Progress:
-    """A terminal progress bar on stderr, so that stdout carries only the result (a path, a flight id)."""
+    """A progress bar on stderr, so that stdout carries only the result (a path, a flight id).
+
+    It is transient, so a failure leaves just its one error line; off a terminal it draws nothing.
+    """
+    console = Console(stderr=True)
     return Progress(
         TextColumn(description), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-        console=Console(stderr=True), transient=False, redirect_stdout=False,
+        console=console, transient=True, redirect_stdout=False, disable=not console.is_terminal,
     )
+
+
+def _report_flight(factory, flight_id: int) -> None:
+    from server.flights.service import get_flight
+
+    with factory() as session:
+        flight = get_flight(session, flight_id)
+        detections = sum(len(frame.detections) for frame in flight.frames)
+        print(f"{flight.name}: {flight.frame_count} frames, {detections} detections, {len(flight.findings)} findings",
+              file=sys.stderr)
 
 
 def _session_factory(settings: Settings):
@@ -91,6 +105,7 @@ def ingest(args: argparse.Namespace) -> int:
             factory, recording=recording, data_dir=settings.data_dir, choice=choice, name=args.name,
             progress=lambda done, _total: bar.update(task, completed=done),
         )
+    _report_flight(factory, flight_id)
     print(flight_id)
     return 0
 
@@ -169,6 +184,7 @@ def demo(args: argparse.Namespace) -> int:
             task = bar.add_task("ingest", total=recording.frame_count)
             flight_id = ingest_recording(factory, recording=recording, data_dir=settings.data_dir,
                                          progress=lambda done, _t: bar.update(task, completed=done))
+        _report_flight(factory, flight_id)
     if args.no_serve:
         print(flight_id)
         return 0
