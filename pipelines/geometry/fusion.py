@@ -3,6 +3,10 @@
 Observations are taken in order; one within gate_m (ACIS: 150 mm) of an existing cluster of the same kind
 joins the nearest such cluster, otherwise it starts a new one. Distances are to the cluster's current
 position, which is updated as members join.
+
+One refinement over the paper: when the frame of each observation is given, an observation never joins a
+cluster that already holds one from its own frame. The detector separated those two defects in one image,
+so they are two cracks, however close; without this, the 150 mm gate fuses neighbouring cracks into one.
 """
 from __future__ import annotations
 
@@ -48,17 +52,24 @@ def _summarise(members: list[int], observations: Sequence[Observation]) -> Clust
     )
 
 
-def fuse_observations(observations: Sequence[Observation], *, gate_m: float = 0.15) -> list[Cluster]:
+def fuse_observations(
+    observations: Sequence[Observation], *, gate_m: float = 0.15, frames: Sequence[int] | None = None
+) -> list[Cluster]:
     """Group observations of the same defect. gate_m: metres; an observation joins a cluster of its kind
-    whose position is closer than gate_m (the nearest, if several). Returns clusters in order of creation."""
+    whose position is closer than gate_m (the nearest, if several). frames: optional frame index of each
+    observation; a cluster already seen in an observation's frame is not a candidate for it.
+    Returns clusters in order of creation."""
     if not gate_m > 0:
         raise ParameterError(f"gate_m must be a positive distance in metres, not {gate_m!r}")
+    if frames is not None and len(frames) != len(observations):
+        raise ParameterError(f"frames has {len(frames)} entries for {len(observations)} observations")
     clusters: list[Cluster] = []
     for index, observation in enumerate(observations):
         candidates = [
             (float(np.linalg.norm(cluster.position - observation.position)), number)
             for number, cluster in enumerate(clusters)
             if cluster.kind == observation.kind
+            and (frames is None or all(frames[m] != frames[index] for m in cluster.members))
         ]
         close = [candidate for candidate in candidates if candidate[0] < gate_m]
         if close:

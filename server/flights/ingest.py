@@ -40,6 +40,8 @@ class PipelineChoice:
     detector: str = DEFAULT_DETECTOR
     params: dict[str, Any] = field(default_factory=dict)
     gate_m: float = DEFAULT_GATE_M
+    # False gives the ACIS rule exactly as published (the benchmark compares both).
+    keep_same_frame_apart: bool = True
 
 
 def ingest_recording(
@@ -57,7 +59,7 @@ def ingest_recording(
     pipeline = {
         "filters": [],
         "detector": {"name": detector.name, "params": params.model_dump(), "schema": detector.schema()},
-        "fusion": {"method": "acis-duplicate-rejection", "gate_m": choice.gate_m},
+        "fusion": {"method": "acis-duplicate-rejection", "gate_m": choice.gate_m, "same_frame_kept_apart": choice.keep_same_frame_apart},
     }
     flights_dir = data_dir / "flights"
     _sweep_partial_folders(flights_dir)
@@ -83,7 +85,7 @@ def ingest_recording(
                 session, flight=flight, recording=recording, detector=detector, params=params,
                 store=store, progress=progress,
             )
-            _store_findings(session, flight=flight, rows=rows, observations=observations, gate_m=choice.gate_m)
+            _store_findings(flight=flight, rows=rows, observations=observations, choice=choice)
             flight.frame_count = recording.frame_count
             flight.status = "complete"
             flight.completed_at = utcnow()
@@ -130,9 +132,10 @@ def _process_frames(session, *, flight, recording, detector, params, store, prog
     return rows, observations
 
 
-def _store_findings(session, *, flight, rows, observations, gate_m) -> None:
+def _store_findings(*, flight, rows, observations, choice: PipelineChoice) -> None:
     located = [(row, obs) for row, obs in zip(rows, observations) if obs is not None]
-    clusters = fuse_observations([obs for _, obs in located], gate_m=gate_m)
+    frames = [row.frame.index for row, _ in located] if choice.keep_same_frame_apart else None
+    clusters = fuse_observations([obs for _, obs in located], gate_m=choice.gate_m, frames=frames)
     for cluster in clusters:
         x, y, z = (float(v) for v in cluster.position)
         finding = Finding(

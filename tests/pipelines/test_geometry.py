@@ -225,3 +225,15 @@ def test_structure_rejects_bad_input():
     depth, colour, camera = flat_frame()
     with pytest.raises(ParameterError, match="same size"):
         StructureAccumulator().add(depth, colour[:-1], camera=camera, camera_to_world=np.eye(4))
+
+
+def test_fusion_keeps_two_defects_of_one_frame_apart():
+    """Two cracks 60 mm apart, both seen in frames 0 and 1: two findings with two observations each."""
+    seen = [observation(0.0), observation(0.06), observation(0.005), observation(0.065)]
+    clusters = fuse_observations(seen, frames=[0, 0, 1, 1])
+    assert [c.members for c in clusters] == [[0, 2], [1, 3]]
+    assert np.allclose(clusters[0].position[0], 0.0025) and np.allclose(clusters[1].position[0], 0.0625)
+    # Without frames this is the paper's rule, which fuses them all.
+    assert [c.members for c in fuse_observations(seen)] == [[0, 1, 2, 3]]
+    with pytest.raises(ParameterError, match="frames has 3 entries for 4 observations"):
+        fuse_observations(seen, frames=[0, 0, 1])
