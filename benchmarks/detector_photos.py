@@ -1,6 +1,6 @@
 """Baseline detector on real crack photos: pixel precision and recall (2 px tolerance) against their masks.
 
-    .venv/bin/python benchmarks/detector_photos.py [--shared-data ../shared/data]
+    .venv/bin/python benchmarks/detector_photos.py [--shared-data DIR]   (default: IIW_SHARED_DATA_DIR or ../shared/data)
 
 Two settings: the defaults (tuned for riveted aircraft panels, which reject long straight dark lines as seams)
 and the same with the seam limits lifted, since road and concrete cracks often cross the whole photo.
@@ -19,6 +19,7 @@ from machine import machine_description
 from pipelines import registry
 from pipelines.detect.evaluation import PixelScore
 from pipelines.recordings.images import load_still
+from server.config import Settings
 
 SETS = {"cfd_crackforest": "*.jpg", "deepcrack_samples": "*.png", "uav75": "*.jpg"}
 SEAM_LIMITS_LIFTED = {"max_span_fraction": 1.0, "max_length_px": 5000.0, "straight_line_px": 5000.0}
@@ -39,7 +40,7 @@ def score_set(folder: Path, pattern: str, params: dict) -> PixelScore:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--shared-data", type=Path, default=Path(__file__).resolve().parents[1] / "../shared/data")
+    parser.add_argument("--shared-data", type=Path, default=Settings().shared_data_dir)
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name("results") / "detector_photos.json")
     args = parser.parse_args()
     rows = []

@@ -48,8 +48,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(title="commands", metavar="COMMAND")
 
-    def command(name: str, run: Callable, help: str) -> argparse.ArgumentParser:
-        sub = commands.add_parser(name, help=help, description=help)
+    def command(name: str, run: Callable, help: str, *, group=commands) -> argparse.ArgumentParser:
+        sub = group.add_parser(name, help=help, description=help)
         sub.set_defaults(run=run)
         return sub
 
@@ -90,16 +90,11 @@ def _parser() -> argparse.ArgumentParser:
     detect.add_argument("--format", choices=["json", "text"], default="json", help="output format (default json)")
     detect.add_argument("--masks", type=Path, metavar="DIR", help="write one binary PNG mask per image here")
 
-    db = command("db", None, "Database migrations.")
+    db = command("db", lambda _args: db.print_help() or EXIT_BAD_INPUT, "Database migrations.")
     db_commands = db.add_subparsers(title="db commands", metavar="DB_COMMAND")
-    upgrade = db_commands.add_parser("upgrade", help="Upgrade the database to the latest schema.",
-                                     description="Upgrade the database to the latest schema.")
-    upgrade.set_defaults(run=c.db_upgrade)
+    upgrade = command("upgrade", c.db_upgrade, "Upgrade the database to the latest schema.", group=db_commands)
     upgrade.add_argument("--revision", default="head", help="target revision (default head)")
-    current = db_commands.add_parser("current", help="Print the database's schema revision and the latest one.",
-                                     description="Print the database's schema revision and the latest one.")
-    current.set_defaults(run=c.db_current)
-    db.set_defaults(run=lambda _args: db.print_help() or EXIT_BAD_INPUT)
+    command("current", c.db_current, "Print the database's schema revision and the latest one.", group=db_commands)
     return parser
 
 

@@ -17,7 +17,10 @@ class Settings(BaseSettings):
     port: int = Field(8000, description="Port of the console.")
     viser_host: str = Field("127.0.0.1", description="Address the viser 3D scene servers listen on.")
     viser_port: int = Field(8090, description="First port tried for a flight's 3D scene server.")
-    shared_data_dir: Path = Field(Path("../shared/data"), description="Public data sets used by tests and benchmarks.")
+    shared_data_dir: Path = Field(
+        default_factory=lambda: Path(__file__).resolve().parents[1].parent / "shared" / "data",
+        description="Public data sets read by the tests and benchmarks (absent on a user's machine).",
+    )
 
     @property
     def embedded_database(self) -> bool:

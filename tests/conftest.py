@@ -14,7 +14,7 @@ from sqlalchemy.engine import make_url
 from server.config import Settings
 from server.db import make_engine, session_factory, upgrade
 
-SHARED_DATA = Path(os.environ.get("IIW_SHARED_DATA_DIR", Path(__file__).resolve().parents[1] / "../shared/data"))
+SHARED_DATA = Settings().shared_data_dir
 POSTGRES_URL = os.environ.get("IIW_TEST_DATABASE_URL")
 SAMPLE_FRAMES = 14
 
