@@ -7,21 +7,20 @@ import io
 import cv2
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
 from server.config import Settings
 from server.db import head_revision, make_engine, session_factory, transaction
 from server.errors import SchemaOutOfDate
 from server.frames.storage import decode_mask_png
-from server.main import create_app
 from server.models import Detection, Finding, FindingDetection, Flight, Frame, Structure
+from tests.support import api_client
 
 
 @pytest.fixture(scope="module")
 def client(ingested):
     settings, _ = ingested
-    with TestClient(create_app(settings)) as test_client:
+    with api_client(settings) as test_client:
         yield test_client
 
 
@@ -189,7 +188,7 @@ def test_pages_and_openapi_are_served(client, flight):
 
 
 def test_an_empty_migrated_database_lists_no_flights(migrated_settings):
-    with TestClient(create_app(migrated_settings)) as empty:
+    with api_client(migrated_settings) as empty:
         assert empty.get("/api/flights").json() == []
         assert empty.get("/api/health").json()["status"] == "ok"
 
@@ -197,7 +196,7 @@ def test_an_empty_migrated_database_lists_no_flights(migrated_settings):
 def test_startup_refuses_a_database_not_at_the_migration_head(tmp_path):
     settings = Settings(data_dir=tmp_path / "data", database_url=f"sqlite:///{tmp_path / 'unmigrated.sqlite3'}")
     with pytest.raises(SchemaOutOfDate, match="iiw db upgrade"):
-        with TestClient(create_app(settings)):
+        with api_client(settings):
             pass
 
 
@@ -208,7 +207,7 @@ def test_a_flight_still_ingesting_is_listed_but_has_no_scene(migrated_settings):
                            source_path="/nowhere", source_format="native", status="ingesting",
                            artefact_dir="flights/none", pipeline={}, fusion_gate_m=0.15))
     engine.dispose()
-    with TestClient(create_app(migrated_settings)) as app:
+    with api_client(migrated_settings) as app:
         (listed,) = app.get("/api/flights").json()
         assert (listed["status"], listed["ready"], listed["finding_count"]) == ("ingesting", False, 0)
         scene = app.get(f"/api/flights/{listed['id']}/scene")

@@ -15,7 +15,7 @@ from sqlalchemy import func, select
 
 from pipelines.geometry.evaluation import score_localization, visible_defects
 from pipelines.recordings import open_recording
-from server.db import make_engine, upgrade
+from server.db import head_revision, make_engine, upgrade
 from server.models import Flight
 
 COMMANDS = ["serve", "demo", "sample-flight", "ingest", "findings", "detect", "db", "db upgrade", "db current"]
@@ -170,7 +170,7 @@ def test_serve_refuses_a_database_behind_head(tmp_path):
     assert "iiw db upgrade" in result.stderr and len(result.stderr.strip().splitlines()) == 1
     upgraded = run_iiw("db", "upgrade", env_dir=tmp_path, database_url=url)
     assert upgraded.returncode == 0, upgraded.stderr
-    assert "0001" in run_iiw("db", "current", env_dir=tmp_path, database_url=url).stdout
+    assert head_revision() in run_iiw("db", "current", env_dir=tmp_path, database_url=url).stdout
 
 
 def test_a_malformed_flag_is_one_line_naming_it(tmp_path):

@@ -7,14 +7,13 @@ import urllib.request
 import numpy as np
 import pytest
 import viser
-from fastapi.testclient import TestClient
 from websockets.sync.client import connect
 
 from server.errors import Conflict, NotFound
 from server.frames.storage import FlightStore
-from server.main import create_app
 from server.models import Flight
 from server.scene.service import FRUSTUM_COUNT, SceneServers, load_scene_content
+from tests.support import api_client
 
 VISER_PROTOCOL = f"viser-v{viser.__version__}"
 
@@ -92,7 +91,7 @@ def test_a_client_reaches_the_scene_server_directly(scene):
 
 def test_the_app_serves_and_proxies_the_scene(ingested, flight):
     settings, flight_id = ingested
-    with TestClient(create_app(settings)) as client:
+    with api_client(settings) as client:
         located = client.get(f"/api/flights/{flight_id}/scene").json()
         assert located["url"] == f"/scene/{flight_id}/"
         page = client.get(located["url"])
