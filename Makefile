@@ -19,10 +19,15 @@ $(STAMP): pyproject.toml | $(BIN)/python
 bootstrap: $(STAMP)
 
 # Debian's chromium drives the browser tests; Playwright never downloads a browser.
+# WeasyPrint (PDF reports) needs Pango and a font.
 system-packages:
 	@command -v chromium >/dev/null 2>&1 || { \
 		echo "installing Debian's chromium for the browser tests"; \
 		apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium fonts-dejavu-core; }
+	@ldconfig -p | grep -q libpangoft2-1.0 || { \
+		echo "installing Pango for the PDF reports"; \
+		apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q libpango-1.0-0 libpangoft2-1.0-0 \
+		libharfbuzz-subset0 fonts-dejavu-core; }
 
 demo: bootstrap
 	$(BIN)/iiw demo
@@ -32,3 +37,17 @@ test: bootstrap system-packages
 
 clean:
 	rm -rf iiw-data .pytest_cache
+
+# Retrain the shipped neural models (pipelines/models/*.md) on the CPU; torch comes from the `train` extra and
+# the data from ../shared/data. Checkpoints (.pt) land beside the ONNX files; they are not shipped.
+.PHONY: models
+MODELS := pipelines/models
+TRAIN := nice -n 10 $(BIN)/python -m training
+models: bootstrap
+	$(BIN)/pip install --quiet -e '.[train]'
+	$(TRAIN).train_crackseg --threads 1 --steps 600 --out $(MODELS)/crackseg.onnx
+	$(TRAIN).train_detector --threads 1 --se --epochs 4 --size 224 --out /tmp/iiw_skin_se_4.onnx
+	$(TRAIN).train_detector --threads 1 --se --epochs 4 --size 224 --init /tmp/iiw_skin_se_4.pt \
+		--out $(MODELS)/skin_defects_se.onnx
+	$(TRAIN).train_detector --threads 1 --no-se --epochs 4 --size 224 --out $(MODELS)/skin_defects_plain.onnx
+	rm -f $(MODELS)/*.pt

@@ -15,3 +15,8 @@ def slider(default: float, *, ge: float, le: float, step: float, unit: str = "",
         description=help,
         json_schema_extra={"step": step, "unit": unit, "widget": "slider"},
     )
+
+
+def choice(default: str, *, help: str) -> Any:
+    """A parameter picked from a list (its type is a Literal of the options), shown as a selector."""
+    return Field(default, description=help, json_schema_extra={"widget": "select"})

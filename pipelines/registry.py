@@ -16,6 +16,7 @@ class Entry:
     """A registered pipeline function with its parameter model.
 
     The function takes the image first and its parameters keyword-only, exactly the model's fields.
+    `inputs` names further keyword-only images it needs besides the first (a stereo filter's "right").
     """
 
     kind: Kind
@@ -23,6 +24,7 @@ class Entry:
     params_model: type[BaseModel]
     function: Callable[..., Any]
     summary: str
+    inputs: tuple[str, ...] = ()
 
     def schema(self) -> dict[str, Any]:
         """JSON schema of the parameters (with slider step and unit), as served to the API and browser."""
@@ -34,9 +36,18 @@ class Entry:
             return self.params_model.model_validate(params or {})
         except ValidationError as error:
             problems = "; ".join(
-                f"{'.'.join(str(p) for p in e['loc']) or 'params'}: {e['msg']}" for e in error.errors()
+                f"{'.'.join(str(p) for p in e['loc']) or 'params'}: {e['msg']}{self._range(e['loc'])}"
+                for e in error.errors()
             )
             raise ParameterError(f"{self.kind} {self.name!r}: {problems}") from None
+
+    def _range(self, loc: tuple) -> str:
+        """' (range LOW to HIGH[ unit])' for a bounded parameter, so an error says what would be accepted."""
+        field = self.schema().get("properties", {}).get(loc[0] if loc else "", {})
+        if "minimum" not in field or "maximum" not in field:
+            return ""
+        unit = f" {field['unit']}" if field.get("unit") else ""
+        return f" (range {field['minimum']} to {field['maximum']}{unit})"
 
     def run(self, image: Any, params: dict[str, Any] | BaseModel | None = None, **inputs: Any) -> Any:
         """Validate `params` and call the function on `image` (plus any extra keyword inputs)."""
@@ -47,8 +58,10 @@ class Entry:
 _ENTRIES: dict[tuple[str, str], Entry] = {}
 
 
-def register(kind: Kind, name: str, params_model: type[BaseModel]) -> Callable[[Callable], Callable]:
-    """Decorator: add a filter or detector to the registry under `name`."""
+def register(
+    kind: Kind, name: str, params_model: type[BaseModel], *, inputs: tuple[str, ...] = ()
+) -> Callable[[Callable], Callable]:
+    """Decorator: add a filter or detector to the registry under `name` (`inputs`: see Entry)."""
 
     def decorate(function: Callable) -> Callable:
         if (kind, name) in _ENTRIES:
@@ -57,7 +70,7 @@ def register(kind: Kind, name: str, params_model: type[BaseModel]) -> Callable[[
         if params_model.model_config.get("extra") != "forbid":
             raise ValueError(f"{params_model.__name__} must set model_config = ConfigDict(extra='forbid')")
         summary = (function.__doc__ or "").strip().splitlines()[0] if function.__doc__ else name
-        _ENTRIES[(kind, name)] = Entry(kind, name, params_model, function, summary)
+        _ENTRIES[(kind, name)] = Entry(kind, name, params_model, function, summary, tuple(inputs))
         return function
 
     return decorate
@@ -66,6 +79,7 @@ def register(kind: Kind, name: str, params_model: type[BaseModel]) -> Callable[[
 def _load_builtin() -> None:
     # Importing the modules runs their @register lines.
     import pipelines.detect  # noqa: F401
+    import pipelines.enhance  # noqa: F401
 
 
 def get(kind: Kind, name: str) -> Entry:

@@ -68,16 +68,33 @@ def _parser() -> argparse.ArgumentParser:
     sample.add_argument("--trajectory", choices=["line", "zigzag"], default="line", help="camera path (default line)")
     sample.add_argument("--seed", type=int, default=0, help="random seed: the same seed writes the same flight")
     sample.add_argument("--frames", type=int, help="number of frames (default: the trajectory's own)")
-    sample.add_argument("--format", choices=["native", "tum"], default="native", help="layout to write (default native)")
+    from server.localization.cli import add_render_arguments
+
+    add_render_arguments(sample)
+    sample.add_argument("--format", choices=["native", "tum", "ros1", "ros2", "ros2-mcap", "realsense-bag",
+                                             "realsense-db3", "video", "stereo"],
+                        default="native", help="layout to write (default native; bags and video carry no ground truth)")
 
     ingest = command("ingest", c.ingest, "Ingest a recording folder: detect, locate and fuse cracks; prints the flight id.")
-    ingest.add_argument("path", type=Path, help="recording folder (native flight or TUM RGB-D layout)")
-    ingest.add_argument("--format", choices=["auto", "native", "tum"], default="auto", help="layout (default auto)")
+    from server.recordings.cli import FORMATS, add_recording_arguments
+
+    ingest.add_argument("path", type=Path, help="recording: native or TUM folder, ROS/RealSense bag, stereo folder, video")
+    ingest.add_argument("--format", choices=FORMATS, default="auto", help="layout (default auto)")
+    ingest.add_argument("--allow-duplicate", action="store_true", help="ingest even if this recording already was")
+    add_recording_arguments(ingest)
     ingest.add_argument("--intrinsics", type=c.parse_intrinsics, metavar="FX,FY,CX,CY", help="camera intrinsics in pixels")
     ingest.add_argument("--name", help="flight name (default: the recording's)")
     ingest.add_argument("--detector", default="baseline", help="registered detector to run (default baseline)")
     ingest.add_argument("--params", type=c.parse_json_object, default={}, metavar="JSON", help="detector parameters")
+    ingest.add_argument("--model", type=Path, metavar="PATH", help="ONNX model for a neural detector (yolo, crackseg)")
     ingest.add_argument("--gate-mm", type=float, default=150.0, help="duplicate-rejection distance in mm (default 150)")
+    from server.localization.cli import add_localization_arguments
+
+    add_localization_arguments(ingest)
+
+    from server.live.cli import add_stream_command
+
+    add_stream_command(command)
 
     findings = command("findings", c.findings, "Export a flight's findings as JSON or CSV.")
     findings.add_argument("flight", help="flight id or name")
@@ -89,6 +106,23 @@ def _parser() -> argparse.ArgumentParser:
     detect.add_argument("--params", type=c.parse_json_object, default={}, metavar="JSON", help="detector parameters")
     detect.add_argument("--format", choices=["json", "text"], default="json", help="output format (default json)")
     detect.add_argument("--masks", type=Path, metavar="DIR", help="write one binary PNG mask per image here")
+    detect.add_argument("--sweep", action="store_true",
+                        help="the images are one light sweep of one spot (the iiw detector tells scratches by it)")
+    detect.add_argument("--model", type=Path, metavar="PATH", help="ONNX model for a neural detector (yolo, crackseg)")
+
+    from server.runs.cli import add_commands as add_run_commands
+
+    add_run_commands(command)
+
+    from server.sweeps.cli import add_commands as add_sweep_commands
+
+    add_sweep_commands(command)
+
+    from server.auth.cli import add_commands as add_account_commands
+    from server.reports.cli import add_commands as add_report_commands
+
+    add_account_commands(command)
+    add_report_commands(command)
 
     db = command("db", lambda _args: db.print_help() or EXIT_BAD_INPUT, "Database migrations.")
     db_commands = db.add_subparsers(title="db commands", metavar="DB_COMMAND")

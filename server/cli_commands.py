@@ -53,9 +53,9 @@ def _report_flight(factory, flight_id: int) -> None:
 
     with factory() as session:
         flight = get_flight(session, flight_id)
-        detections = sum(len(frame.detections) for frame in flight.frames)
-        print(f"{flight.name}: {flight.frame_count} frames, {detections} detections, {len(flight.findings)} findings",
-              file=sys.stderr)
+        run = flight.runs[-1]
+        print(f"{flight.name}: {flight.frame_count} frames, {len(run.detections)} detections, "
+              f"{len(run.findings)} findings", file=sys.stderr)
 
 
 def _session_factory(settings: Settings):
@@ -65,24 +65,39 @@ def _session_factory(settings: Settings):
 
 
 def sample_flight(args: argparse.Namespace) -> int:
-    path = write_sample_flight(args.out, trajectory=args.trajectory, seed=args.seed, frames=args.frames, layout=args.format)
+    from server.localization.cli import render_options_from
+
+    path = write_sample_flight(args.out, trajectory=args.trajectory, seed=args.seed, frames=args.frames, layout=args.format,
+                               options=render_options_from(args))
     print(path)
     return 0
 
 
-def write_sample_flight(out: Path, *, trajectory: str, seed: int, frames: int | None, layout: str) -> Path:
+def write_sample_flight(out: Path, *, trajectory: str, seed: int, frames: int | None, layout: str,
+                        options=None) -> Path:
+    """options: pipelines.sample.options.RenderOptions (standoff, depth noise, stereo), None for the defaults."""
     from pipelines.recordings.writers import write_native, write_tum
     from pipelines.sample import generate_flight
 
     if frames is not None and frames < 1:
         raise BadInput(f"--frames must be at least 1, not {frames}")
-    flight = generate_flight(trajectory=trajectory, seed=seed, frames=frames)
+    # A stereo recording needs the right camera rendered (a 0.1 m baseline, the sample's stereo rig).
+    from pipelines.sample.options import RenderOptions
+
+    if options is None and layout == "stereo":
+        options = RenderOptions(stereo_baseline_m=0.1)
+    flight = generate_flight(trajectory=trajectory, seed=seed, frames=frames, options=options)
     with _progress(f"rendering {flight.name}") as bar:
         task = bar.add_task("render", total=flight.frame_count)
         advance = lambda _i: bar.advance(task)  # noqa: E731
         if layout == "tum":
             return write_tum(out, camera=flight.camera, frames=flight.frames(), ground_truth=flight.ground_truth,
                              progress=advance)
+        if layout != "native":
+            from pipelines.recordings.file_writers import write_file_recording
+
+            return write_file_recording(out, layout=layout, camera=flight.camera, frames=flight.frames(),
+                                        progress=advance)
         return write_native(out, name=flight.name, structure=flight.structure, camera=flight.camera,
                             frames=flight.frames(), ground_truth=flight.ground_truth, progress=advance)
 
@@ -94,16 +109,30 @@ def ingest(args: argparse.Namespace) -> int:
     settings = get_settings()
     if args.gate_mm <= 0:
         raise BadInput(f"--gate-mm must be positive, not {args.gate_mm}")
-    recording = open_recording(args.path, format=args.format, intrinsics=args.intrinsics)
-    choice = PipelineChoice(detector=args.detector, params=args.params, gate_m=args.gate_mm / 1000.0)
+    from pipelines.recordings.fingerprint import recording_fingerprint
+    from server.localization.cli import structure_model_from
+    from server.recordings.cli import options_from, report_recording
+    from server.recordings.service import check_duplicate
+
+    recording = open_recording(args.path, format=args.format, intrinsics=args.intrinsics, options=options_from(args),
+                               pose_time_offset_s=args.pose_time_offset)
+    choice = PipelineChoice(detector=args.detector, params=detector_params(args), gate_m=args.gate_mm / 1000.0,
+                            locator=args.locator, localization=args.localization, stereo=args.stereo)
+    structure_model = structure_model_from(args)
     factory = _session_factory(settings)
+    fingerprint = recording_fingerprint(args.path)
+    if not args.allow_duplicate:
+        with factory() as session:
+            check_duplicate(session, fingerprint, path=str(args.path))
     if recording.skipped:
         print(f"{args.path}: skipped {recording.skipped} listed frame(s) with no image file or no pose", file=sys.stderr)
+    report_recording(recording, args.path)
     with _progress(f"ingesting {recording.name}") as bar:
         task = bar.add_task("ingest", total=recording.frame_count)
         flight_id = ingest_recording(
             factory, recording=recording, data_dir=settings.data_dir, choice=choice, name=args.name,
-            progress=lambda done, _total: bar.update(task, completed=done),
+            progress=lambda done, _total: bar.update(task, completed=done), fingerprint=fingerprint,
+            structure_model=structure_model,
         )
     _report_flight(factory, flight_id)
     print(flight_id)
@@ -124,10 +153,17 @@ def findings(args: argparse.Namespace) -> int:
     return 0
 
 
+def detector_params(args: argparse.Namespace) -> dict:
+    """--params, with --model PATH (a neural detector's model file) folded in as its `model` parameter."""
+    model = getattr(args, "model", None)
+    return {**args.params, "model": str(model)} if model is not None else args.params
+
+
 def detect(args: argparse.Namespace) -> int:
     from server.detect_stills import detect_stills
 
-    results = detect_stills(args.images, detector=args.detector, params=args.params, masks_dir=args.masks)
+    results = detect_stills(args.images, detector=args.detector, params=detector_params(args), masks_dir=args.masks,
+                            sweep=args.sweep)
     if args.format == "json":
         print(json.dumps({"results": results}, indent=2))
     else:
@@ -185,6 +221,11 @@ def demo(args: argparse.Namespace) -> int:
             flight_id = ingest_recording(factory, recording=recording, data_dir=settings.data_dir,
                                          progress=lambda done, _t: bar.update(task, completed=done))
         _report_flight(factory, flight_id)
+    from server.auth.cli import DEMO_ROLE, ensure_demo_account
+
+    name, password = ensure_demo_account(factory)
+    # On stderr, so stdout stays the flight id; the password is new on every run and shown only here.
+    print(f"demo account: user {name!r}, password {password!r} ({DEMO_ROLE})", file=sys.stderr)
     if args.no_serve:
         print(flight_id)
         return 0

@@ -17,6 +17,25 @@ class Settings(BaseSettings):
     port: int = Field(8000, description="Port of the console.")
     viser_host: str = Field("127.0.0.1", description="Address the viser 3D scene servers listen on.")
     viser_port: int = Field(8090, description="First port tried for a flight's 3D scene server.")
+    secure_cookies: bool = Field(False, description="Send session cookies over HTTPS only (set it behind TLS).")
+    upload_max_bytes: int = Field(4 << 30, gt=0, description="Largest recording archive POST /api/uploads accepts.")
+    upload_max_extracted_bytes: int = Field(16 << 30, gt=0, description="Most bytes an uploaded archive may unpack to.")
+    upload_max_files: int = Field(200_000, gt=0, description="Most files and folders an uploaded archive may hold.")
+    upload_max_ratio: float = Field(
+        50.0, gt=1, description="Most an uploaded archive may expand (unpacked / packed size); more is a zip bomb."
+    )
+    executor: str = Field(
+        "inprocess", pattern=r"^(inprocess|dask://[^/\s]+)$",
+        description='Where processing runs frame by frame: "inprocess" or a Dask scheduler, "dask://HOST:8786".',
+    )
+    frames_url: str | None = Field(
+        None, description="Shared storage of the data dir's frames for Dask workers: a path or an fsspec URL "
+        "(default: the data dir itself, which every worker must then see at the same path).",
+    )
+    live_queue_frames: int = Field(
+        1, gt=0, le=256, description="Live sessions: frames waiting for processing; when another arrives, the oldest "
+        "waiting one is dropped (small, so that what the inspector sees stays within a second of the vehicle)."
+    )
     shared_data_dir: Path = Field(
         default_factory=lambda: Path(__file__).resolve().parents[1].parent / "shared" / "data",
         description="Public data sets read by the tests and benchmarks (absent on a user's machine).",

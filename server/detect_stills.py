@@ -13,9 +13,12 @@ from server.errors import BadInput
 
 
 def detect_stills(
-    images: list[Path], *, detector: str, params: dict[str, Any], masks_dir: Path | None
+    images: list[Path], *, detector: str, params: dict[str, Any], masks_dir: Path | None, sweep: bool = False
 ) -> list[dict[str, Any]]:
     """Detections per image (pixels); with `masks_dir`, writes <image stem>.png there (255 = defect).
+
+    sweep: the images are one light sweep of one spot (same size, the light turned between them): the detector
+    gets them as one (N, H, W, 3) stack, and every image reports the sweep's detections.
 
     Every image is read before any mask is written, so a bad file leaves no partial output.
     """
@@ -25,9 +28,15 @@ def detect_stills(
     if masks_dir is not None and len(set(stems)) != len(stems):
         raise BadInput("two images share a file name stem, so their masks would overwrite each other")
     loaded = [(path, load_still(path)) for path in images]
+    swept = None
+    if sweep:
+        shapes = {image.shape for _, image in loaded}
+        if len(shapes) != 1:
+            raise BadInput(f"the images of a light sweep must all have one size, not {sorted(shapes)}")
+        swept = entry.run(np.stack([image for _, image in loaded]), validated)
     results, masks = [], []
     for path, image in loaded:
-        detections = entry.run(image, validated)
+        detections = swept if swept is not None else entry.run(image, validated)
         height, width = image.shape[:2]
         mask = np.zeros((height, width), dtype=bool)
         for detection in detections:

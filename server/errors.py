@@ -20,5 +20,11 @@ class BadInput(DomainError):
     status = 422
 
 
+class TooLarge(DomainError):
+    """An upload over a configured limit (bytes sent, or what an archive unpacks to)."""
+
+    status = 413
+
+
 class SchemaOutOfDate(DomainError):
     status = 503

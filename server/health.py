@@ -6,6 +6,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from sqlalchemy.exc import SQLAlchemyError
 
+from server.auth.access import public
 from server.db import current_revision, head_revision
 
 router = APIRouter(tags=["health"])
@@ -18,6 +19,7 @@ class HealthOut(BaseModel):
 
 
 @router.get("/api/health", response_model=HealthOut, responses={503: {"model": HealthOut}})
+@public
 def health(request: Request) -> HealthOut | JSONResponse:
     head = head_revision()
     try:

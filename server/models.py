@@ -4,12 +4,31 @@ from __future__ import annotations
 from datetime import datetime, timezone
 from typing import Any
 
-from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, LargeBinary, String, Text, UniqueConstraint
+from sqlalchemy import JSON, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, String, Text, UniqueConstraint
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+from sqlalchemy.types import TypeDecorator
 
 
 def utcnow() -> datetime:
     return datetime.now(timezone.utc)
+
+
+class UtcDateTime(TypeDecorator):
+    """A timestamp stored in UTC and read back timezone-aware on every backend (SQLite keeps no offset, so
+    without this the API would send offset-less times from SQLite and offset ones from PostgreSQL)."""
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect) -> datetime | None:
+        if value is None or value.tzinfo is None:
+            return value  # a naive time is taken as UTC, as SQLite always did
+        return value.astimezone(timezone.utc)
+
+    def process_result_value(self, value: datetime | None, dialect) -> datetime | None:
+        if value is None:
+            return None
+        return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value.astimezone(timezone.utc)
 
 
 class Base(DeclarativeBase):
@@ -25,7 +44,7 @@ class Structure(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     kind: Mapped[str] = mapped_column(String(40))
     identifier: Mapped[str] = mapped_column(String(200))
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
 
     flights: Mapped[list[Flight]] = relationship(back_populates="structure")
 
@@ -46,15 +65,53 @@ class Flight(Base):
     artefact_dir: Mapped[str] = mapped_column(Text)
     pipeline: Mapped[dict[str, Any]] = mapped_column(JSON)
     fusion_gate_m: Mapped[float] = mapped_column(Float)
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    completed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
+    completed_at: Mapped[datetime | None] = mapped_column(UtcDateTime())
+    # Recordings and live sessions (issue 7): the source's content hash (duplicate ingests are reported), and for
+    # a live session (status live -> complete | failed) its last committed frame, the frames dropped by
+    # back-pressure and why a session failed.
+    source_fingerprint: Mapped[str | None] = mapped_column(String(80), index=True)
+    last_frame_at: Mapped[datetime | None] = mapped_column(UtcDateTime())
+    dropped_frames: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    status_detail: Mapped[str | None] = mapped_column(Text)
+    # The filter chain ([{"name", "params"}, ...]) the inspector saved for this flight; new runs start from it.
+    default_chain: Mapped[list[Any] | None] = mapped_column(JSON)
 
     structure: Mapped[Structure] = relationship(back_populates="flights")
+    runs: Mapped[list[ProcessingRun]] = relationship(
+        back_populates="flight", cascade="all, delete-orphan", order_by="ProcessingRun.number"
+    )
     camera: Mapped[Camera] = relationship(back_populates="flight", cascade="all, delete-orphan", uselist=False)
     frames: Mapped[list[Frame]] = relationship(
         back_populates="flight", cascade="all, delete-orphan", order_by="Frame.index"
     )
     findings: Mapped[list[Finding]] = relationship(back_populates="flight", cascade="all, delete-orphan")
+
+
+class ProcessingRun(Base):
+    """One pass of a filter chain and a detector over a flight's stored frames, with its full provenance.
+
+    Run 1 is the ingest. pipeline: {"filters": [{name, params, schema}], "detector": {name, params, schema},
+    "fusion": {...}}. status: running -> complete | failed; a failed run keeps its error and no results.
+    """
+
+    __tablename__ = "processing_runs"
+    __table_args__ = (UniqueConstraint("flight_id", "number"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    flight_id: Mapped[int] = mapped_column(ForeignKey("flights.id", ondelete="CASCADE"), index=True)
+    number: Mapped[int] = mapped_column(Integer)
+    status: Mapped[str] = mapped_column(String(20), default="running")
+    pipeline: Mapped[dict[str, Any]] = mapped_column(JSON)
+    frame_count: Mapped[int] = mapped_column(Integer, default=0)
+    frames_done: Mapped[int] = mapped_column(Integer, default=0)
+    error: Mapped[str | None] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
+    completed_at: Mapped[datetime | None] = mapped_column(UtcDateTime())
+
+    flight: Mapped[Flight] = relationship(back_populates="runs")
+    detections: Mapped[list[Detection]] = relationship(back_populates="run", cascade="all, delete-orphan")
+    findings: Mapped[list[Finding]] = relationship(back_populates="run", cascade="all, delete-orphan")
 
 
 class Camera(Base):
@@ -89,6 +146,8 @@ class Frame(Base):
     body_to_world: Mapped[list[Any]] = mapped_column(JSON)  # 4x4 row-major
     colour_path: Mapped[str] = mapped_column(Text)
     depth_path: Mapped[str | None] = mapped_column(Text)
+    # The right image of a stereo pair (colour is the left one), None for a mono recording.
+    right_path: Mapped[str | None] = mapped_column(Text)
 
     flight: Mapped[Flight] = relationship(back_populates="frames")
     detections: Mapped[list[Detection]] = relationship(back_populates="frame", cascade="all, delete-orphan")
@@ -101,6 +160,7 @@ class Detection(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     frame_id: Mapped[int] = mapped_column(ForeignKey("frames.id", ondelete="CASCADE"), index=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("processing_runs.id", ondelete="CASCADE"), index=True)
     detector: Mapped[str] = mapped_column(String(80))
     params: Mapped[dict[str, Any]] = mapped_column(JSON)
     kind: Mapped[str] = mapped_column(String(40))
@@ -118,6 +178,7 @@ class Detection(Base):
     truncated: Mapped[bool] = mapped_column(default=False)
 
     frame: Mapped[Frame] = relationship(back_populates="detections")
+    run: Mapped[ProcessingRun] = relationship(back_populates="detections")
 
 
 class Finding(Base):
@@ -127,6 +188,7 @@ class Finding(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     flight_id: Mapped[int] = mapped_column(ForeignKey("flights.id", ondelete="CASCADE"), index=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("processing_runs.id", ondelete="CASCADE"), index=True)
     kind: Mapped[str] = mapped_column(String(40))
     x: Mapped[float] = mapped_column(Float)
     y: Mapped[float] = mapped_column(Float)
@@ -134,12 +196,23 @@ class Finding(Base):
     length_mm: Mapped[float | None] = mapped_column(Float)
     confidence: Mapped[float] = mapped_column(Float)
     observation_count: Mapped[int] = mapped_column(Integer)
+    # Localization (pipelines.geometry.fusion.fuse_cracks): 3x3 row-major covariance of x, y, z in m^2; widths
+    # across the crack; the crack's line as [[x, y, z], ...] world metres. None from the ACIS method.
+    covariance: Mapped[list[Any] | None] = mapped_column(JSON)
+    width_max_mm: Mapped[float | None] = mapped_column(Float)
+    width_mean_mm: Mapped[float | None] = mapped_column(Float)
+    polyline: Mapped[list[Any] | None] = mapped_column(JSON)
     status: Mapped[str] = mapped_column(String(40), default="new")
+    # The inspector's review (server/reviews): status follows the disposition; every change is a ReviewEvent.
+    disposition: Mapped[str | None] = mapped_column(String(40))
+    severity: Mapped[str | None] = mapped_column(String(20))
+    notes: Mapped[str | None] = mapped_column(Text)
     version: Mapped[int] = mapped_column(Integer, default=1)
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow, onupdate=utcnow)
 
     flight: Mapped[Flight] = relationship(back_populates="findings")
+    run: Mapped[ProcessingRun] = relationship(back_populates="findings")
     detections: Mapped[list[Detection]] = relationship(secondary="finding_detections", order_by="Detection.id")
 
     __mapper_args__ = {"version_id_col": version}
@@ -165,4 +238,134 @@ class ReviewEvent(Base):
     field: Mapped[str] = mapped_column(String(60))
     before: Mapped[str | None] = mapped_column(Text)
     after: Mapped[str | None] = mapped_column(Text)
-    at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
+
+
+class User(Base):
+    """A person who signs in to the console. role: viewer < inspector < lead < admin (server/auth)."""
+
+    __tablename__ = "users"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(80), unique=True)
+    password_hash: Mapped[str] = mapped_column(String(200))  # argon2id, never shown or logged
+    role: Mapped[str] = mapped_column(String(20))
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
+
+    def __repr__(self) -> str:
+        return f"User(name={self.name!r}, role={self.role!r})"
+
+
+class AuthSession(Base):
+    """A signed-in browser: the cookie holds a random token, the database only its SHA-256."""
+
+    __tablename__ = "auth_sessions"
+
+    token_hash: Mapped[str] = mapped_column(String(64), primary_key=True)
+    user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
+    csrf_token: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
+    expires_at: Mapped[datetime] = mapped_column(UtcDateTime())
+
+    user: Mapped[User] = relationship()
+
+
+class LoginAttempt(Base):
+    """One try at signing in, kept for rate limiting by account name and by client address."""
+
+    __tablename__ = "login_attempts"
+    __table_args__ = (Index("ix_login_attempts_name_at", "name", "at"),
+                      Index("ix_login_attempts_client_at", "client", "at"))
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(80))
+    client: Mapped[str] = mapped_column(String(80))
+    succeeded: Mapped[bool] = mapped_column()
+    at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
+
+
+class Signoff(Base):
+    """A lead's sign-off of a flight's inspection, shown in its report."""
+
+    __tablename__ = "signoffs"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    flight_id: Mapped[int] = mapped_column(ForeignKey("flights.id", ondelete="CASCADE"), index=True)
+    signed_by: Mapped[str] = mapped_column(String(80))
+    statement: Mapped[str] = mapped_column(Text)
+    at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
+
+
+class SecondOpinion(Base):
+    """Every registered detector run on every frame that saw a finding or a region.
+
+    target: {"finding_id"} or {"rivet_id"} or {"center": [x, y, z], "radius_m"}, world frame, metres."""
+
+    __tablename__ = "second_opinions"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    flight_id: Mapped[int] = mapped_column(ForeignKey("flights.id", ondelete="CASCADE"), index=True)
+    finding_id: Mapped[int | None] = mapped_column(ForeignKey("findings.id", ondelete="CASCADE"), index=True)
+    target: Mapped[dict[str, Any]] = mapped_column(JSON)
+    requested_by: Mapped[str] = mapped_column(String(80))
+    summary: Mapped[str] = mapped_column(Text)
+    at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
+
+    verdicts: Mapped[list[SecondOpinionVerdict]] = relationship(
+        back_populates="opinion", cascade="all, delete-orphan", order_by="SecondOpinionVerdict.id"
+    )
+
+
+class SecondOpinionVerdict(Base):
+    """One detector's verdict on one frame: did it flag the target, how sure, and the crop it saw (JPEG)."""
+
+    __tablename__ = "second_opinion_verdicts"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    opinion_id: Mapped[int] = mapped_column(ForeignKey("second_opinions.id", ondelete="CASCADE"), index=True)
+    detector: Mapped[str] = mapped_column(String(80))
+    params: Mapped[dict[str, Any]] = mapped_column(JSON)
+    frame_index: Mapped[int] = mapped_column(Integer)
+    found: Mapped[bool] = mapped_column()
+    confidence: Mapped[float | None] = mapped_column(Float)
+    evidence: Mapped[dict[str, Any]] = mapped_column(JSON)  # bbox, pixel distance, detections in the crop
+    evidence_jpeg: Mapped[bytes] = mapped_column(LargeBinary)
+
+    opinion: Mapped[SecondOpinion] = relationship(back_populates="verdicts")
+
+
+class Rivet(Base):
+    """A rivet the IIW detector found in a processing run: its fused world position (metres, None when no frame
+    had depth under it) and how many frames saw it. Its sightings hold the image positions per frame."""
+
+    __tablename__ = "rivets"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    flight_id: Mapped[int] = mapped_column(ForeignKey("flights.id", ondelete="CASCADE"), index=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("processing_runs.id", ondelete="CASCADE"), index=True)
+    x: Mapped[float | None] = mapped_column(Float)
+    y: Mapped[float | None] = mapped_column(Float)
+    z: Mapped[float | None] = mapped_column(Float)
+    observation_count: Mapped[int] = mapped_column(Integer)
+
+    sightings: Mapped[list[RivetSighting]] = relationship(
+        back_populates="rivet", cascade="all, delete-orphan", order_by="RivetSighting.id"
+    )
+
+
+class RivetSighting(Base):
+    """One rivet in one frame: centre (u, v) and radius in pixels, and its world position from that frame."""
+
+    __tablename__ = "rivet_sightings"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    rivet_id: Mapped[int] = mapped_column(ForeignKey("rivets.id", ondelete="CASCADE"), index=True)
+    frame_id: Mapped[int] = mapped_column(ForeignKey("frames.id", ondelete="CASCADE"), index=True)
+    u: Mapped[float] = mapped_column(Float)
+    v: Mapped[float] = mapped_column(Float)
+    radius_px: Mapped[float] = mapped_column(Float)
+    x: Mapped[float | None] = mapped_column(Float)
+    y: Mapped[float | None] = mapped_column(Float)
+    z: Mapped[float | None] = mapped_column(Float)
+
+    rivet: Mapped[Rivet] = relationship(back_populates="sightings")

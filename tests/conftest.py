@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import uuid
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -52,16 +53,56 @@ def _fresh_postgres_database(server_url: str) -> tuple[str, callable]:
     return url, drop
 
 
-@pytest.fixture
-def database_url(request, tmp_path) -> Iterator[str]:
-    """An empty database URL: SQLite in tmp_path, or a fresh PostgreSQL database when parametrised so."""
+def pytest_generate_tests(metafunc) -> None:
+    """Every test that reaches a database fixture runs once per backend in DATABASES.
+
+    The backend is one session-scoped parameter shared by all database fixtures, so a test using both `ingested`
+    and `migrated_settings` runs twice (not four times), and pytest groups the tests by backend so the session's
+    `ingested` flight is built once per backend. A test that parametrises `database_url` itself keeps its own list.
+    """
+    if "database_backend" not in metafunc.fixturenames:
+        return
+    explicit = {name.strip() for mark in metafunc.definition.iter_markers("parametrize")
+                for name in (mark.args[0].split(",") if isinstance(mark.args[0], str) else mark.args[0])}
+    if not explicit & {"database_url", "database_backend"}:
+        metafunc.parametrize("database_backend", DATABASES, indirect=True, scope="session")
+
+
+@pytest.fixture(scope="session")
+def database_backend(request) -> str:
+    """"sqlite" or "postgresql": the backend of this test's database fixtures (see pytest_generate_tests)."""
     backend = getattr(request, "param", "sqlite")
+    if backend == "postgresql":
+        request.getfixturevalue("postgres_server_url")
+    return backend
+
+
+@contextmanager
+def _empty_database(request, folder: Path, backend: str) -> Iterator[str]:
+    """The URL of an empty database: an SQLite file in `folder`, or a fresh PostgreSQL database dropped after."""
     if backend == "sqlite":
-        yield f"sqlite:///{tmp_path / 'iiw.sqlite3'}"
+        yield f"sqlite:///{folder / 'iiw.sqlite3'}"
         return
     url, drop = _fresh_postgres_database(request.getfixturevalue("postgres_server_url"))
-    yield url
-    drop()
+    try:
+        yield url
+    finally:
+        drop()
+
+
+@pytest.fixture
+def database_url(request, tmp_path, database_backend) -> Iterator[str]:
+    """An empty database URL: SQLite in tmp_path, or a fresh PostgreSQL database, per `database_backend`."""
+    with _empty_database(request, tmp_path, getattr(request, "param", database_backend)) as url:
+        yield url
+
+
+@pytest.fixture(scope="module")
+def module_database_url(request, tmp_path_factory, database_backend) -> Iterator[str]:
+    """An empty database shared by one test module's tests (for modules whose tests build on data they change),
+    on the module's backend; migrate it yourself (server.db.upgrade)."""
+    with _empty_database(request, tmp_path_factory.mktemp("module-db"), database_backend) as url:
+        yield url
 
 
 @pytest.fixture
@@ -81,8 +122,8 @@ def sample_recording(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def ingested(tmp_path_factory, sample_recording) -> tuple[Settings, int]:
-    """(settings, flight_id): the sample flight ingested into a SQLite database, once per test session.
+def ingested(request, tmp_path_factory, sample_recording, database_backend) -> Iterator[tuple[Settings, int]]:
+    """(settings, flight_id): the sample flight ingested once per test session and backend.
 
     Tests that use it only read; tests that change data build their own database.
     """
@@ -90,12 +131,14 @@ def ingested(tmp_path_factory, sample_recording) -> tuple[Settings, int]:
     from server.flights.ingest import ingest_recording
 
     root = tmp_path_factory.mktemp("ingested")
-    url = f"sqlite:///{root / 'iiw.sqlite3'}"
-    upgrade(url)
-    settings = Settings(data_dir=root / "data", database_url=url, viser_port=8190)
-    factory = session_factory(make_engine(url))
-    flight_id = ingest_recording(factory, recording=open_recording(sample_recording), data_dir=settings.data_dir)
-    return settings, flight_id
+    with _empty_database(request, root, database_backend) as url:
+        upgrade(url)
+        settings = Settings(data_dir=root / "data", database_url=url, viser_port=8190)
+        engine = make_engine(url)
+        flight_id = ingest_recording(session_factory(engine), recording=open_recording(sample_recording),
+                                     data_dir=settings.data_dir)
+        engine.dispose()
+        yield settings, flight_id
 
 
 @pytest.fixture(scope="module")
@@ -113,3 +156,35 @@ def flight(ingested, db):
     from server.models import Flight
 
     return db.get(Flight, ingested[1])
+
+
+@pytest.fixture(scope="session")
+def tiny_recording(tmp_path_factory) -> Path:
+    """A 3-frame native sample flight (line, seed 1): quick to ingest for tests that need a flight to change."""
+    from server.cli_commands import write_sample_flight
+
+    out = tmp_path_factory.mktemp("recordings") / "sample-tiny-s1"
+    return write_sample_flight(out, trajectory="line", seed=1, frames=3, layout="native")
+
+
+@pytest.fixture
+def own_flight(migrated_settings, tiny_recording) -> tuple[Settings, int]:
+    """(settings, flight_id): `tiny_recording` ingested into this test's own database (per backend), free to
+    change."""
+    from pipelines.recordings import open_recording
+    from server.flights.ingest import ingest_recording
+
+    engine = make_engine(migrated_settings.resolved_database_url)
+    flight_id = ingest_recording(session_factory(engine), recording=open_recording(tiny_recording),
+                                 data_dir=migrated_settings.data_dir)
+    engine.dispose()
+    return migrated_settings, flight_id
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Debian's headless chromium (see tests/support.py), one per test module."""
+    from tests.support import launched_chromium
+
+    with launched_chromium() as launched:
+        yield launched

@@ -61,3 +61,43 @@ def transform_points(transform: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Apply a (4, 4) transform to (N, 3) points; returns (N, 3) float64."""
     points = np.asarray(points, dtype=np.float64)
     return points @ transform[:3, :3].T + transform[:3, 3]
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
+    """Spherical linear interpolation between unit quaternions (x y z w) q0 (t = 0) and q1 (t = 1).
+
+    Takes the shorter arc (q and -q are the same rotation); returns a (4,) unit quaternion.
+    """
+    a = np.asarray(q0, dtype=np.float64) / np.linalg.norm(q0)
+    b = np.asarray(q1, dtype=np.float64) / np.linalg.norm(q1)
+    cosine = float(np.dot(a, b))
+    if cosine < 0.0:
+        b, cosine = -b, -cosine
+    if cosine > 1.0 - 1e-12:
+        # Nearly the same rotation: the normalised straight line is exact to rounding and avoids 0 / 0.
+        q = a + t * (b - a)
+        return q / np.linalg.norm(q)
+    angle = np.arccos(min(cosine, 1.0))
+    return (np.sin((1.0 - t) * angle) * a + np.sin(t * angle) * b) / np.sin(angle)
+
+
+def interpolate_pose(timestamps: np.ndarray, poses: np.ndarray, timestamp: float, *,
+                     tolerance_s: float) -> np.ndarray | None:
+    """The (4, 4) pose at `timestamp`: translation linear and rotation SLERP between the two samples around it.
+
+    timestamps: (N,) seconds, increasing; poses: (N, 4, 4). None when no sample lies within tolerance_s of
+    `timestamp` (outside the track's coverage, or in a gap of the tracking); a timestamp just outside the
+    first or last sample (within tolerance_s) takes that end pose.
+    """
+    times = np.asarray(timestamps, dtype=np.float64)
+    if times.size == 0 or np.min(np.abs(times - timestamp)) > tolerance_s:
+        return None
+    after = int(np.searchsorted(times, timestamp, side="left"))
+    if after == 0 or after == len(times):
+        return np.array(poses[min(after, len(times) - 1)], dtype=np.float64)
+    before = after - 1
+    span = times[after] - times[before]
+    t = 0.0 if span <= 0 else (timestamp - times[before]) / span
+    a, b = np.asarray(poses[before], dtype=np.float64), np.asarray(poses[after], dtype=np.float64)
+    q = slerp(matrix_to_quaternion(a[:3, :3]), matrix_to_quaternion(b[:3, :3]), t)
+    return pose_matrix(a[:3, 3] + t * (b[:3, 3] - a[:3, 3]), q)

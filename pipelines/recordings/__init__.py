@@ -25,12 +25,13 @@ DEFECT_KINDS = ("crack", "scratch", "paint-chip")
 @dataclass(frozen=True)
 class FrameSource:
     """Where one frame's data lives: timestamp in seconds, colour and (optional) depth image paths,
-    and the (4, 4) float64 body-to-world pose already matched to the frame."""
+    and the (4, 4) float64 body-to-world pose already matched to the frame; right: the stereo right image."""
 
     timestamp: float
     colour: Path
     depth: Path | None
     body_to_world: np.ndarray
+    right: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -66,12 +67,16 @@ class Recording:
                 depth = load_depth(
                     source.depth, width=camera.width, height=camera.height, depth_scale=camera.depth_scale
                 )
+            right = None
+            if source.right is not None:
+                right = load_colour(source.right, width=camera.width, height=camera.height)
             yield Frame(
                 index=index,
                 timestamp=source.timestamp,
                 colour=colour,
                 depth=depth,
                 body_to_world=source.body_to_world.copy(),
+                right=right,
             )
 
 
@@ -95,25 +100,35 @@ def detect_format(path: Path) -> Literal["native", "tum"]:
 def open_recording(
     path: str | Path,
     *,
-    format: Literal["auto", "native", "tum"] = "auto",
+    format: Literal["auto", "native", "tum", "rosbag", "realsense", "stereo", "video"] = "auto",
     intrinsics: Intrinsics | None = None,
+    options=None,
+    pose_time_offset_s: float = 0.0,
 ) -> Recording:
-    """Open and validate the recording in folder `path`.
+    """Open and validate the recording at `path` (a folder, or a bag or video file).
 
-    format: 'auto' (guess from the folder's files), 'native' or 'tum'.
+    format: 'auto' (guess from the path), 'native', 'tum', 'rosbag', 'realsense', 'stereo' or 'video'.
     intrinsics: (fx, fy, cx, cy) in pixels; overrides the recording's own intrinsics. A TUM folder
     without intrinsics.json needs it.
+    options: a pipelines.recordings.streamed.RecordingOptions (topics, rig, calibration) for the file formats.
+    pose_time_offset_s: native and TUM folders: seconds the pose clock runs ahead of the image clock; each frame
+    takes the pose interpolated at its timestamp plus this.
     """
     # The readers build Recording and FrameSource, so they import this package; importing them here,
     # once it is initialised, avoids a cycle.
+    from pipelines.recordings.dispatch import STREAMED_FORMATS, detect_streamed_format, open_streamed
     from pipelines.recordings.native import read_native
     from pipelines.recordings.tum import read_tum
 
     folder = Path(path)
     if not folder.exists():
         raise RecordingError(folder, "does not exist")
+    if format in STREAMED_FORMATS or (format == "auto" and detect_streamed_format(folder)):
+        if intrinsics is not None:
+            intrinsics = _checked_intrinsics(folder, intrinsics)
+        return open_streamed(folder, format=format, intrinsics=intrinsics, options=options)
     if not folder.is_dir():
-        raise RecordingError(folder, "is not a folder; a recording is a folder of images and index files")
+        raise RecordingError(folder, "is not a folder, a ROS or RealSense bag, or a video file (.mp4, .avi, ...)")
     if not any(folder.iterdir()):
         raise RecordingError(folder, "is empty")
     if intrinsics is not None:
@@ -121,10 +136,12 @@ def open_recording(
     if format == "auto":
         format = detect_format(folder)
     if format == "native":
-        return read_native(folder, intrinsics=intrinsics)
+        return read_native(folder, intrinsics=intrinsics, pose_time_offset_s=pose_time_offset_s)
     if format == "tum":
-        return read_tum(folder, intrinsics=intrinsics)
-    raise RecordingError(folder, f"unknown format {format!r}; expected 'auto', 'native' or 'tum'")
+        return read_tum(folder, intrinsics=intrinsics, pose_time_offset_s=pose_time_offset_s)
+    raise RecordingError(
+        folder, f"unknown format {format!r}; expected 'auto', 'native', 'tum', {', '.join(map(repr, STREAMED_FORMATS))}"
+    )
 
 
 def is_number(value: object) -> bool:

@@ -5,10 +5,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pipelines.errors import RecordingError
-from pipelines.frames import CameraModel
+from pipelines.errors import ParameterError, RecordingError
+from pipelines.frames import CameraModel, StereoCalibration
+from pipelines.geometry.rigs import RIG_PRESETS, compose_chain
 from pipelines.recordings import FrameSource, Intrinsics, Recording, is_number, read_ground_truth, read_json_object
-from pipelines.recordings.tum import POSE_TOLERANCE_S, read_pose_file
+from pipelines.recordings.tum import POSE_TOLERANCE_S, read_distortion, read_pose_file
 
 MANIFEST_FORMAT = "iiw-flight"
 MANIFEST_VERSION = 1
@@ -42,6 +43,38 @@ def _rigid_transform(path: Path, value: object, where: str) -> np.ndarray:
     return matrix
 
 
+def _camera_to_body(path: Path, value: object) -> np.ndarray:
+    """A 4x4 transform, a rig preset name ('acis', 'identity'), or a chain of them listed from the camera out."""
+    if isinstance(value, str):
+        if value not in RIG_PRESETS:
+            known = ", ".join(RIG_PRESETS)
+            raise RecordingError(path, f"camera 'camera_to_body' {value!r} is not a known rig ({known})")
+        return RIG_PRESETS[value].copy()
+    # One matrix is a list of four rows of numbers; a chain is a list of matrices and preset names.
+    is_matrix = isinstance(value, list) and all(isinstance(r, list) and all(is_number(v) for v in r) for r in value)
+    if isinstance(value, list) and value and not is_matrix:
+        links = [v if isinstance(v, str) else _rigid_transform(path, v, "camera 'camera_to_body' link") for v in value]
+        try:
+            return compose_chain(links)
+        except ParameterError as error:
+            raise RecordingError(path, f"camera 'camera_to_body': {error}") from None
+    return _rigid_transform(path, value, "camera 'camera_to_body'")
+
+
+def _stereo(path: Path, right: dict) -> StereoCalibration:
+    baseline = right["baseline_m"]
+    if baseline <= 0:
+        raise RecordingError(path, f"camera 'right' 'baseline_m' must be positive, not {baseline!r}")
+    extrinsics = right.get("right_from_left")
+    return StereoCalibration(
+        fx=float(right["fx"]), fy=float(right["fy"]), cx=float(right["cx"]), cy=float(right["cy"]),
+        baseline_m=float(baseline),
+        distortion=read_distortion(path, right.get("distortion"), "camera 'right' 'distortion'"),
+        right_from_left=None if extrinsics is None else _rigid_transform(
+            path, extrinsics, "camera 'right' 'right_from_left'"),
+    )
+
+
 def _camera(path: Path, camera: object, intrinsics: Intrinsics | None) -> CameraModel:
     if not isinstance(camera, dict):
         raise RecordingError(path, "'camera' must be an object")
@@ -71,7 +104,9 @@ def _camera(path: Path, camera: object, intrinsics: Intrinsics | None) -> Camera
         width=int(camera["width"]),
         height=int(camera["height"]),
         depth_scale=float(camera["depth_scale"]),
-        camera_to_body=_rigid_transform(path, camera["camera_to_body"], "camera 'camera_to_body'"),
+        camera_to_body=_camera_to_body(path, camera["camera_to_body"]),
+        distortion=read_distortion(path, camera.get("distortion"), "camera 'distortion'"),
+        right=None if right is None else _stereo(path, right),
     )
 
 
@@ -85,8 +120,10 @@ def _listed_file(folder: Path, manifest: Path, frame: dict, key: str, number: in
     return path
 
 
-def read_native(folder: Path, *, intrinsics: Intrinsics | None = None) -> Recording:
-    """Validate a native flight folder and index its frames; `intrinsics` overrides the manifest's fx, fy, cx, cy."""
+def read_native(folder: Path, *, intrinsics: Intrinsics | None = None, pose_time_offset_s: float = 0.0) -> Recording:
+    """Validate a native flight folder and index its frames; `intrinsics` overrides the manifest's fx, fy, cx, cy.
+
+    Each frame's pose is interpolated to its timestamp plus pose_time_offset_s (the pose clock's lead)."""
     manifest_path = folder / "manifest.json"
     if not manifest_path.is_file():
         raise RecordingError(manifest_path, "is missing; a native flight needs one")
@@ -122,14 +159,14 @@ def read_native(folder: Path, *, intrinsics: Intrinsics | None = None) -> Record
             raise RecordingError(manifest_path, f"frame {number} 'timestamp' must be a number, not {timestamp!r}")
         colour = _listed_file(folder, manifest_path, frame, "colour", number)
         depth = _listed_file(folder, manifest_path, frame, "depth", number) if frame.get("depth") is not None else None
-        if stereo:
-            _listed_file(folder, manifest_path, frame, "right", number)
-        pose = track.nearest(float(timestamp), tolerance_s=POSE_TOLERANCE_S)
+        right = _listed_file(folder, manifest_path, frame, "right", number) if stereo else None
+        pose = track.at(float(timestamp) + pose_time_offset_s, tolerance_s=POSE_TOLERANCE_S)
         if pose is None:
             raise RecordingError(
                 track.path, f"has no pose within {POSE_TOLERANCE_S} s of frame {number} (t = {timestamp})"
             )
-        sources.append(FrameSource(timestamp=float(timestamp), colour=colour, depth=depth, body_to_world=pose))
+        sources.append(FrameSource(timestamp=float(timestamp), colour=colour, depth=depth, body_to_world=pose,
+                                   right=right))
 
     return Recording(
         path=folder,

@@ -15,7 +15,7 @@ import numpy as np
 
 from pipelines.errors import RecordingError
 from pipelines.frames import CameraModel
-from pipelines.geometry.poses import pose_matrix
+from pipelines.geometry.poses import interpolate_pose, pose_matrix
 from pipelines.recordings import FrameSource, Intrinsics, Recording, is_number, read_ground_truth, read_json_object
 from pipelines.recordings.images import image_size
 
@@ -39,6 +39,12 @@ class PoseTrack:
         """(4, 4) pose whose timestamp is nearest to `timestamp`, or None if none is within tolerance_s."""
         found = nearest_within(self.timestamps, timestamp, tolerance_s=tolerance_s)
         return None if found is None else self.poses[found]
+
+    def at(self, timestamp: float, *, tolerance_s: float) -> np.ndarray | None:
+        """(4, 4) pose interpolated to `timestamp` (linear position, SLERP rotation) between the samples around
+        it, or None when no sample is within tolerance_s (outside the track's coverage, or a tracking gap)."""
+        order = np.argsort(self.timestamps, kind="stable")
+        return interpolate_pose(self.timestamps[order], self.poses[order], timestamp, tolerance_s=tolerance_s)
 
 
 def nearest_within(times: np.ndarray, timestamp: float, *, tolerance_s: float) -> int | None:
@@ -120,8 +126,20 @@ def _read_index_file(path: Path) -> list[tuple[float, str]]:
     return entries
 
 
+def read_distortion(path: Path, value: object, where: str) -> tuple[float, ...]:
+    """OpenCV distortion coefficients from a JSON value: null or a list of 4, 5, 8, 12 or 14 numbers
+    (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [tx ty]]]]); () for null or all zeros."""
+    if value is None:
+        return ()
+    if not (isinstance(value, list) and len(value) in (4, 5, 8, 12, 14) and all(is_number(v) for v in value)):
+        raise RecordingError(path, f"{where} must be null or a list of 4, 5, 8, 12 or 14 OpenCV coefficients "
+                                   f"(k1 k2 p1 p2 [k3 ...]), not {value!r}")
+    return tuple(float(v) for v in value) if any(value) else ()
+
+
 def _read_intrinsics_file(path: Path) -> dict:
-    """intrinsics.json: fx, fy, cx, cy required; width, height, depth_scale optional (other keys ignored)."""
+    """intrinsics.json: fx, fy, cx, cy required; width, height, depth_scale, distortion optional (other keys
+    ignored)."""
     data = read_json_object(path)
     missing = [key for key in ("fx", "fy", "cx", "cy") if key not in data]
     if missing:
@@ -163,15 +181,16 @@ def _camera(folder: Path, intrinsics: Intrinsics | None, first_colour: Path) -> 
         height=height,
         depth_scale=float(stored.get("depth_scale", TUM_DEPTH_SCALE)),
         camera_to_body=np.eye(4),
+        distortion=read_distortion(json_path, stored.get("distortion"), "'distortion'"),
     )
 
 
-def _standard_sources(folder: Path) -> tuple[list[FrameSource], int]:
+def _standard_sources(folder: Path, *, pose_time_offset_s: float = 0.0) -> tuple[list[FrameSource], int]:
     """Frames of the rgb.txt/depth.txt/groundtruth.txt layout, and the count of listed frames left out.
 
     A frame is left out when its colour file is absent or, as the TUM association tools do, when no pose lies
     within the tolerance (the motion capture covers less time than the camera); a recording left with no frame
-    at all is an error.
+    at all is an error. Poses are interpolated to the frame's time plus pose_time_offset_s (the pose clock's lead).
     """
     rgb_index = folder / "rgb.txt"
     listed = _read_index_file(rgb_index)
@@ -185,7 +204,7 @@ def _standard_sources(folder: Path) -> tuple[list[FrameSource], int]:
             skipped += 1
             continue
         depth_at = nearest_within(depth_times, timestamp, tolerance_s=DEPTH_TOLERANCE_S)
-        pose = track.nearest(timestamp, tolerance_s=POSE_TOLERANCE_S)
+        pose = track.at(timestamp + pose_time_offset_s, tolerance_s=POSE_TOLERANCE_S)
         if pose is None:
             skipped += 1
             continue
@@ -240,10 +259,13 @@ def _keyframe_sources(folder: Path) -> tuple[list[FrameSource], int]:
     return sources, len(row_of) - len(sources)
 
 
-def read_tum(folder: Path, *, intrinsics: Intrinsics | None = None) -> Recording:
-    """Validate a TUM RGB-D folder (standard or key-frame layout) and index its frames."""
+def read_tum(folder: Path, *, intrinsics: Intrinsics | None = None, pose_time_offset_s: float = 0.0) -> Recording:
+    """Validate a TUM RGB-D folder (standard or key-frame layout) and index its frames.
+
+    pose_time_offset_s: seconds added to each image timestamp before its pose is looked up (standard layout;
+    key-frames are paired by index)."""
     if (folder / "rgb.txt").is_file():
-        sources, skipped = _standard_sources(folder)
+        sources, skipped = _standard_sources(folder, pose_time_offset_s=pose_time_offset_s)
     else:
         sources, skipped = _keyframe_sources(folder)
     return Recording(

@@ -11,6 +11,7 @@ import shutil
 import uuid
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -61,6 +62,12 @@ def write_native(
             if frame.depth is not None:
                 entry["depth"] = f"depth/{stem}"
                 _write_depth(staging / entry["depth"], frame, camera, depth_scale=camera.depth_scale)
+            if camera.right is not None:
+                if frame.right is None:
+                    raise RecordingError(out_dir, f"frame {frame.index} has no right image, but the camera is stereo")
+                (staging / "right").mkdir(exist_ok=True)
+                entry["right"] = f"right/{stem}"
+                _write_colour(staging / entry["right"], replace(frame, colour=frame.right), camera)
             listed.append(entry)
             pose_lines.append(_pose_line(frame.timestamp, _checked_pose(frame, out_dir)))
             if progress is not None:
@@ -74,7 +81,9 @@ def write_native(
             "name": name,
             "structure": {"kind": structure["kind"], "identifier": structure["identifier"]},
             "camera": {**_intrinsics(camera), "depth_scale": float(camera.depth_scale),
-                       "camera_to_body": np.asarray(camera.camera_to_body, dtype=float).tolist(), "right": None},
+                       "camera_to_body": np.asarray(camera.camera_to_body, dtype=float).tolist(),
+                       **({"distortion": list(camera.distortion)} if camera.distortion else {}),
+                       "right": _stereo(camera)},
             "frames": listed,
         }
         _write_json(staging / "manifest.json", manifest)
@@ -203,6 +212,20 @@ def _pose_line(timestamp: float, pose: np.ndarray) -> str:
     """TUM pose line 'timestamp tx ty tz qx qy qz qw' for a (4, 4) pose."""
     values = [*pose[:3, 3], *matrix_to_quaternion(pose[:3, :3])]
     return f"{timestamp:.6f} " + " ".join(f"{v:.9f}" for v in values) + "\n"
+
+
+def _stereo(camera: CameraModel) -> dict | None:
+    """The manifest's "right" entry (docs/flight-format.md), None for a single camera."""
+    right = camera.right
+    if right is None:
+        return None
+    entry = {"fx": float(right.fx), "fy": float(right.fy), "cx": float(right.cx), "cy": float(right.cy),
+             "baseline_m": float(right.baseline_m)}
+    if right.distortion:
+        entry["distortion"] = list(right.distortion)
+    if right.right_from_left is not None:
+        entry["right_from_left"] = np.asarray(right.right_from_left, dtype=float).tolist()
+    return entry
 
 
 def _intrinsics(camera: CameraModel) -> dict:

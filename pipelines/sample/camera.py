@@ -1,15 +1,10 @@
 """The RGB-D camera of the sample flights and its mounting on the vehicle."""
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import replace
 
-from pipelines.frames import CameraModel
-
-# The ACIS rig (Eq. 2 of the ACIS paper): camera z (forward) -> body x, camera x (right) -> body -y,
-# camera y (down) -> body -z, the camera 0.13 m ahead of the body origin.
-ACIS_CAMERA_TO_BODY = np.array(
-    [[0.0, 0.0, 1.0, 0.13], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
-)
+from pipelines.frames import CameraModel, StereoCalibration
+from pipelines.geometry.rigs import ACIS_CAMERA_TO_BODY
 
 SAMPLE_CAMERA = CameraModel(
     fx=600.0,
@@ -21,3 +16,9 @@ SAMPLE_CAMERA = CameraModel(
     depth_scale=1000.0,
     camera_to_body=ACIS_CAMERA_TO_BODY,
 )
+
+
+def stereo_camera(baseline_m: float) -> CameraModel:
+    """SAMPLE_CAMERA with an ideal right camera (same intrinsics, no distortion) baseline_m along its +x."""
+    c = SAMPLE_CAMERA
+    return replace(c, right=StereoCalibration(fx=c.fx, fy=c.fy, cx=c.cx, cy=c.cy, baseline_m=baseline_m))

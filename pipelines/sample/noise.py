@@ -31,12 +31,13 @@ def expose(radiance: np.ndarray, *, gain: np.ndarray, rng: np.random.Generator) 
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
 
 
-def sense_depth(depth: np.ndarray, *, rng: np.random.Generator) -> np.ndarray:
-    """(H, W) float32 exact depth, metres -> sensor depth: noise std 0.005 z^2, 1 mm steps, 0 in holes.
+def sense_depth(depth: np.ndarray, *, rng: np.random.Generator, noise_per_m2: float = DEPTH_NOISE_PER_M2) -> np.ndarray:
+    """(H, W) float32 exact depth, metres -> sensor depth: noise std noise_per_m2 z^2 (default 0.005), 1 mm
+    steps, 0 in holes.
 
     Holes are a few elliptical blobs plus DROPOUT_FRACTION of single pixels.
     """
-    noisy = depth + rng.standard_normal(depth.shape, dtype=np.float32) * (DEPTH_NOISE_PER_M2 * depth * depth)
+    noisy = depth + rng.standard_normal(depth.shape, dtype=np.float32) * (np.float32(noise_per_m2) * depth * depth)
     sensed = (np.rint(noisy / DEPTH_STEP_M) * DEPTH_STEP_M).astype(np.float32)
     holes = np.zeros(depth.shape, dtype=np.uint8)
     height, width = depth.shape

@@ -27,12 +27,14 @@ _ANGLE_JITTER_DEG = 0.25
 
 
 def body_poses(
-    trajectory: Trajectory, *, frames: int, camera_to_body: np.ndarray, rng: np.random.Generator
+    trajectory: Trajectory, *, frames: int, camera_to_body: np.ndarray, rng: np.random.Generator,
+    standoff_m: float = _STANDOFF_M,
 ) -> list[np.ndarray]:
     """`frames` (4, 4) float64 body-to-world poses, evenly spaced along the trajectory's path.
 
     The body is level (x toward the panel, z up) apart from the jitter; the camera, placed by
-    camera_to_body, keeps 0.93-1.07 m from the panel, the distance swinging slowly along the path.
+    camera_to_body, keeps standoff_m +- 7 % (0.93-1.07 m by default) from the panel, the distance swinging
+    slowly along the path.
     """
     if trajectory not in _WAYPOINTS:
         raise ParameterError(f"trajectory must be one of {sorted(_WAYPOINTS)}, not {trajectory!r}")
@@ -44,7 +46,8 @@ def body_poses(
     y = np.interp(travelled, ends, waypoints[:, 0])
     z = np.interp(travelled, ends, waypoints[:, 1])
     phase = rng.uniform(0.0, 2 * np.pi)
-    standoff = _STANDOFF_M + _STANDOFF_SWING_M * np.sin(2 * np.pi * travelled / _STANDOFF_PERIOD_M + phase)
+    swing = np.sin(2 * np.pi * travelled / _STANDOFF_PERIOD_M + phase)
+    standoff = standoff_m * (1.0 + _STANDOFF_SWING_M / _STANDOFF_M * swing)
     poses = []
     for i in range(frames):
         camera_position = np.array([PANEL_X - standoff[i], y[i], z[i]])

@@ -13,7 +13,9 @@ class PipelineEntryOut(BaseModel):
     name: str
     summary: str
     params: dict[str, Any] = Field(description="JSON schema of the parameters, with slider step and unit.")
+    inputs: list[str] = Field(description="Images it needs besides the frame: ['right'] for a stereo filter.")
 
     @classmethod
     def of(cls, entry: Entry) -> PipelineEntryOut:
-        return cls(kind=entry.kind, name=entry.name, summary=entry.summary, params=entry.schema())
+        return cls(kind=entry.kind, name=entry.name, summary=entry.summary, params=entry.schema(),
+                   inputs=list(entry.inputs))

@@ -1,14 +1,14 @@
 """Findings: a flight's list and exports, and one finding with its observations."""
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Query, Response
 from fastapi.responses import JSONResponse
 
 from server.api import SessionDep
 from server.findings.schemas import FindingDetail, FindingOut
-from server.findings.service import SortKey, export_csv, export_json, get_finding, list_findings
+from server.findings.service import FindingFilter, SortKey, export_csv, export_json, get_finding, list_findings
 from server.flights.service import get_flight
 
 router = APIRouter(tags=["findings"])
@@ -16,8 +16,18 @@ router = APIRouter(tags=["findings"])
 
 
 @router.get("/api/flights/{flight_id}/findings", response_model=list[FindingOut], summary="A flight's findings")
-def findings(flight_id: str, session: SessionDep, sort: SortKey = "confidence") -> list[FindingOut]:
-    found = list_findings(session, flight_id=get_flight(session, flight_id).id, sort=sort)
+def findings(
+    flight_id: str, session: SessionDep, sort: SortKey = "confidence",
+    min_confidence: Annotated[float | None, Query(ge=0, le=1, description="Only findings at least this sure")] = None,
+    kind: Annotated[list[str], Query(description="Only these classes (repeat the parameter)")] = [],  # noqa: B006
+    status: Annotated[list[str], Query(description="Only these statuses (repeat the parameter)")] = [],  # noqa: B006
+    min_length_mm: Annotated[float | None, Query(ge=0)] = None,
+    max_length_mm: Annotated[float | None, Query(ge=0)] = None,
+    run: Annotated[int | None, Query(ge=1, description="Processing run number; default: the latest complete")] = None,
+) -> list[FindingOut]:
+    where = FindingFilter(min_confidence=min_confidence, kinds=tuple(kind), statuses=tuple(status),
+                          min_length_mm=min_length_mm, max_length_mm=max_length_mm)
+    found = list_findings(session, flight_id=get_flight(session, flight_id).id, sort=sort, where=where, run=run)
     return [FindingOut.of(f) for f in found]
 
 

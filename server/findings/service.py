@@ -3,29 +3,69 @@ from __future__ import annotations
 
 import csv
 import io
+from dataclasses import dataclass
 from typing import Any, Literal
 
+import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from server.errors import NotFound
 from server.models import Finding, Flight
+from server.runs.service import get_run, latest_run_id
 
-EXPORT_COLUMNS = ("id", "kind", "x", "y", "z", "confidence", "observations", "length_mm", "status")
+EXPORT_COLUMNS = ("id", "kind", "x", "y", "z", "confidence", "observations", "length_mm", "status",
+                  "sigma_x_mm", "sigma_y_mm", "sigma_z_mm", "width_max_mm", "width_mean_mm")
 
 
-SortKey = Literal["confidence", "length", "id"]
+SortKey = Literal["confidence", "length", "id", "kind", "status"]
 # Most severe first: high confidence, long cracks (unmeasured ones last); ids in the order they were found.
 _ORDER = {
     "confidence": (Finding.confidence.desc(), Finding.id),
     "length": (Finding.length_mm.is_(None), Finding.length_mm.desc(), Finding.id),
     "id": (Finding.id,),
+    "kind": (Finding.kind, Finding.confidence.desc(), Finding.id),
+    "status": (Finding.status, Finding.confidence.desc(), Finding.id),
 }
 
 
-def list_findings(session: Session, *, flight_id: int, sort: SortKey = "confidence") -> list[Finding]:
-    """A flight's findings in the order `sort` names (default: most confident first)."""
-    query = select(Finding).where(Finding.flight_id == flight_id).order_by(*_ORDER[sort])
+@dataclass(frozen=True)
+class FindingFilter:
+    """Which findings a triage queue shows; an empty tuple or None means no limit on that property."""
+
+    min_confidence: float | None = None
+    kinds: tuple[str, ...] = ()
+    statuses: tuple[str, ...] = ()
+    min_length_mm: float | None = None
+    max_length_mm: float | None = None
+
+    def conditions(self) -> list:
+        found = []
+        if self.min_confidence is not None:
+            found.append(Finding.confidence >= self.min_confidence)
+        if self.kinds:
+            found.append(Finding.kind.in_(self.kinds))
+        if self.statuses:
+            found.append(Finding.status.in_(self.statuses))
+        if self.min_length_mm is not None:
+            found.append(Finding.length_mm >= self.min_length_mm)
+        if self.max_length_mm is not None:
+            found.append(Finding.length_mm <= self.max_length_mm)
+        return found
+
+
+def list_findings(
+    session: Session, *, flight_id: int, sort: SortKey = "confidence", run: int | None = None,
+    where: FindingFilter | None = None,
+) -> list[Finding]:
+    """The findings of run number `run` of a flight (default: its latest complete run; none while it has none),
+    in the order `sort` names (default: most confident first), limited to those `where` lets through."""
+    if run is None:
+        run_id = latest_run_id(session, flight_id=flight_id)
+    else:
+        run_id = get_run(session, flight_id=flight_id, number=run).id
+    query = select(Finding).where(Finding.flight_id == flight_id, Finding.run_id == run_id,
+                                  *(where.conditions() if where else [])).order_by(*_ORDER[sort])
     return list(session.scalars(query))
 
 
@@ -46,7 +86,22 @@ def finding_record(finding: Finding) -> dict[str, Any]:
         "observations": finding.observation_count,
         "length_mm": None if finding.length_mm is None else round(finding.length_mm, 1),
         "status": finding.status,
+        "position_sigma_mm": position_sigma_mm(finding),
+        "width_max_mm": _rounded(finding.width_max_mm, 2),
+        "width_mean_mm": _rounded(finding.width_mean_mm, 2),
     }
+
+
+def position_sigma_mm(finding: Finding) -> list[float] | None:
+    """Standard deviations of x, y, z in millimetres (the covariance's diagonal, rooted); None without one
+    (the ACIS method gives none)."""
+    if finding.covariance is None:
+        return None
+    return [float(np.sqrt(max(finding.covariance[k][k], 0.0)) * 1000.0) for k in range(3)]
+
+
+def _rounded(value: float | None, digits: int) -> float | None:
+    return None if value is None else round(value, digits)
 
 
 def export_json(session: Session, *, flight: Flight) -> dict[str, Any]:
@@ -63,6 +118,9 @@ def export_csv(session: Session, *, flight: Flight) -> str:
     writer.writerow(EXPORT_COLUMNS)
     for record in export_json(session, flight=flight)["findings"]:
         x, y, z = record["position"]
+        sigmas = record["position_sigma_mm"] or [None] * 3
         writer.writerow([record["id"], record["kind"], x, y, z, record["confidence"],
-                         record["observations"], record["length_mm"], record["status"]])
+                         record["observations"], record["length_mm"], record["status"],
+                         *(None if v is None else round(v, 2) for v in sigmas),
+                         record["width_max_mm"], record["width_mean_mm"]])
     return out.getvalue()

@@ -1,8 +1,8 @@
-"""Ingest: read a recording, run the pipeline on every frame, locate and fuse detections, store it all at once.
+"""Ingest: read a recording, store its frames, process each (pipelines.processing), fuse, store it all at once.
 
-The whole flight is written in one transaction and its artefact folder is renamed into place just before the
-commit, so a failed or interrupted ingest leaves no flight behind (at most an orphaned temporary folder, which
-the next ingest sweeps away).
+The whole flight, with its processing run 1, is written in one transaction and its artefact folder is renamed
+into place just before the commit, so a failed or interrupted ingest leaves no flight behind (at most an
+orphaned temporary folder, which the next ingest sweeps away).
 """
 from __future__ import annotations
 
@@ -10,38 +10,23 @@ import shutil
 import time
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from pipelines import registry
 from pipelines.frames import CameraModel
-from pipelines.geometry.backproject import Observation, locate_detection
-from pipelines.geometry.fusion import fuse_observations
-from pipelines.geometry.structure import StructureAccumulator
+from pipelines.geometry.structure import TsdfVolume
 from pipelines.recordings import Recording
+from pipelines.recordings.structure_model import StructureModel
 from server.db import transaction
-from server.frames.storage import FlightStore, encode_mask_png
-from server.models import Camera, Detection, Finding, Flight, Frame, Structure, utcnow
+from server.frames.storage import FlightStore
+from server.models import Camera, Flight, Frame, ProcessingRun, Structure, utcnow
+from server.runs.pipeline import PipelineChoice
+from server.runs.results import store_results
 
 TEMPORARY_SUFFIX = ".partial"
-DEFAULT_DETECTOR = "baseline"
-DEFAULT_GATE_M = 0.15
 STALE_PARTIAL_S = 3600.0
-
-
-@dataclass(frozen=True)
-class PipelineChoice:
-    """The detector (and its parameters) an ingest runs on every frame; stored with the flight as provenance."""
-
-    detector: str = DEFAULT_DETECTOR
-    params: dict[str, Any] = field(default_factory=dict)
-    gate_m: float = DEFAULT_GATE_M
-    # False gives the ACIS rule exactly as published (the benchmark compares both).
-    keep_same_frame_apart: bool = True
 
 
 def ingest_recording(
@@ -52,15 +37,17 @@ def ingest_recording(
     choice: PipelineChoice = PipelineChoice(),
     name: str | None = None,
     progress: Callable[[int, int], None] | None = None,
+    fingerprint: str | None = None,
+    structure_model: StructureModel | None = None,
 ) -> int:
-    """Store `recording` as a new complete flight and return its id. Nothing is kept if any step fails."""
-    detector = registry.get("detector", choice.detector)
-    params = detector.validate(choice.params)
-    pipeline = {
-        "filters": [],
-        "detector": {"name": detector.name, "params": params.model_dump(), "schema": detector.schema()},
-        "fusion": {"method": "acis-duplicate-rejection", "gate_m": choice.gate_m, "same_frame_kept_apart": choice.keep_same_frame_apart},
-    }
+    """Store `recording` as a new complete flight and return its id. Nothing is kept if any step fails.
+    structure_model: a model of the structure, already in the world frame, kept for the 3D scene.
+
+    fingerprint: the recording's content hash (pipelines.recordings.fingerprint), stored so that a second
+    ingest of the same recording can be reported (server.recordings.service.check_duplicate).
+    """
+    pipeline = choice.resolve()
+    provenance = pipeline.provenance()
     flights_dir = data_dir / "flights"
     _sweep_partial_folders(flights_dir)
     folder = uuid.uuid4().hex
@@ -76,19 +63,43 @@ def ingest_recording(
                 status="ingesting",
                 created_at=utcnow(),
                 artefact_dir=f"flights/{folder}",
-                pipeline=pipeline,
+                pipeline=provenance,
                 fusion_gate_m=choice.gate_m,
                 camera=_camera_row(recording.camera),
+                source_fingerprint=fingerprint,
             )
+            run = ProcessingRun(number=1, status="running", pipeline=provenance, frame_count=recording.frame_count,
+                                created_at=flight.created_at)
+            flight.runs.append(run)
             session.add(flight)
-            rows, observations = _process_frames(
-                session, flight=flight, recording=recording, detector=detector, params=params,
-                store=store, progress=progress,
-            )
-            _store_findings(flight=flight, rows=rows, observations=observations, choice=choice)
+            camera = recording.camera
+            structure = TsdfVolume()
+            processed = []
+            for frame in recording.frames():
+                colour_path, depth_path = store.save_frame(frame.index, frame.colour, frame.depth)
+                frame_row = Frame(index=frame.index, timestamp=frame.timestamp,
+                                  body_to_world=frame.body_to_world.tolist(), colour_path=colour_path,
+                                  depth_path=depth_path,
+                                  right_path=None if frame.right is None else store.save_right(frame.index, frame.right))
+                flight.frames.append(frame_row)
+                result = pipeline.process(frame, camera=camera)
+                processed.append((frame_row, result))
+                depth = frame.depth if frame.depth is not None else result.stereo_depth
+                if depth is not None:
+                    structure.add(depth, frame.colour, camera=camera,
+                                  camera_to_world=frame.camera_to_world(camera))
+                if progress is not None:
+                    progress(frame.index + 1, recording.frame_count)
+            store.save_structure(structure.points(), structure.colours())
+            if structure_model is not None:
+                store.save_structure_model(structure_model.vertices, structure_model.faces)
+            session.flush()
+            store_results(session, run=run, pipeline=pipeline,
+                          results=[(frame_row.id, result) for frame_row, result in processed])
             flight.frame_count = recording.frame_count
-            flight.status = "complete"
-            flight.completed_at = utcnow()
+            flight.status = run.status = "complete"
+            flight.completed_at = run.completed_at = utcnow()
+            run.frames_done = recording.frame_count
             session.flush()
             flight_id = flight.id
             store.root.rename(final_root)
@@ -97,68 +108,6 @@ def ingest_recording(
         shutil.rmtree(final_root, ignore_errors=True)
         raise
     return flight_id
-
-
-def _process_frames(session, *, flight, recording, detector, params, store, progress):
-    """Detect and locate on every frame; returns the detection rows and their observations, in the same order."""
-    camera = recording.camera
-    structure = StructureAccumulator()
-    rows: list[Detection] = []
-    observations: list[Observation | None] = []
-    params_record = params.model_dump()
-    for frame in recording.frames():
-        colour_path, depth_path = store.save_frame(frame.index, frame.colour, frame.depth)
-        frame_row = Frame(
-            index=frame.index, timestamp=frame.timestamp, body_to_world=frame.body_to_world.tolist(),
-            colour_path=colour_path, depth_path=depth_path,
-        )
-        flight.frames.append(frame_row)
-        for detection in detector.run(frame.colour, params):
-            observation = None
-            if frame.depth is not None:
-                observation = locate_detection(
-                    detection, depth=frame.depth, camera=camera, body_to_world=frame.body_to_world
-                )
-            row = _detection_row(detection, observation, detector=detector.name, params=params_record)
-            frame_row.detections.append(row)
-            rows.append(row)
-            observations.append(observation)
-        if frame.depth is not None:
-            structure.add(frame.depth, frame.colour, camera=camera, camera_to_world=frame.camera_to_world(camera))
-        if progress is not None:
-            progress(frame.index + 1, recording.frame_count)
-    store.save_structure(structure.points(), structure.colours())
-    session.flush()
-    return rows, observations
-
-
-def _store_findings(*, flight, rows, observations, choice: PipelineChoice) -> None:
-    located = [(row, obs) for row, obs in zip(rows, observations) if obs is not None]
-    frames = [row.frame.index for row, _ in located] if choice.keep_same_frame_apart else None
-    clusters = fuse_observations([obs for _, obs in located], gate_m=choice.gate_m, frames=frames)
-    for cluster in clusters:
-        x, y, z = (float(v) for v in cluster.position)
-        finding = Finding(
-            kind=cluster.kind, x=x, y=y, z=z,
-            length_mm=None if cluster.length_m is None else float(cluster.length_m) * 1000.0,
-            confidence=float(cluster.confidence), observation_count=len(cluster.members), status="new",
-        )
-        finding.detections = [located[i][0] for i in cluster.members]
-        flight.findings.append(finding)
-
-
-def _detection_row(detection, observation: Observation | None, *, detector: str, params: dict) -> Detection:
-    x0, y0, x1, y1 = (int(v) for v in detection.bbox)
-    row = Detection(
-        detector=detector, params=params, kind=detection.kind, confidence=float(detection.confidence),
-        x0=x0, y0=y0, x1=x1, y1=y1, mask_png=encode_mask_png(detection.mask), truncated=False,
-    )
-    if observation is not None:
-        row.x, row.y, row.z = (float(v) for v in observation.position)
-        row.depth_m = float(observation.depth_m)
-        row.length_mm = float(observation.length_m) * 1000.0
-        row.truncated = bool(observation.truncated)
-    return row
 
 
 def _camera_row(camera: CameraModel) -> Camera:

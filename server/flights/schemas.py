@@ -7,6 +7,13 @@ from typing import Any
 from pydantic import BaseModel, Field
 
 from server.models import Flight
+from server.runs.service import latest_complete_run
+
+
+def _finding_count(flight: Flight) -> int:
+    """Findings of the flight's latest complete run (what the findings list shows by default)."""
+    run = latest_complete_run(flight)
+    return 0 if run is None else len(run.findings)
 
 
 class StructureOut(BaseModel):
@@ -45,7 +52,7 @@ class FlightSummary(BaseModel):
             status=flight.status,
             ready=flight.status == "complete",
             frame_count=flight.frame_count,
-            finding_count=len(flight.findings),
+            finding_count=_finding_count(flight),
             created_at=flight.created_at,
             completed_at=flight.completed_at,
         )
@@ -74,7 +81,7 @@ class FlightDetail(FlightSummary):
                 fx=camera.fx, fy=camera.fy, cx=camera.cx, cy=camera.cy, width=camera.width, height=camera.height,
                 depth_scale=camera.depth_scale, camera_to_body=camera.camera_to_body,
             ),
-            counts=FlightCounts(frames=flight.frame_count, detections=detection_count, findings=len(flight.findings)),
+            counts=FlightCounts(frames=flight.frame_count, detections=detection_count, findings=_finding_count(flight)),
             pipeline=flight.pipeline,
             fusion_gate_m=flight.fusion_gate_m,
         )

@@ -12,6 +12,7 @@ from server.errors import NotFound
 from server.frames.overlay import OverlayMark, draw_marks
 from server.frames.storage import decode_mask_png, encode_jpeg, load_colour, read_bytes
 from server.models import Camera, Detection, FindingDetection, Frame
+from server.runs.service import latest_run_id
 
 
 @dataclass(frozen=True)
@@ -27,11 +28,11 @@ def list_frames(session: Session, *, flight_id: int) -> list[Frame]:
 
 
 def detection_counts(session: Session, *, flight_id: int) -> dict[int, int]:
-    """Frame index -> number of detections, for the frames of a flight that have any."""
+    """Frame index -> number of detections of the latest complete run, for the frames of a flight that have any."""
     query = (
         select(Frame.index, func.count(Detection.id))
         .join(Detection, Detection.frame_id == Frame.id)
-        .where(Frame.flight_id == flight_id)
+        .where(Frame.flight_id == flight_id, Detection.run_id == latest_run_id(session, flight_id=flight_id))
         .group_by(Frame.index)
     )
     return {index: count for index, count in session.execute(query)}
@@ -52,11 +53,11 @@ def camera_position(frame: Frame, camera: Camera) -> list[float]:
 
 
 def frame_detections(session: Session, *, frame: Frame) -> list[FrameDetection]:
-    """A frame's detections, most confident first, each with its finding id."""
+    """A frame's detections in its flight's latest complete run, most confident first, each with its finding id."""
     query = (
         select(Detection, FindingDetection.finding_id)
         .outerjoin(FindingDetection, FindingDetection.detection_id == Detection.id)
-        .where(Detection.frame_id == frame.id)
+        .where(Detection.frame_id == frame.id, Detection.run_id == latest_run_id(session, flight_id=frame.flight_id))
         .order_by(Detection.confidence.desc(), Detection.id)
     )
     return [FrameDetection(detection, finding_id) for detection, finding_id in session.execute(query)]

@@ -10,6 +10,7 @@ from server.errors import NotFound
 
 JPEG_QUALITY = 92
 STRUCTURE_FILE = "structure.npz"
+STRUCTURE_MODEL_FILE = "structure_model.npz"
 
 
 def encode_jpeg(rgb: np.ndarray) -> bytes:
@@ -53,14 +54,31 @@ class FlightStore:
 
     def save_frame(self, index: int, colour: np.ndarray, depth: np.ndarray | None) -> tuple[str, str | None]:
         """Write a frame's colour (JPEG) and depth (16-bit PNG, millimetres); returns their relative paths."""
-        (self.root / "frames").mkdir(parents=True, exist_ok=True)
-        (self.root / "frames" / f"{index:06d}.jpg").write_bytes(encode_jpeg(colour))
         if depth is None:
+            return self.save_encoded_frame(index, colour_jpeg=encode_jpeg(colour), depth_png=None)
+        ok, depth_png = cv2.imencode(".png", np.clip(np.round(depth * 1000.0), 0, 65535).astype(np.uint16))
+        if not ok:
+            raise OSError(f"could not encode the depth frame {index}")
+        return self.save_encoded_frame(index, colour_jpeg=encode_jpeg(colour), depth_png=depth_png.tobytes())
+
+    def save_encoded_frame(self, index: int, *, colour_jpeg: bytes, depth_png: bytes | None) -> tuple[str, str | None]:
+        """save_frame for images already encoded as stored (a live frame's depth arrives as a millimetre PNG, and
+        encoding it again would cost a tenth of a second a frame)."""
+        (self.root / "frames").mkdir(parents=True, exist_ok=True)
+        (self.root / "frames" / f"{index:06d}.jpg").write_bytes(colour_jpeg)
+        if depth_png is None:
             return self.colour_path(index), None
-        millimetres = np.clip(np.round(depth * 1000.0), 0, 65535).astype(np.uint16)
-        if not cv2.imwrite(str(self.root / "frames" / f"{index:06d}_depth.png"), millimetres):
-            raise OSError(f"could not write the depth frame {index} under {self.root}")
+        (self.root / "frames" / f"{index:06d}_depth.png").write_bytes(depth_png)
         return self.colour_path(index), self.depth_path(index)
+
+    def right_path(self, index: int) -> str:
+        return f"{self.relative}/frames/{index:06d}_right.jpg"
+
+    def save_right(self, index: int, right: np.ndarray) -> str:
+        """Write the right image of a stereo frame (JPEG); returns its relative path."""
+        (self.root / "frames").mkdir(parents=True, exist_ok=True)
+        (self.root / "frames" / f"{index:06d}_right.jpg").write_bytes(encode_jpeg(right))
+        return self.right_path(index)
 
     def save_structure(self, points: np.ndarray, colours: np.ndarray) -> None:
         self.root.mkdir(parents=True, exist_ok=True)
@@ -74,6 +92,19 @@ class FlightStore:
         with np.load(path) as data:
             return data["points"], data["colours"]
 
+    def save_structure_model(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+        """A loaded structure model (pipelines.recordings.structure_model), world metres, for the 3D scene."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(self.root / STRUCTURE_MODEL_FILE, vertices=vertices, faces=faces)
+
+    def load_structure_model(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(N, 3) float32 vertices and (M, 3) int32 faces of the flight's structure model, None without one."""
+        path = self.root / STRUCTURE_MODEL_FILE
+        if not path.is_file():
+            return None
+        with np.load(path) as data:
+            return data["vertices"], data["faces"]
+
 
 def read_bytes(data_dir: Path, relative: str) -> bytes:
     path = data_dir / relative
@@ -84,5 +115,25 @@ def read_bytes(data_dir: Path, relative: str) -> bytes:
 
 def load_colour(data_dir: Path, relative: str) -> np.ndarray:
     """A stored colour frame as (H, W, 3) uint8 RGB."""
-    image = cv2.imdecode(np.frombuffer(read_bytes(data_dir, relative), np.uint8), cv2.IMREAD_COLOR)
+    return decode_colour(read_bytes(data_dir, relative), name=str(data_dir / relative))
+
+
+def load_depth(data_dir: Path, relative: str) -> np.ndarray:
+    """A stored depth frame (16-bit PNG, millimetres) as (H, W) float32 metres, 0 where missing."""
+    return decode_depth(read_bytes(data_dir, relative), name=str(data_dir / relative))
+
+
+def decode_colour(data: bytes, *, name: str) -> np.ndarray:
+    """A stored colour frame's JPEG bytes as (H, W, 3) uint8 RGB; `name` says where they came from."""
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise NotFound(f"stored image is unreadable: {name}")
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def decode_depth(data: bytes, *, name: str) -> np.ndarray:
+    """A stored depth frame's 16-bit PNG bytes (millimetres) as (H, W) float32 metres, 0 where missing."""
+    millimetres = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if millimetres is None or millimetres.dtype != np.uint16:
+        raise NotFound(f"stored depth image is unreadable: {name}")
+    return millimetres.astype(np.float32) / np.float32(1000.0)

@@ -8,3 +8,8 @@ class SceneOut(BaseModel):
     url: str = Field(description="The scene's viewer, served and proxied by this app (same origin).")
     port: int = Field(description="Port of the flight's own viser server.")
     direct_url: str = Field(description="The viser server itself, for a browser on a machine that can reach it.")
+
+
+class PickedOut(BaseModel):
+    count: int = Field(description="How many markers were clicked so far; the page acts when it grows.")
+    finding_id: int | None = Field(description="The finding of the last click; None before any.")

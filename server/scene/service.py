@@ -6,30 +6,35 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import viser
 import viser.transforms as vtf
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from server.errors import Conflict, NotFound
 from server.findings.service import list_findings
 from server.frames.service import list_frames
 from server.frames.storage import FlightStore
-from server.models import Flight
+from server.models import Flight, Rivet
+from server.runs.service import latest_run_id
 
 FRUSTUM_COUNT = 12
-STATUS_COLOURS = {  # RGB, shared with web/style.css's status chips
+STATUS_COLOURS = {  # RGB, shared with web/style.css's status chips (server/reviews/service.py: STATUSES)
     "new": (255, 176, 0),
     "confirmed": (229, 57, 53),
-    "monitor": (255, 112, 67),
-    "repaired": (67, 160, 71),
+    "follow-up": (142, 36, 170),
+    "defect": (255, 112, 67),
+    "cosmetic": (38, 166, 154),
     "dismissed": (144, 164, 174),
 }
+RIVET_COLOUR = (96, 125, 139)
 UNKNOWN_STATUS_COLOUR = (255, 176, 0)
 TRAJECTORY_COLOUR = (66, 165, 245)
+STRUCTURE_MODEL_COLOUR = (176, 190, 197)
 FRUSTUM_COLOUR = (120, 144, 156)
 VISER_CLIENT_HTML = Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
 
@@ -44,6 +49,8 @@ class Marker:
     length_mm: float | None
     status: str
     position: tuple[float, float, float]
+    # The crack's line, [[x, y, z], ...] metres in the world, when localization measured it (issue 6).
+    polyline: list[list[float]] | None = None
 
     def describe(self) -> str:
         length = "not measured" if self.length_mm is None else f"{self.length_mm:.1f} mm"
@@ -69,34 +76,65 @@ class SceneContent:
     fov_y: float
     aspect: float
     markers: list[Marker]
+    rivets: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (R, 3) metres, world frame
+    # A loaded structure model (issue 6): (V, 3) float32 world vertices and (T, 3) int32 faces, or None.
+    structure_model: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def load_scene_content(session: Session, *, data_dir: Path, flight: Flight) -> SceneContent:
     """Read a complete flight's structure.npz, poses, camera and findings; Conflict if it is not ready."""
-    if flight.status != "complete" or flight.camera is None:
+    if flight.status not in ("complete", "live") or flight.camera is None:
         raise Conflict(f"flight {flight.name!r} is {flight.status}, so it has no 3D scene yet")
-    points, colours = FlightStore(data_dir, flight.artefact_dir).load_structure()
+    store = FlightStore(data_dir, flight.artefact_dir)
+    # A live flight's structure model is fused when its session ends: until then its scene shows the camera path
+    # and the findings so far (SceneServers.refresh keeps them up to date).
+    points, colours = (store.load_structure() if flight.status == "complete"
+                       else (np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8)))
     camera = flight.camera
     camera_to_body = np.asarray(camera.camera_to_body, dtype=np.float64)
     frames = list_frames(session, flight_id=flight.id)
     poses = [np.asarray(f.body_to_world, dtype=np.float64) @ camera_to_body for f in frames]
     markers = [
-        Marker(f.id, f.kind, f.confidence, f.length_mm, f.status, (f.x, f.y, f.z))
+        Marker(f.id, f.kind, f.confidence, f.length_mm, f.status, (f.x, f.y, f.z), f.polyline)
         for f in list_findings(session, flight_id=flight.id)
     ]
     return SceneContent(
+        rivets=_rivet_positions(session, flight.id),
         points=points,
         colours=colours,
         camera_to_world=np.array(poses).reshape(-1, 4, 4),
         fov_y=2.0 * math.atan(camera.height / (2.0 * camera.fy)),
         aspect=camera.width / camera.height,
         markers=markers,
+        structure_model=store.load_structure_model(),
     )
+
+
+def _rivet_positions(session: Session, flight_id: int) -> np.ndarray:
+    """(R, 3) world positions of the located rivets of the flight's latest complete run."""
+    query = select(Rivet.x, Rivet.y, Rivet.z).where(Rivet.flight_id == flight_id,
+                                                    Rivet.run_id == latest_run_id(session, flight_id=flight_id))
+    rows = session.execute(query).all()
+    return np.array([row for row in rows if None not in row], dtype=np.float64).reshape(-1, 3)
+
+
+@dataclass
+class MarkerFilter:
+    """Which markers the scene shows: statuses and classes ticked, at least this confident."""
+
+    statuses: set[str]
+    kinds: set[str]
+    min_confidence: float = 0.0
+
+    def shows(self, marker: Marker) -> bool:
+        return marker.status in self.statuses and marker.kind in self.kinds and marker.confidence >= self.min_confidence
 
 
 @dataclass
 class FlightScene:
-    """A running viser server with the handles of what it shows."""
+    """A running viser server with the handles of what it shows.
+
+    `picked` is (count, finding id) of the last marker clicked in the 3D view, for the page to follow."""
 
     flight_id: int
     server: viser.ViserServer
@@ -106,7 +144,14 @@ class FlightScene:
     markers: dict[int, viser.IcosphereHandle]
     selection: viser.GuiMarkdownHandle
     view_offset: np.ndarray  # (3,) metres from a looked-at point to the eye, for focusing on a finding
+    camera_to_world: np.ndarray  # (F, 4, 4) per frame
     descriptions: dict[int, str] = field(default_factory=dict)
+    facts: dict[int, Marker] = field(default_factory=dict)
+    shown: MarkerFilter = field(default_factory=lambda: MarkerFilter(set(STATUS_COLOURS), set()))
+    picked: tuple[int, int | None] = (0, None)
+    rivets: viser.PointCloudHandle | None = None
+    scale: float = 1.0  # metres, what markers and lines are sized by (_scene_scale)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
 
     @property
     def port(self) -> int:
@@ -115,6 +160,39 @@ class FlightScene:
     def select(self, finding_id: int) -> None:
         """Show one finding's facts in the scene's side panel."""
         self.selection.content = self.descriptions[finding_id]
+
+    def pick(self, finding_id: int) -> None:
+        """A marker was clicked in the 3D view: select it and tell the page (see `picked`)."""
+        with self._lock:
+            self.picked = (self.picked[0] + 1, finding_id)
+        self.select(finding_id)
+
+    def restyle(self, finding_id: int, *, status: str) -> None:
+        """A finding's status changed: recolour its marker and apply the filters to it."""
+        if finding_id not in self.markers:
+            return
+        marker = replace(self.facts[finding_id], status=status)
+        self.facts[finding_id] = marker
+        self.descriptions[finding_id] = marker.describe()
+        self.markers[finding_id].color = STATUS_COLOURS.get(status, UNKNOWN_STATUS_COLOUR)
+        self.markers[finding_id].visible = self.shown.shows(marker)
+
+    def apply_filter(self) -> None:
+        for finding_id, handle in self.markers.items():
+            handle.visible = self.shown.shows(self.facts[finding_id])
+
+    def view_frame(self, position: int) -> None:
+        """Put every viewer's camera where the recording camera was at frame `position` (0-based, in order),
+        looking along its optical axis."""
+        if not 0 <= position < len(self.camera_to_world):
+            raise NotFound(f"flight {self.flight_id} has no frame {position} (it has {len(self.camera_to_world)})")
+        pose = self.camera_to_world[position]
+        eye, forward = pose[:3, 3], pose[:3, 2]
+        reach = float(np.linalg.norm(self.view_offset)) or 1.0
+        for client in self.server.get_clients().values():
+            with client.atomic():
+                client.camera.position = eye
+                client.camera.look_at = eye + forward * reach
 
     def focus(self, finding_id: int) -> None:
         """Select a finding and turn every connected viewer's camera to look at it from close by."""
@@ -137,12 +215,7 @@ def build_scene(server: viser.ViserServer, *, flight_id: int, content: SceneCont
         point_size=scale / 400.0, point_shape="rounded", precision="float32",
     )
     positions = content.camera_to_world[:, :3, 3]
-    trajectory = None
-    if len(positions) >= 2:
-        segments = np.stack([positions[:-1], positions[1:]], axis=1)
-        trajectory = server.scene.add_line_segments(
-            "/trajectory", points=segments, colors=TRAJECTORY_COLOUR, thickness=scale / 500.0,
-        )
+    trajectory = _add_trajectory(server, positions, scale=scale)
     step = max(1, math.ceil(len(positions) / FRUSTUM_COUNT))
     frustums = [
         server.scene.add_camera_frustum(
@@ -155,11 +228,86 @@ def build_scene(server: viser.ViserServer, *, flight_id: int, content: SceneCont
     selection = server.gui.add_markdown("Click a finding marker to see its details.")
     eye_direction = _aim_initial_camera(server, content)
     scene = FlightScene(flight_id, server, cloud, trajectory, frustums, {}, selection,
-                        view_offset=eye_direction * scale / 6.0)
+                        view_offset=eye_direction * scale / 6.0, camera_to_world=content.camera_to_world,
+                        scale=scale)
+    scene.shown.kinds = {m.kind for m in content.markers}
+    if content.structure_model is not None:
+        vertices, faces = content.structure_model
+        server.scene.add_mesh_simple("/structure_model", vertices=vertices, faces=faces, color=STRUCTURE_MODEL_COLOUR,
+                                     opacity=0.6, flat_shading=True, side="double")
+    if len(content.rivets):
+        scene.rivets = server.scene.add_point_cloud(
+            "/rivets", points=content.rivets.astype(np.float32), colors=RIVET_COLOUR, point_size=scale / 150.0,
+            point_shape="circle", precision="float32",
+        )
     for marker in content.markers:
-        scene.markers[marker.finding_id] = _add_marker(server, marker, scale=scale, on_select=scene.select)
+        scene.markers[marker.finding_id] = _add_marker(server, marker, scale=scale, on_select=scene.pick)
         scene.descriptions[marker.finding_id] = marker.describe()
+        scene.facts[marker.finding_id] = marker
+    _add_filter_controls(server, scene)
     return scene
+
+
+def _add_trajectory(server: viser.ViserServer, positions: np.ndarray, *,
+                    scale: float) -> viser.LineSegmentsHandle | None:
+    """The camera path through (F, 3) positions, or None with fewer than two."""
+    if len(positions) < 2:
+        return None
+    segments = np.stack([positions[:-1], positions[1:]], axis=1)
+    return server.scene.add_line_segments("/trajectory", points=segments, colors=TRAJECTORY_COLOUR,
+                                          thickness=scale / 500.0)
+
+
+def refresh_scene(scene: FlightScene, content: SceneContent) -> None:
+    """Show `content` in an open scene whose flight has changed (a live flight's findings change frame by frame):
+    new markers are added, changed ones redrawn, gone ones removed; the camera path and, once the session has
+    ended, the structure's points follow. A class of finding not seen before is shown."""
+    with scene._lock:
+        current = {m.finding_id: m for m in content.markers}
+        for finding_id in [f for f in scene.markers if current.get(f) != scene.facts[f]]:
+            scene.markers.pop(finding_id).remove()
+            del scene.facts[finding_id], scene.descriptions[finding_id]
+        for marker in content.markers:
+            if marker.finding_id in scene.markers:
+                continue
+            if marker.kind not in {m.kind for m in scene.facts.values()}:
+                scene.shown.kinds.add(marker.kind)
+            handle = _add_marker(scene.server, marker, scale=scene.scale, on_select=scene.pick)
+            handle.visible = scene.shown.shows(marker)
+            scene.markers[marker.finding_id] = handle
+            scene.descriptions[marker.finding_id] = marker.describe()
+            scene.facts[marker.finding_id] = marker
+        if len(content.camera_to_world) != len(scene.camera_to_world):
+            scene.camera_to_world = content.camera_to_world
+            scene.trajectory = _add_trajectory(scene.server, content.camera_to_world[:, :3, 3], scale=scene.scale)
+        if len(content.points) != len(scene.point_cloud.points):
+            scene.point_cloud.points = content.points.astype(np.float32)
+            scene.point_cloud.colors = content.colours
+
+
+def _add_filter_controls(server: viser.ViserServer, scene: FlightScene) -> None:
+    """A confidence threshold and one checkbox per status and per class, in the scene's side panel."""
+    threshold = server.gui.add_slider("Min. confidence", min=0.0, max=1.0, step=0.05, initial_value=0.0)
+
+    @threshold.on_update
+    def _(_event) -> None:
+        scene.shown.min_confidence = float(threshold.value)
+        scene.apply_filter()
+
+    def toggle(label: str, values: set[str], value: str) -> None:
+        box = server.gui.add_checkbox(label, initial_value=True)
+
+        @box.on_update
+        def _(_event) -> None:
+            (values.add if box.value else values.discard)(value)
+            scene.apply_filter()
+
+    with server.gui.add_folder("Status"):
+        for status in STATUS_COLOURS:
+            toggle(status, scene.shown.statuses, status)
+    with server.gui.add_folder("Class"):
+        for kind in sorted(scene.shown.kinds):
+            toggle(kind, scene.shown.kinds, kind)
 
 
 def _add_marker(server: viser.ViserServer, marker: Marker, *, scale: float, on_select) -> viser.IcosphereHandle:
@@ -173,12 +321,19 @@ def _add_marker(server: viser.ViserServer, marker: Marker, *, scale: float, on_s
         f"/findings/F{marker.finding_id}/label", f"F{marker.finding_id}", position=(0.0, 0.0, 0.0),
         anchor="bottom-left", font_screen_scale=0.8,
     )
+    if marker.polyline is not None and len(marker.polyline) >= 2:
+        # A child of the marker, so it is placed relative to it and hidden with it.
+        line = np.asarray(marker.polyline, dtype=np.float32) - np.asarray(marker.position, dtype=np.float32)
+        server.scene.add_line_segments(
+            f"/findings/F{marker.finding_id}/crack", points=np.stack([line[:-1], line[1:]], axis=1),
+            colors=STATUS_COLOURS.get(marker.status, UNKNOWN_STATUS_COLOUR), thickness=3.0, thickness_units="screen",
+        )
 
     @handle.on_click
     def _(event: viser.SceneNodePointerEvent) -> None:
         on_select(marker.finding_id)
         event.client.add_notification(
-            title=f"Finding F{marker.finding_id}", body=marker.describe().replace("**", "").replace("*", ""),
+            title=f"Finding F{marker.finding_id}", body=f"{marker.kind}, {marker.confidence:.0%}: selected in the page",
             auto_close_seconds=6.0, with_close_button=True,
         )
 
@@ -236,6 +391,12 @@ class SceneServers:
                     raise
                 self._scenes[flight.id] = scene
             return scene
+
+    def refresh(self, session: Session, *, data_dir: Path, flight: Flight) -> None:
+        """Bring the flight's scene, if it is running, up to date (live sessions call this after each frame)."""
+        scene = self._scenes.get(flight.id)
+        if scene is not None and flight.status in ("complete", "live"):
+            refresh_scene(scene, load_scene_content(session, data_dir=data_dir, flight=flight))
 
     def running(self, flight_id: int) -> FlightScene | None:
         return self._scenes.get(flight_id)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pipelines.errors import RecordingError
+from pipelines.geometry.poses import quaternion_to_matrix, rotation_about
 from pipelines.recordings import open_recording
 
 SHARED_DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
@@ -130,7 +131,7 @@ def raises_naming(text: str):
 # --- native ---------------------------------------------------------------------------------------
 
 
-def test_native_reads_manifest_frames_and_nearest_pose(native: Path):
+def test_native_reads_manifest_frames_and_interpolated_pose(native: Path):
     recording = open_recording(native)
     assert (recording.format, recording.name, recording.frame_count, recording.skipped) == ("native", "hand-made", 2, 0)
     assert recording.structure == {"kind": "aircraft", "identifier": "N-TEST"}
@@ -147,9 +148,10 @@ def test_native_reads_manifest_frames_and_nearest_pose(native: Path):
         np.testing.assert_allclose(frame.depth, depth_raw(index) / 1000.0, rtol=1e-6)
         assert frame.depth[0, 0] == 0
     np.testing.assert_array_equal(frames[0].body_to_world, np.eye(4))
-    # t = 0.09 is nearer the 0.1 s pose than the 0.0 s one.
-    np.testing.assert_allclose(frames[1].body_to_world[:3, :3], QUARTER_TURN_Z_MATRIX, atol=1e-12)
-    np.testing.assert_allclose(frames[1].body_to_world[:3, 3], [1, 2, 3])
+    # t = 0.09 is 0.9 of the way from the identity at 0.0 s to the quarter turn at (1, 2, 3) at 0.1 s:
+    # SLERP turns 0.9 * 90 = 81 degrees about z, the position moves linearly.
+    np.testing.assert_allclose(frames[1].body_to_world[:3, :3], rotation_about("z", 81.0), atol=1e-9)
+    np.testing.assert_allclose(frames[1].body_to_world[:3, 3], [0.9, 1.8, 2.7], atol=1e-9)
 
 
 def test_native_ground_truth_and_intrinsics_override(native: Path):
@@ -340,10 +342,12 @@ def test_tum_skips_absent_frames_and_pairs_depth_and_pose(tum: Path):
     for frame, seed in zip(frames, (1, 2)):
         np.testing.assert_array_equal(frame.colour, colour_image(seed))
         np.testing.assert_allclose(frame.depth, depth_raw(seed) / 5000.0, rtol=1e-6)
-    # 10.03 is nearest the 10.04 pose, 10.06 nearest the 10.07 one.
-    np.testing.assert_allclose(frames[0].body_to_world[:3, :3], QUARTER_TURN_Z_MATRIX, atol=1e-12)
-    np.testing.assert_allclose(frames[0].body_to_world[:3, 3], [1, 2, 3])
-    np.testing.assert_allclose(frames[1].body_to_world[:3, 3], [4, 5, 6])
+    # Interpolated: 10.03 is 3/4 of the way from the identity at the origin (10.00) to the quarter turn at
+    # (1, 2, 3) (10.04); 10.06 is 2/3 of the way from there back to the identity at (4, 5, 6) (10.07).
+    np.testing.assert_allclose(frames[0].body_to_world[:3, :3], rotation_about("z", 67.5), atol=1e-9)
+    np.testing.assert_allclose(frames[0].body_to_world[:3, 3], [0.75, 1.5, 2.25], atol=1e-9)
+    np.testing.assert_allclose(frames[1].body_to_world[:3, :3], rotation_about("z", 30.0), atol=1e-9)
+    np.testing.assert_allclose(frames[1].body_to_world[:3, 3], [3, 4, 5], atol=1e-9)
 
 
 def test_tum_depth_outside_tolerance_is_missing(tum: Path):
@@ -467,14 +471,13 @@ def test_fr1_desk_subset():
     assert (camera.fx, camera.fy, camera.cx, camera.cy) == (517.3, 516.5, 318.6, 255.3)
     assert (camera.width, camera.height, camera.depth_scale) == (640, 480, 5000)
     frames = list(recording.frames())
-    groundtruth = np.loadtxt(FR1_DESK / "groundtruth.txt", comments="#")
     interpolated = np.loadtxt(FR1_DESK / "groundtruth_at_rgb_present.txt", comments="#")
     for frame, expected in zip(frames, interpolated):
         assert frame.timestamp == pytest.approx(expected[0], abs=1e-6)
-        nearest = groundtruth[np.argmin(np.abs(groundtruth[:, 0] - frame.timestamp))]
-        np.testing.assert_allclose(frame.body_to_world[:3, 3], nearest[1:4])
-        # The nearest 100 Hz pose is within 5 ms, so within a few millimetres of the interpolated one.
-        assert np.linalg.norm(frame.body_to_world[:3, 3] - expected[1:4]) < 0.01
+        # The poses are interpolated to the frame's time, as the benchmark's own interpolated trajectory is
+        # (given to 4 decimals).
+        np.testing.assert_allclose(frame.body_to_world[:3, 3], expected[1:4], atol=1.5e-4)
+        np.testing.assert_allclose(frame.body_to_world[:3, :3], quaternion_to_matrix(expected[4:8]), atol=5e-4)
         valid = frame.depth[frame.depth > 0]
         assert 0.3 < np.median(valid) < 5.0 and valid.size > 0.5 * frame.depth.size
     first, last = frames[0], frames[8]

@@ -3,24 +3,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import httpx
 import numpy as np
 import pytest
 
 from server.db import make_engine, session_factory, transaction
 from server.models import Flight, Structure
-from tests.support import LiveServer, browser_tests, launched_chromium, wait_for
+from tests.support import LiveServer, browser_tests, wait_for
 
 SCREENSHOT = Path("/tmp/flight_page.png")
 
 pytestmark = browser_tests
 pytest.importorskip("playwright.sync_api")
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with launched_chromium() as launched:
-        yield launched
 
 
 FRAME_LOADED = "() => { const i = document.getElementById('frame'); return i.complete && i.naturalWidth > 0; }"
@@ -31,8 +24,9 @@ def test_inspector_opens_a_flight_and_sees_findings_frame_and_scene(ingested, br
     settings, flight_id = ingested
     with LiveServer(settings) as live:
         page = browser.new_page(viewport={"width": 1600, "height": 1250})
-        findings = httpx.get(f"{live.url}/api/flights/{flight_id}/findings").json()
-        flight = httpx.get(f"{live.url}/api/flights/{flight_id}").json()
+        with live.http() as http:
+            findings = http.get(f"/api/flights/{flight_id}/findings").json()
+            flight = http.get(f"/api/flights/{flight_id}").json()
 
         page.goto(live.url + "/")
         link = page.locator(f"#flights tbody tr[data-flight-id='{flight_id}'] a")
@@ -52,7 +46,8 @@ def test_inspector_opens_a_flight_and_sees_findings_frame_and_scene(ingested, br
         assert page.frame_locator("iframe#scene").locator("canvas").first.is_visible()
 
         chosen = findings[min(1, len(findings) - 1)]
-        detail = httpx.get(f"{live.url}/api/findings/{chosen['id']}").json()
+        with live.http() as http:
+            detail = http.get(f"/api/findings/{chosen['id']}").json()
         page.locator(f"#findings tbody tr[data-finding-id='{chosen['id']}']").click()
         page.wait_for_function(
             "src => document.getElementById('frame').src.endsWith(src)",

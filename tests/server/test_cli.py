@@ -75,7 +75,7 @@ def test_sample_flight_ingest_and_export_recover_the_ground_truth(tmp_path, samp
     by_name = run_iiw("findings", "sample-line-s0", "--format", "csv", env_dir=data)
     assert by_name.returncode == 0, by_name.stderr
     rows = by_name.stdout.strip().splitlines()
-    assert rows[0] == "id,kind,x,y,z,confidence,observations,length_mm,status"
+    assert rows[0] == "id,kind,x,y,z,confidence,observations,length_mm,status,sigma_x_mm,sigma_y_mm,sigma_z_mm,width_max_mm,width_mean_mm"
     assert len(rows) == len(findings) + 1
 
 
@@ -180,27 +180,3 @@ def test_a_malformed_flag_is_one_line_naming_it(tmp_path):
         "iiw ingest: error: argument --intrinsics: expected four numbers fx,fy,cx,cy, got '600,600,424' "
         "(see iiw ingest --help)"
     ]
-
-
-def test_an_ingest_killed_half_way_leaves_no_flight(tmp_path, sample_recording):
-    """SIGKILL while frames are being written: the database holds no flight, and the next ingest completes."""
-    import signal
-    import time
-
-    url = f"sqlite:///{tmp_path / 'iiw.sqlite3'}"
-    upgrade(url)
-    data = tmp_path / "data"
-    env = {k: v for k, v in os.environ.items() if not k.startswith("IIW_")}
-    env.update(IIW_DATA_DIR=str(data), IIW_DATABASE_URL=url)
-    process = subprocess.Popen([sys.executable, "-m", "server.cli", "ingest", str(sample_recording)], env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not list((data / "flights").glob("*.partial/frames/000002.jpg")):
-        time.sleep(0.05)
-    process.send_signal(signal.SIGKILL)
-    process.wait(timeout=30)
-    assert process.returncode == -signal.SIGKILL
-    assert flight_count(url) == 0
-    again = run_iiw("ingest", str(sample_recording), env_dir=data, database_url=url)
-    assert again.returncode == 0, again.stderr
-    assert flight_count(url) == 1

@@ -54,11 +54,17 @@ def test_ingest_stores_frames_detections_and_linked_findings(migrated_settings, 
         assert sum(f.observation_count for f in findings) == links
         located = [d for d in detections if d.x is not None]
         assert links == len(located)
-        # Each finding's position is the mean of its full-view observations (the ACIS baseline's fused estimate).
+        # Each finding's position is the robust fusion of its full-view observations (IIW's default): close to
+        # their median; it carries a positive-definite covariance, widths and its crack line in the world.
         for finding in findings:
             members = [d for d in finding.detections if not d.truncated] or finding.detections
-            mean = np.mean([[d.x, d.y, d.z] for d in members], axis=0)
-            assert np.allclose([finding.x, finding.y, finding.z], mean, atol=1e-9)
+            median = np.median([[d.x, d.y, d.z] for d in members], axis=0)
+            assert np.linalg.norm(np.array([finding.x, finding.y, finding.z]) - median) < 0.003
+            covariance = np.array(finding.covariance)
+            assert covariance.shape == (3, 3) and np.allclose(covariance, covariance.T)
+            assert np.all(np.linalg.eigvalsh(covariance) > 0)
+            line = np.array(finding.polyline)
+            assert line.shape[1] == 3 and len(line) >= 2 and 0 < finding.width_mean_mm <= finding.width_max_mm
     # Re-ingesting the same recording makes a second flight with a distinct name.
     second = ingest_recording(factory, recording=recording, data_dir=migrated_settings.data_dir)
     with factory() as session:

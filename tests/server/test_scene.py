@@ -109,3 +109,35 @@ def test_a_flight_that_is_not_complete_has_no_scene(tmp_path):
     ingesting = Flight(name="half-done", status="ingesting", artefact_dir="flights/x")
     with pytest.raises(Conflict, match="ingesting"):
         load_scene_content(None, data_dir=tmp_path, flight=ingesting)
+
+
+def test_a_review_recolours_its_marker_and_the_filters_hide_markers(flight, scene):
+    from server.scene.service import STATUS_COLOURS
+
+    _, opened = scene
+    finding = max(flight.findings, key=lambda f: f.confidence)
+    opened.restyle(finding.id, status="confirmed")
+    assert tuple(opened.markers[finding.id].color) == STATUS_COLOURS["confirmed"]
+    assert "*confirmed*" in opened.descriptions[finding.id]
+    opened.shown.statuses.discard("confirmed")
+    opened.apply_filter()
+    assert not opened.markers[finding.id].visible
+    opened.shown.statuses.add("confirmed")
+    opened.shown.min_confidence = finding.confidence + 1e-9
+    opened.apply_filter()
+    assert not opened.markers[finding.id].visible
+    assert all(opened.markers[i].visible == (m.confidence >= finding.confidence + 1e-9) for i, m in opened.facts.items())
+    opened.shown.min_confidence = 0.0
+    opened.apply_filter()
+    opened.restyle(finding.id, status=finding.status)
+    assert all(handle.visible for handle in opened.markers.values())
+
+
+def test_a_marker_click_is_what_the_page_follows(flight, scene):
+    _, opened = scene
+    count, _ = opened.picked
+    finding = flight.findings[0]
+    opened.pick(finding.id)
+    assert opened.picked == (count + 1, finding.id) and f"F{finding.id}" in opened.selection.content
+    with pytest.raises(NotFound, match="no frame"):
+        opened.view_frame(len(flight.frames))

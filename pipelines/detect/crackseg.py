@@ -1,0 +1,134 @@
+"""Crack masks from IIW's shipped crack-segmentation network (a small U-Net, training/train_crackseg.py), run
+through onnxruntime in overlapping tiles so that an image of any size is seen at its own resolution.
+
+Each connected group of crack pixels is one detection; its skeleton gives the crack's length and its area over
+that length the mean width (crack_size_px), measured from the pixels rather than guessed from a box.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from pipelines.detect.baseline import _skeleton_length, _thin
+from pipelines.detect.onnx_model import LoadedModel, ModelError, load_model, resolve_model_path, rgb_uint8
+from pipelines.detect.types import Detection
+from pipelines.params import slider
+from pipelines.registry import register
+
+SHIPPED_MODEL = "crackseg.onnx"
+# The network down-samples three times, so tile sides are multiples of 8.
+_MULTIPLE = 8
+# Tiles overlap by this much, and each pixel takes the mean of the tiles that see it, so that a crack crossing
+# a tile's edge is seen with context on both sides.
+_OVERLAP_PX = 32
+
+
+class CrackSegParams(BaseModel):
+    """Parameters of the crack-mask network."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    model: str = Field("", description="Path of a crack-mask ONNX model; empty for IIW's shipped one")
+    threshold: float = slider(
+        0.5, ge=0.05, le=0.95, step=0.05, help="Pixels whose crack probability reaches this are crack pixels"
+    )
+    min_area_px: int = slider(20, ge=1, le=5000, step=1, unit="px", help="Smaller groups of crack pixels are dropped")
+    tile_px: int = slider(
+        512, ge=64, le=2048, step=32, unit="px", help="Side of the tiles the image is run in (memory vs. speed)"
+    )
+    threads: int = slider(2, ge=1, le=16, step=1, help="CPU threads onnxruntime may use")
+
+
+@register("detector", "crackseg", CrackSegParams)
+def detect_crackseg(
+    image: np.ndarray, *, model: str, threshold: float, min_area_px: int, tile_px: int, threads: int
+) -> list[Detection]:
+    """Crack pixels by a small segmentation network, grouped into one detection per connected crack.
+
+    image: (H, W, 3) uint8/uint16 RGB or (H, W) grey; not modified. Parameters: CrackSegParams.
+    Returns kind 'crack' detections: bbox (x0, y0, x1, y1) pixels, x1 and y1 exclusive; mask the crack's pixels
+    in the box; confidence the mean crack probability over them. Sorted by confidence, highest first.
+    """
+    rgb = rgb_uint8(image, "crackseg")
+    if rgb.shape[0] == 0 or rgb.shape[1] == 0:
+        return []
+    loaded = load_model(resolve_model_path(model, SHIPPED_MODEL), threads=threads)
+    probability = crack_probability(loaded, rgb, tile_px=tile_px)
+    crack = (probability >= threshold).astype(np.uint8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(crack, connectivity=8)
+    detections = []
+    for group in range(1, count):
+        x, y, w, h, area = stats[group]
+        if area < min_area_px:
+            continue
+        mask = labels[y : y + h, x : x + w] == group
+        confidence = float(probability[y : y + h, x : x + w][mask].mean())
+        detections.append(Detection(kind="crack", confidence=confidence, bbox=(int(x), int(y), int(x + w), int(y + h)),
+                                    mask=mask))
+    return sorted(detections, key=lambda d: d.confidence, reverse=True)
+
+
+def crack_probability(loaded: LoadedModel, rgb: np.ndarray, *, tile_px: int) -> np.ndarray:
+    """(H, W) float32 crack probability of an (H, W, 3) uint8 RGB image, run in overlapping tiles."""
+    height, width = rgb.shape[:2]
+    if loaded.input_hw is not None:
+        raise ModelError(loaded.path, f"takes a fixed {loaded.input_hw[1]}x{loaded.input_hw[0]} input; a crack-mask "
+                                      "model must take any size (a multiple of 8)")
+    tile = max(_MULTIPLE, tile_px // _MULTIPLE * _MULTIPLE)
+    # Pad to whole multiples of 8 (reflecting, so the border looks like surface, not a black edge).
+    padded_h = math.ceil(height / _MULTIPLE) * _MULTIPLE
+    padded_w = math.ceil(width / _MULTIPLE) * _MULTIPLE
+    padded = cv2.copyMakeBorder(rgb, 0, padded_h - height, 0, padded_w - width, cv2.BORDER_REFLECT_101)
+    total = np.zeros((padded_h, padded_w), dtype=np.float32)
+    seen = np.zeros((padded_h, padded_w), dtype=np.float32)
+    for y0 in _starts(padded_h, tile):
+        for x0 in _starts(padded_w, tile):
+            window = padded[y0 : y0 + tile, x0 : x0 + tile]
+            batch = window.transpose(2, 0, 1)[None].astype(np.float32) / 255.0
+            output = loaded.run(batch)[0]
+            if output.shape != (1, 1, *window.shape[:2]):
+                raise ModelError(loaded.path, f"output shape {output.shape} for a {batch.shape} input; a crack-mask "
+                                              "model gives (1, 1, H, W), one probability per pixel")
+            total[y0 : y0 + tile, x0 : x0 + tile] += output[0, 0]
+            seen[y0 : y0 + tile, x0 : x0 + tile] += 1.0
+    return (total / seen)[:height, :width]
+
+
+def _starts(length: int, tile: int) -> list[int]:
+    """Tile starts covering 0..length with tiles of `tile` (the last flush with the end), overlapping by at
+    least _OVERLAP_PX where there is more than one; multiples of 8 except the last."""
+    if length <= tile:
+        return [0]
+    step = max(_MULTIPLE, (tile - _OVERLAP_PX) // _MULTIPLE * _MULTIPLE)
+    starts = list(range(0, length - tile, step))
+    return starts + [length - tile]
+
+
+@dataclass(frozen=True)
+class CrackSize:
+    """length_px: skeleton length (1 per orthogonal step, sqrt 2 per diagonal) plus the width the thinning took
+    off the ends. mean_width_px: area / length.
+    max_width_px: twice the largest distance from a crack pixel to the background (the widest point)."""
+
+    length_px: float
+    mean_width_px: float
+    max_width_px: float
+
+
+def crack_size_px(mask: np.ndarray) -> CrackSize:
+    """Length and widths in pixels of the crack in `mask` ((h, w) bool); zeros for an empty mask."""
+    if not mask.any():
+        return CrackSize(0.0, 0.0, 0.0)
+    skeleton = _thin(mask)
+    skeleton_length = float(_skeleton_length(skeleton, skeleton.astype(np.int32), 2)[1])
+    # Thinning eats about half the width at each end; the area over the skeleton length estimates that width.
+    area = float(mask.sum())
+    length = skeleton_length + max(area / max(skeleton_length, 1.0) - 1.0, 0.0)
+    distance = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)
+    # A one-pixel-wide line has distance 1 at its centre: its width is 2 * 1 - 1.
+    max_width = 2.0 * float(distance.max()) - 1.0
+    return CrackSize(length, area / max(length, 1.0), max_width)

@@ -1,0 +1,1 @@
+"""Trained model files shipped with IIW (ONNX) and their model cards."""

@@ -1,0 +1,88 @@
+"""`iiw user add|list|role` and the demo account of `iiw demo`."""
+from __future__ import annotations
+
+import argparse
+import getpass
+import secrets
+import sys
+from collections.abc import Callable
+
+from sqlalchemy import select
+
+from server.auth.service import Role, add_user, list_users, set_role
+from server.errors import BadInput
+
+DEMO_USER = "demo"
+DEMO_ROLE = "lead"
+
+
+def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
+    user = command("user", lambda _args: user.print_help() or 2, "Accounts: add one, list them, change a role.")
+    users = user.add_subparsers(title="user commands", metavar="USER_COMMAND")
+    roles = [r.name for r in Role]
+    add = command("add", add_account, "Add an account (prompts for the password unless --password is given).",
+                  group=users)
+    add.add_argument("name", help="user name")
+    add.add_argument("--role", choices=roles, required=True, help="viewer < inspector < lead < admin")
+    add.add_argument("--password", help="the password (visible to other users of this machine: prefer the prompt)")
+    command("list", list_accounts, "List the accounts and their roles.", group=users)
+    role = command("role", change_role, "Change an account's role.", group=users)
+    role.add_argument("name", help="user name")
+    role.add_argument("role", choices=roles, help="the new role")
+
+
+def _factory():
+    from server.cli_commands import _session_factory
+    from server.config import get_settings
+
+    return _session_factory(get_settings())
+
+
+def add_account(args: argparse.Namespace) -> int:
+    from server.db import transaction
+
+    password = args.password
+    if password is None:
+        if not sys.stdin.isatty():
+            password = sys.stdin.readline().rstrip("\n")
+        else:
+            password = getpass.getpass(f"password for {args.name}: ")
+            if getpass.getpass("again: ") != password:
+                raise BadInput("the two passwords differ; nothing was saved")
+    with transaction(_factory()) as session:
+        user = add_user(session, name=args.name, role=args.role, password=password)
+        print(f"added {user.name} ({user.role})")
+    return 0
+
+
+def list_accounts(_args: argparse.Namespace) -> int:
+    with _factory()() as session:
+        for user in list_users(session):
+            print(f"{user.name}\t{user.role}")
+    return 0
+
+
+def change_role(args: argparse.Namespace) -> int:
+    from server.db import transaction
+
+    with transaction(_factory()) as session:
+        user = set_role(session, name=args.name, role=args.role)
+        print(f"{user.name} is now a {user.role}")
+    return 0
+
+
+def ensure_demo_account(factory) -> tuple[str, str]:
+    """Give the demo account (a lead) a fresh random password, creating it if needed; returns (name, password)."""
+    from argon2 import PasswordHasher
+
+    from server.db import transaction
+    from server.models import User
+
+    password = secrets.token_urlsafe(9)
+    with transaction(factory) as session:
+        user = session.scalar(select(User).where(User.name == DEMO_USER))
+        if user is None:
+            add_user(session, name=DEMO_USER, role=DEMO_ROLE, password=password)
+        else:
+            user.password_hash = PasswordHasher().hash(password)
+    return DEMO_USER, password

@@ -1,0 +1,278 @@
+"""Live sessions: a vehicle's frames processed and committed one by one into an ordinary flight.
+
+Storage is incremental and crash-safe. The flight row (status "live") and its run 1 are committed when the session
+starts. Each frame's image files are written first, then its frame row, its detections and the findings it
+changed are committed in ONE transaction, so the database always holds whole frames whose files exist; a crash can
+only leave an image file without a row, which the next frame of that index overwrites and nothing lists. The session
+ends "complete" (end message) or "failed" (the vehicle vanished, or processing failed); a flight left "live" by a
+server that stopped is marked "failed" with its frames kept when the next server starts
+(`fail_orphaned_sessions`).
+
+Findings are fused incrementally (pipelines.geometry.fusion.CrackFusion): each frame's observations join the
+findings so far, so a frame costs the same at the end of a long flight as at its start, and a finding keeps its id
+while its observations gather. When the session ends, the whole flight is fused once more as an ingest fuses it
+and the findings are brought in line with that (rows reused where their detections overlap), so a completed live
+flight has exactly the findings an ingest of the same frames gives.
+"""
+from __future__ import annotations
+
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from sqlalchemy import delete, select, update
+from sqlalchemy.orm import Session, sessionmaker
+
+from pipelines.frames import CameraModel, Frame
+from pipelines.geometry.fusion import CrackFusion, FusedCrack
+from pipelines.geometry.structure import TsdfVolume
+from server.db import transaction
+from server.errors import Conflict, NotFound
+from server.flights.ingest import _camera_row, _structure, _unique_name
+from server.frames.storage import FlightStore, encode_jpeg, load_colour, load_depth
+from server.live.protocol import StorableParts
+from server.models import Finding, FindingDetection, Flight, ProcessingRun, utcnow
+from server.models import Frame as FrameRow
+from server.runs.pipeline import Pipeline, PipelineChoice
+from server.runs.results import detection_rows, finding_columns
+
+LIVE_FORMAT = "live"
+
+
+@dataclass
+class FrameOutcome:
+    """What one committed live frame gave: its index, its detection count and the flight's findings now."""
+
+    index: int
+    detections: int
+    findings: list[dict]
+
+
+@dataclass
+class LiveSession:
+    """One vehicle's open session. Not thread-safe: one worker feeds it frames in order. A frame that fails to
+    commit ends the session (the router marks it failed), so the in-memory state never has to be rolled back."""
+
+    factory: sessionmaker[Session]
+    flight_id: int
+    run_id: int
+    camera: CameraModel
+    pipeline: Pipeline
+    store: FlightStore
+    next_index: int = 0
+    fusion: CrackFusion = None  # set from the pipeline in __post_init__
+    detection_ids: list[int] = field(default_factory=list)  # the detection row of each of fusion's observations
+    finding_ids: dict[int, int] = field(default_factory=dict)  # fusion key -> finding row id
+    links: dict[int, set[int]] = field(default_factory=dict)  # finding row id -> its detection row ids
+    summaries: dict[int, dict] = field(default_factory=dict)  # finding row id -> what `processed` says of it
+
+    def __post_init__(self) -> None:
+        if self.pipeline.locator != "iiw":
+            raise Conflict("live sessions fuse with IIW's multi-view fusion (locator 'iiw')")
+        params = self.pipeline.localization
+        self.fusion = CrackFusion(gate_m=params.gate_m, shape_gate_m=params.shape_gate_m,
+                                  depth_gate_m=params.depth_gate_m,
+                                  keep_same_frame_apart=self.pipeline.keep_same_frame_apart)
+
+    def add_frame(self, frame: Frame, *, parts: StorableParts | None = None) -> FrameOutcome:
+        """Process `frame`, store it as the flight's next frame and fuse its observations into the findings, all
+        in one commit. parts: the frame's images as received, stored as they are where already in stored form."""
+        index = self.next_index
+        result = self.pipeline.process(frame, camera=self.camera)
+        parts = parts or StorableParts(None, None)
+        depth_png = parts.depth_png
+        if depth_png is None and frame.depth is not None:
+            colour_path, depth_path = self.store.save_frame(index, frame.colour, frame.depth)
+        else:
+            colour_path, depth_path = self.store.save_encoded_frame(
+                index, colour_jpeg=parts.colour_jpeg or encode_jpeg(frame.colour), depth_png=depth_png)
+        right_path = None if frame.right is None else self.store.save_right(index, frame.right)
+        located = [o for o in result.observations if o is not None]
+        fused = self.fusion.add_frame(located, frame=index)
+        with transaction(self.factory) as session:
+            row = FrameRow(flight_id=self.flight_id, index=index, timestamp=frame.timestamp,
+                           body_to_world=frame.body_to_world.tolist(), colour_path=colour_path,
+                           depth_path=depth_path, right_path=right_path)
+            session.add(row)
+            session.flush()
+            rows = detection_rows(result, pipeline=self.pipeline)
+            for detection in rows:
+                detection.frame_id, detection.run_id = row.id, self.run_id
+            session.add_all(rows)
+            session.flush()
+            self.detection_ids += [d.id for d, o in zip(rows, result.observations) if o is not None]
+            written = self._write_findings(
+                session, [(self.finding_ids.get(key), finding) for key, finding in fused.changed.items()],
+                gone=[self.finding_ids.pop(key) for key in fused.removed if key in self.finding_ids])
+            self.finding_ids.update(zip(fused.changed, written))
+            session.execute(update(Flight).where(Flight.id == self.flight_id).values(
+                frame_count=index + 1, last_frame_at=utcnow()))
+            session.execute(update(ProcessingRun).where(ProcessingRun.id == self.run_id).values(
+                frame_count=index + 1, frames_done=index + 1))
+        self.next_index = index + 1
+        return FrameOutcome(index=index, detections=len(rows), findings=[s for _, s in sorted(self.summaries.items())])
+
+    def _write_findings(self, session: Session, changes: list[tuple[int | None, FusedCrack]], *,
+                        gone: list[int]) -> list[int]:
+        """Create or update one finding row per (row id or None, fused finding) and delete the rows `gone`;
+        a kept row keeps its review. Returns the changes' row ids."""
+        if gone:
+            session.execute(delete(FindingDetection).where(FindingDetection.finding_id.in_(gone)))
+            session.execute(delete(Finding).where(Finding.id.in_(gone)),
+                            execution_options={"synchronize_session": False})
+        # One query for the rows to update and one flush for the new ones, however many findings changed.
+        kept = [finding_id for finding_id, _ in changes if finding_id is not None]
+        existing = {f.id: f for f in session.scalars(select(Finding).where(Finding.id.in_(kept)))} if kept else {}
+        written = []
+        for finding_id, fused in changes:
+            finding = existing[finding_id] if finding_id is not None else Finding(
+                flight_id=self.flight_id, run_id=self.run_id, status="new")
+            for name, value in finding_columns(fused).items():
+                setattr(finding, name, value)
+            session.add(finding)
+            written.append((finding, fused))
+        session.flush()
+        ids = []
+        for finding, fused in written:
+            wanted = {self.detection_ids[m] for m in fused.members}
+            linked = self.links.get(finding.id, set())
+            if linked - wanted:
+                session.execute(delete(FindingDetection).where(
+                    FindingDetection.finding_id == finding.id, FindingDetection.detection_id.in_(linked - wanted)))
+            session.add_all(FindingDetection(finding_id=finding.id, detection_id=d) for d in sorted(wanted - linked))
+            self.links[finding.id] = wanted
+            self.summaries[finding.id] = finding_summary(finding)
+            ids.append(finding.id)
+        for finding_id in gone:
+            self.links.pop(finding_id, None)
+            self.summaries.pop(finding_id, None)
+        session.flush()
+        return ids
+
+    def _settle_findings(self) -> None:
+        """Fuse the whole flight as an ingest does and make the findings that: a row whose observations are
+        exactly a batch finding's stays as it is; the others take the batch finding they share most with."""
+        rows = {self.finding_ids[f.members[0]]: set(f.members) for f in self.fusion.findings}
+        batch = self.fusion.batch()
+        unmatched = []
+        for finding in batch:
+            same = next((row for row, members in rows.items() if members == set(finding.members)), None)
+            if same is None:
+                unmatched.append(finding)
+            else:
+                del rows[same]
+        changes = []
+        for finding in unmatched:
+            overlap, row = max(((len(members & set(finding.members)), row) for row, members in rows.items()),
+                               default=(0, None))
+            if not overlap:
+                row = None
+            changes.append((row, finding))
+            rows.pop(row, None)
+        if changes or rows:
+            with transaction(self.factory) as session:
+                self._write_findings(session, changes, gone=list(rows))
+
+    def finish(self, *, dropped: int) -> None:
+        """Settle the findings and mark the flight complete (it needs at least one frame) with its structure
+        model saved."""
+        self._settle_findings()
+        self.save_structure()
+        self._close("complete" if self.next_index else "failed", dropped=dropped,
+                    detail=None if self.next_index else "the live session ended before any frame arrived")
+
+    def fail(self, reason: str, *, dropped: int) -> None:
+        """Mark the flight failed, keeping the frames committed so far."""
+        self.save_structure()
+        self._close("failed", dropped=dropped, detail=reason)
+
+    def save_structure(self) -> None:
+        """Fuse the stored frames' depth into the structure model, once the session ends: accumulating it per
+        frame would cost each live frame time that grows with the flight."""
+        structure = TsdfVolume()
+        with self.factory() as session:
+            rows = session.scalars(select(FrameRow).where(FrameRow.flight_id == self.flight_id)
+                                   .order_by(FrameRow.index)).all()
+            for row in rows:
+                if row.depth_path is None:
+                    continue
+                depth = load_depth(self.store.data_dir, row.depth_path)
+                colour = load_colour(self.store.data_dir, row.colour_path)
+                pose = np.asarray(row.body_to_world, dtype=np.float64) @ self.camera.camera_to_body
+                structure.add(depth, colour, camera=self.camera, camera_to_world=pose)
+        self.store.save_structure(structure.points(), structure.colours())
+
+    def _close(self, status: str, *, dropped: int, detail: str | None) -> None:
+        with transaction(self.factory) as session:
+            flight = session.get(Flight, self.flight_id)
+            run = session.get(ProcessingRun, self.run_id)
+            flight.status = run.status = status
+            flight.status_detail = detail
+            run.error = detail if status == "failed" else None
+            flight.dropped_frames = dropped
+            flight.completed_at = run.completed_at = utcnow()
+
+
+def finding_summary(finding: Finding) -> dict:
+    return {"id": finding.id, "kind": finding.kind, "position": [finding.x, finding.y, finding.z],
+            "length_mm": finding.length_mm, "confidence": finding.confidence,
+            "observations": finding.observation_count}
+
+
+def start_session(factory: sessionmaker[Session], *, data_dir: Path, name: str, structure: dict[str, str],
+                  camera: CameraModel, choice: PipelineChoice) -> LiveSession:
+    """Create and commit the live flight with its run 1; the vehicle's frames then go to LiveSession.add_frame."""
+    pipeline = choice.resolve()
+    provenance = pipeline.provenance()
+    folder = uuid.uuid4().hex
+    store = FlightStore(data_dir, f"flights/{folder}")
+    with transaction(factory) as session:
+        flight = Flight(
+            name=_unique_name(session, name), structure=_structure(session, structure), source_path=f"live:{name}",
+            source_format=LIVE_FORMAT, status="live", created_at=utcnow(), artefact_dir=f"flights/{folder}",
+            pipeline=provenance, fusion_gate_m=choice.gate_m, camera=_camera_row(camera), frame_count=0,
+        )
+        run = ProcessingRun(number=1, status="running", pipeline=provenance, frame_count=0,
+                            created_at=flight.created_at)
+        flight.runs.append(run)
+        session.add(flight)
+        session.flush()
+        flight_id, run_id = flight.id, run.id
+    store.root.mkdir(parents=True, exist_ok=True)
+    # One blank frame through the pipeline first, so the first real frame does not also pay for warming it up.
+    blank = Frame(index=0, timestamp=0.0, colour=np.zeros((camera.height, camera.width, 3), np.uint8),
+                  depth=np.zeros((camera.height, camera.width), np.float32), body_to_world=np.eye(4))
+    pipeline.process(blank, camera=camera)
+    return LiveSession(factory=factory, flight_id=flight_id, run_id=run_id, camera=camera, pipeline=pipeline,
+                       store=store)
+
+
+def fail_orphaned_sessions(factory: sessionmaker[Session]) -> int:
+    """Mark failed every flight still 'live' (its server stopped mid-session); returns how many. Frames are kept."""
+    with transaction(factory) as session:
+        orphans = session.scalars(select(Flight).where(Flight.status == "live")).all()
+        for flight in orphans:
+            flight.status = "failed"
+            flight.status_detail = (f"the server stopped during the live session; the {flight.frame_count} frame(s) "
+                                    "committed before are kept")
+            flight.completed_at = utcnow()
+        if orphans:
+            session.execute(update(ProcessingRun).where(
+                ProcessingRun.flight_id.in_([f.id for f in orphans]), ProcessingRun.status == "running"
+            ).values(status="failed", error="the server stopped during the live session"))
+        return len(orphans)
+
+
+def live_flight(session: Session, flight_id: int) -> Flight:
+    flight = session.get(Flight, flight_id)
+    if flight is None or flight.source_format != LIVE_FORMAT:
+        raise NotFound(f"no live session flight {flight_id}")
+    return flight
+
+
+def require_live(session: Session, flight_id: int) -> Flight:
+    flight = live_flight(session, flight_id)
+    if flight.status != "live":
+        raise Conflict(f"flight {flight_id} is {flight.status}, no longer live")
+    return flight

@@ -1,0 +1,80 @@
+"""Crack length across observations and at rivets, and the sample renderer beyond the panel's edge (issue 6)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipelines.geometry.backproject import Observation
+from pipelines.geometry.fusion import fuse_cracks, longest_consistent_length
+from pipelines.geometry.sizing import polyline_length, trim_end_hooks
+from pipelines.sample.camera import SAMPLE_CAMERA
+from pipelines.sample.panel import PANEL_X, TEXTURE_HEIGHT, TEXTURE_WIDTH, Y_MAX
+from pipelines.sample.render import BACKGROUND_RGB, render_colour, render_depth
+
+
+def seen(x: float, *, length: float, truncated: bool = False) -> Observation:
+    position = np.array([x, 0.0, 1.0])
+    line = np.array([position - [length / 2, 0, 0], position + [length / 2, 0, 0]])
+    return Observation(
+        position=position, camera_position=np.array([x, 0.0, 0.0]), depth_m=1.0, kind="crack", confidence=0.5,
+        length_m=length, truncated=truncated, covariance=np.eye(3) * 1e-6, polyline=line,
+        width_max_m=0.002, width_mean_m=0.001,
+    )
+
+
+def test_longest_consistent_length_by_hand():
+    # Median 44 mm; MAD 2 mm, so sigma = 1.4826 * 2 = 2.97 mm and the limit 44 + 3 * 2.97 = 52.9 mm: 45 is the
+    # longest consistent length, 100 (a merge with something else) an outlier.
+    assert longest_consistent_length([0.040, 0.042, 0.044, 0.045, 0.100]) == pytest.approx(0.045)
+    # Equal lengths: the spread floor (3 % of 30 mm) keeps a 32 mm one out (limit 32.7 mm keeps it in, 33 out).
+    assert longest_consistent_length([0.030, 0.030, 0.030, 0.032]) == pytest.approx(0.032)
+    assert longest_consistent_length([0.030, 0.030, 0.030, 0.033]) == pytest.approx(0.030)
+    assert longest_consistent_length([None, 0.02]) == pytest.approx(0.02)
+    assert longest_consistent_length([None]) is None
+
+
+def test_fused_length_leaves_out_border_cut_views_and_merges():
+    observations = [
+        seen(0.0, length=0.040), seen(0.001, length=0.044),
+        seen(0.002, length=0.020, truncated=True),  # cut by the image border: joins, but does not set the length
+        seen(0.001, length=0.130),  # the detector merged the crack with a seam in this view
+    ]
+    found = fuse_cracks(observations, frames=[0, 1, 2, 3])
+    assert [f.members for f in found] == [[0, 1, 2, 3]]
+    # Whole views 40, 44, 130 mm: median 44, MAD 4, limit 44 + 3 * 1.4826 * 4 = 61.8 mm, so 44 mm.
+    assert found[0].length_m == pytest.approx(0.044)
+
+
+def test_a_hook_at_an_end_is_cut_and_a_zig_zag_is_not():
+    straight = np.column_stack([np.arange(0.0, 41.0, 2.0), np.zeros(21)])  # 40 px along +x
+    # The mask runs on into a rivet's groove: 6 px turning 100 degrees off the crack's heading.
+    turn = np.radians(100.0)
+    hook = straight[-1] + np.outer(np.arange(2.0, 7.0, 2.0), [np.cos(turn), np.sin(turn)])
+    trimmed = trim_end_hooks(np.vstack([straight, hook]))
+    np.testing.assert_allclose(trimmed, straight)
+    # Both ends hooked: both cut.
+    twice = np.vstack([hook[::-1] - straight[-1] + [0.0, 0.0], straight, hook])
+    twice[: len(hook)] = straight[0] - (hook[::-1] - straight[-1])
+    np.testing.assert_allclose(trim_end_hooks(twice), straight)
+    # A crack's zig-zag: 4 px steps alternating 30 degrees either side of +x; nothing is cut.
+    angles = np.radians(np.where(np.arange(12) % 2 == 0, 30.0, -30.0))
+    zigzag = np.vstack([[0.0, 0.0], np.cumsum(4.0 * np.column_stack([np.cos(angles), np.sin(angles)]), axis=0)])
+    kept = trim_end_hooks(zigzag)
+    assert polyline_length(kept) == pytest.approx(48.0)
+
+
+def test_the_renderer_shows_background_and_no_depth_beyond_the_panel():
+    # The camera 1 m in front of the panel's +y edge: its x axis runs along -y, so the left half of the image
+    # looks past the edge.
+    camera_position = np.array([PANEL_X - 1.0, Y_MAX, 1.0])
+    body_to_world = np.eye(4)
+    body_to_world[:3, 3] = camera_position - SAMPLE_CAMERA.camera_to_body[:3, 3]
+    camera_to_world = body_to_world @ SAMPLE_CAMERA.camera_to_body
+    depth = render_depth(SAMPLE_CAMERA, camera_to_world)
+    colour = render_colour(np.full((TEXTURE_HEIGHT, TEXTURE_WIDTH, 3), 200, np.uint8), SAMPLE_CAMERA,
+                           camera_to_world)
+    column = int(SAMPLE_CAMERA.cx)
+    np.testing.assert_allclose(depth[:, column + 5 :], 1.0, atol=1e-5)  # on the panel, face on: depth = standoff
+    assert np.all(depth[:, : column - 5] == 0.0)
+    assert np.all(colour[:, : column - 5] == BACKGROUND_RGB)
+    assert np.all(colour[:, column + 5 :] == 200)

@@ -1,0 +1,93 @@
+"""The crack-mask detector's tiling, grouping and measuring, on a hand-made per-pixel ONNX model whose answer is
+known everywhere: probability = 1 - the pixel's mean brightness (dark pixels are cracks)."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from pipelines import registry
+from pipelines.detect.crackseg import _starts, crack_probability, crack_size_px
+from pipelines.detect.onnx_model import ModelError, load_model
+
+onnx = pytest.importorskip("onnx")
+from onnx import TensorProto, helper, numpy_helper  # noqa: E402
+
+
+def _darkness_model(path: Path, input_hw: tuple = ("height", "width"), output_channels: int = 1) -> Path:
+    image = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, *input_hw])
+    out = helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, output_channels, *input_hw])
+    nodes = [helper.make_node("ReduceMean", ["images"], ["mean"], axes=[1], keepdims=1),
+             helper.make_node("Sub", ["one", "mean"], ["dark"])]
+    if output_channels > 1:
+        nodes.append(helper.make_node("Concat", ["dark"] * output_channels, ["output0"], axis=1))
+    else:
+        nodes[-1].output[0] = "output0"
+    graph = helper.make_graph(nodes, "darkness", [image], [out], [numpy_helper.from_array(np.array(1.0, np.float32),
+                                                                                            "one")])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
+    return path
+
+
+def test_tiles_cover_the_image_and_overlap():
+    assert _starts(100, 512) == [0]
+    starts = _starts(700, 128)
+    assert starts[0] == 0 and starts[-1] == 700 - 128
+    assert all(b - a <= 128 - 32 for a, b in zip(starts, starts[1:]))  # consecutive tiles overlap >= 32 px
+
+
+def test_tiled_probability_equals_the_per_pixel_answer(tmp_path):
+    model = load_model(_darkness_model(tmp_path / "dark.onnx"), threads=1)
+    rng = np.random.default_rng(3)
+    image = rng.integers(0, 256, (301, 707, 3), dtype=np.uint8)  # sides not multiples of 8 or of the tile
+    expected = 1.0 - image.astype(np.float32).mean(axis=2) / 255.0
+    for tile in (128, 512, 1024):
+        np.testing.assert_allclose(crack_probability(model, image, tile_px=tile), expected, atol=1e-5)
+
+
+def test_a_dark_line_becomes_one_crack_with_its_length_and_width(tmp_path):
+    model = _darkness_model(tmp_path / "dark.onnx")
+    image = np.full((240, 400, 3), 220, dtype=np.uint8)
+    image[100:103, 50:250] = 20  # a crack 200 px long, 3 px wide
+    image[10:13, 10:14] = 20  # a speck of 12 px, below min_area_px
+    detections = registry.get("detector", "crackseg").run(
+        image, {"model": str(model), "threshold": 0.5, "min_area_px": 20, "tile_px": 128}
+    )
+    assert len(detections) == 1
+    crack = detections[0]
+    assert crack.kind == "crack" and crack.bbox == (50, 100, 250, 103)
+    assert crack.mask.all() and crack.confidence == pytest.approx(1 - 20 / 255, abs=1e-5)
+    size = crack_size_px(crack.mask)
+    assert size.length_px == pytest.approx(200, abs=2)
+    assert size.mean_width_px == pytest.approx(3, abs=0.1)
+    assert size.max_width_px == pytest.approx(3, abs=0.1)
+
+
+def test_crack_size_of_drawn_lines():
+    straight = np.zeros((20, 120), dtype=bool)
+    straight[10, 10:110] = True
+    assert crack_size_px(straight).length_px == pytest.approx(100)
+    assert crack_size_px(straight).mean_width_px == pytest.approx(1)
+    diagonal = np.zeros((60, 60), dtype=np.uint8)
+    cv2.line(diagonal, (5, 5), (54, 54), 1, 1)
+    assert crack_size_px(diagonal.astype(bool)).length_px == pytest.approx(1 + 49 * math.sqrt(2), rel=0.01)
+    assert crack_size_px(np.zeros((5, 5), bool)).length_px == 0.0
+
+
+def test_incompatible_models_get_one_clear_error(tmp_path):
+    image = np.zeros((64, 64, 3), dtype=np.uint8)
+    crackseg = registry.get("detector", "crackseg")
+    fixed = _darkness_model(tmp_path / "fixed.onnx", input_hw=(64, 64))
+    with pytest.raises(ModelError, match="must take any size"):
+        crackseg.run(image, {"model": str(fixed)})
+    two = _darkness_model(tmp_path / "two.onnx", output_channels=2)
+    with pytest.raises(ModelError, match=r"output shape \(1, 2, 64, 64\)"):
+        crackseg.run(image, {"model": str(two)})
+    with pytest.raises(ModelError, match="no such file"):
+        crackseg.run(image, {"model": str(tmp_path / "absent.onnx")})

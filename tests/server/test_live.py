@@ -1,0 +1,176 @@
+"""Live sessions over the real WebSocket endpoint: a replayed sample flight gives its ingest's findings while it
+plays, back-pressure drops and counts frames, bad messages are refused, and a flight left live by a stopped
+server is marked failed with its frames kept."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from sqlalchemy import select
+
+from pipelines.recordings import open_recording
+from pipelines.recordings.writers import write_native
+from pipelines.sample import generate_flight
+from server.db import make_engine, session_factory
+from server.findings.service import export_json
+from server.flights.ingest import ingest_recording
+from server.flights.service import get_flight
+from server.live.cli import stream_recording
+from server.live.protocol import encode_frame
+from server.live.service import start_session
+from server.models import Flight
+from server.runs.pipeline import PipelineChoice
+from tests.server.test_recording_formats import matched_distances
+from tests.support import LiveServer, api_client, ensure_user, wait_for
+
+VEHICLE, PASSWORD = "vehicle-7", "a long vehicle password"
+
+
+@pytest.fixture(scope="module")
+def short_flight(tmp_path_factory):
+    flight = generate_flight(trajectory="line", seed=5, frames=4)
+    return write_native(tmp_path_factory.mktemp("live") / "flight", name=flight.name, structure=flight.structure,
+                        camera=flight.camera, frames=flight.frames(), ground_truth=flight.ground_truth)
+
+
+def _factory(settings):
+    return session_factory(make_engine(settings.resolved_database_url))
+
+
+def test_replayed_flight_gives_its_ingest_findings_while_it_plays(short_flight, migrated_settings, tmp_path):
+    recording = open_recording(short_flight)
+    # A queue long enough that no frame is dropped however busy the machine, and a twentieth of real time (2 s
+    # between frames), so that the first frames are answered while later ones are still to be sent.
+    settings = migrated_settings.model_copy(update={"live_queue_frames": 8})
+    with LiveServer(settings) as live:
+        ensure_user(live.app, name=VEHICLE, role="inspector", password=PASSWORD)
+        report = stream_recording(recording, url=live.url, user=VEHICLE, password=PASSWORD, speed=0.05)
+    assert report.sent == 4 and report.dropped == 0 and report.processed == 4
+    assert report.processed_while_playing >= 1  # findings arrived before the replay ended
+    factory = _factory(migrated_settings)
+    with factory() as session:
+        flight = get_flight(session, report.flight_id)
+        assert flight.status == "complete" and flight.source_format == "live" and flight.frame_count == 4
+        live_findings = export_json(session, flight=flight)["findings"]
+    assert report.findings and len(report.findings) == len(live_findings)
+    reference = _factory(migrated_settings)
+    ingested = ingest_recording(reference, recording=recording, data_dir=tmp_path / "reference")
+    with reference() as session:
+        ingest_findings = export_json(session, flight=get_flight(session, ingested))["findings"]
+    assert len(live_findings) == len(ingest_findings)
+    assert max(matched_distances(live_findings, ingest_findings)) <= 0.005
+
+
+def test_back_pressure_drops_and_counts_frames(short_flight, migrated_settings):
+    settings = migrated_settings.model_copy(update={"live_queue_frames": 1})
+    recording = open_recording(short_flight)
+    with LiveServer(settings) as live:
+        ensure_user(live.app, name=VEHICLE, role="inspector", password=PASSWORD)
+        report = stream_recording(recording, url=live.url, user=VEHICLE, password=PASSWORD, speed=50.0)
+    # Four frames within 60 ms: one is processing, one waits, the rest are dropped and reported.
+    assert report.dropped >= 1 and report.processed + report.dropped == report.sent == 4
+    with _factory(settings)() as session:
+        flight = session.get(Flight, report.flight_id)
+        assert flight.status == "complete" and flight.dropped_frames == report.dropped
+        assert flight.frame_count == report.processed == len(flight.frames)
+
+
+def _start(camera) -> dict:
+    return {"type": "start", "name": "ws-test", "camera": {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx,
+                                                          "cy": camera.cy, "width": camera.width,
+                                                          "height": camera.height}}
+
+
+def test_bad_start_and_bad_frames_are_refused_and_the_session_goes_on(short_flight, migrated_settings):
+    recording = open_recording(short_flight)
+    frame = next(recording.frames())
+    with api_client(migrated_settings, role="inspector") as client:
+        with client.websocket_connect("/api/live") as socket:
+            socket.send_text(json.dumps({"type": "start", "name": "x", "camera": {"fx": -1}}))
+            answer = json.loads(socket.receive_text())
+            assert answer["type"] == "error" and answer["message"].startswith("start message: camera.fx")
+        with client.websocket_connect("/api/live") as socket:
+            socket.send_text(json.dumps(_start(recording.camera)))
+            started = json.loads(socket.receive_text())
+            assert started["type"] == "started"
+            socket.send_bytes(b"\x00\x00\x00\x05{bad}")
+            rejected = json.loads(socket.receive_text())
+            assert rejected["type"] == "rejected" and rejected["sequence"] == 0 and "frame header" in rejected["message"]
+            socket.send_bytes(encode_frame(frame))
+            processed = json.loads(socket.receive_text())
+            assert processed["type"] == "processed" and processed["sequence"] == 1 and processed["index"] == 0
+            socket.send_text(json.dumps({"type": "end"}))
+            complete = json.loads(socket.receive_text())
+            assert complete == {"type": "complete", "flight_id": started["flight_id"], "frames": 1, "dropped": 0}
+        status = client.get(f"/api/live/{started['flight_id']}").json()
+        assert status["status"] == "complete" and status["frame_count"] == 1
+        view = client.get(f"/api/live/{started['flight_id']}/view.jpg")
+        assert view.status_code == 200 and view.headers["content-type"] == "image/jpeg"
+
+
+def test_viewers_may_not_push_a_live_session(migrated_settings):
+    from starlette.websockets import WebSocketDisconnect
+
+    with api_client(migrated_settings, role="viewer") as client:
+        with pytest.raises(WebSocketDisconnect) as refused:
+            with client.websocket_connect("/api/live") as socket:
+                socket.receive_text()
+        assert refused.value.code == 4403
+
+
+def test_flight_left_live_by_a_stopped_server_is_marked_failed_with_its_frames(short_flight, migrated_settings):
+    recording = open_recording(short_flight)
+    factory = _factory(migrated_settings)
+    session = start_session(factory, data_dir=migrated_settings.data_dir, name="crashed", structure=recording.structure,
+                            camera=recording.camera, choice=PipelineChoice())
+    session.add_frame(next(recording.frames()))
+    with factory() as db:
+        assert db.get(Flight, session.flight_id).status == "live"
+    with api_client(migrated_settings):  # a new server starts
+        pass
+    with factory() as db:
+        flight = db.scalars(select(Flight).where(Flight.id == session.flight_id)).one()
+        assert flight.status == "failed" and flight.frame_count == 1 and len(flight.frames) == 1
+        assert "server stopped" in flight.status_detail
+        assert (migrated_settings.data_dir / flight.frames[0].colour_path).is_file()
+
+
+def test_live_findings_show_in_the_console_and_the_3d_scene_as_frames_commit(short_flight, migrated_settings):
+    recording = open_recording(short_flight)
+    frames = list(recording.frames())
+    with api_client(migrated_settings, role="inspector") as client:
+        with client.websocket_connect("/api/live") as socket:
+            socket.send_text(json.dumps(_start(recording.camera)))
+            flight_id = json.loads(socket.receive_text())["flight_id"]
+            socket.send_bytes(encode_frame(frames[0]))
+            first = json.loads(socket.receive_text())
+            assert first["type"] == "processed" and first["findings"]
+            # The console's findings of the live flight are the ones just committed.
+            listed = client.get(f"/api/flights/{flight_id}/findings").json()
+            assert sorted(f["id"] for f in listed) == sorted(f["id"] for f in first["findings"])
+            assert client.get(f"/api/flights/{flight_id}/scene").status_code == 200
+            scene = client.app.state.scenes.running(flight_id)
+
+            def markers_show(findings, *, atol=1e-6):
+                return (scene.markers.keys() == {f["id"] for f in findings}
+                        and all(np.allclose(scene.markers[f["id"]].position, f["position"], atol=atol)
+                                for f in findings))
+
+            assert markers_show(first["findings"])
+            assert len(scene.point_cloud.points) == 0  # the structure is fused when the session ends
+            for frame in frames[1:3]:
+                socket.send_bytes(encode_frame(frame))
+                answer = json.loads(socket.receive_text())
+                assert answer["type"] == "processed"
+                wait_for(lambda: markers_show(answer["findings"]), timeout_s=10, what="the scene's markers to follow")
+            # Findings seen again keep their ids while the session goes on.
+            assert {f["id"] for f in first["findings"]} & {f["id"] for f in answer["findings"]}
+            assert len(scene.camera_to_world) == 3
+            socket.send_text(json.dumps({"type": "end"}))
+            assert json.loads(socket.receive_text())["type"] == "complete"
+        wait_for(lambda: len(scene.point_cloud.points) > 0, timeout_s=10, what="the structure in the scene")
+        with _factory(migrated_settings)() as session:
+            stored = export_json(session, flight=get_flight(session, flight_id))["findings"]
+        # (the export rounds positions to 0.01 mm)
+        wait_for(lambda: markers_show(stored, atol=1e-5), timeout_s=10, what="the settled findings in the scene")

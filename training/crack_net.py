@@ -1,0 +1,40 @@
+"""A small U-Net for crack masks: three down-sampling steps (8-16-32-48 channels), skip connections, one logit
+per pixel. Fully convolutional: any input whose sides are multiples of 8."""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from training.skin_net import ConvBnAct
+
+
+def double(c_in: int, c_out: int) -> nn.Sequential:
+    return nn.Sequential(ConvBnAct(c_in, c_out), ConvBnAct(c_out, c_out))
+
+
+class CrackUNet(nn.Module):
+    def __init__(self, widths: tuple[int, int, int, int] = (8, 16, 32, 48)):
+        super().__init__()
+        w = widths
+        self.enc = nn.ModuleList([double(3, w[0]), double(w[0], w[1]), double(w[1], w[2]), double(w[2], w[3])])
+        self.pool = nn.MaxPool2d(2)
+        self.up = nn.ModuleList([nn.ConvTranspose2d(w[i + 1], w[i], 2, 2) for i in range(3)])
+        self.dec = nn.ModuleList([double(2 * w[i], w[i]) for i in range(3)])
+        self.out = nn.Conv2d(w[0], 1, 1)
+        self.register_buffer("mean", torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1))
+        self.register_buffer("std", torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1))
+
+    def logits(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 1, H, W) crack logits of (B, 3, H, W) RGB in 0..1."""
+        x = (x - self.mean) / self.std
+        skips = []
+        for i, block in enumerate(self.enc):
+            x = block(x if i == 0 else self.pool(x))
+            skips.append(x)
+        for i in (2, 1, 0):
+            x = self.dec[i](torch.cat([self.up[i](x), skips[i]], 1))
+        return self.out(x)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 1, H, W) crack probability (the exported graph)."""
+        return self.logits(x).sigmoid()

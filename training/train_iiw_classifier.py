@@ -1,0 +1,109 @@
+"""Train the IIW crack classifiers (the paper's 6-4-1 net and the extended 14-8-1 net) and write their weights.
+
+    nice -n 10 .venv/bin/python training/train_iiw_classifier.py [--shared-data DIR] [--per-set N]
+
+Examples: every scale-1 edge the detector finds in the "train" half of each real crack set in the shared data
+(training/iiw_sets.py; scope 'image'), in sample light sweeps of seeds 100-103 and in 4 frames of each sample
+flight of seeds 100-101 (scope 'rivets'); an edge is a crack when at least half of its pixels lie within 2 px
+of the ground-truth crack mask. Writes pipelines/detect/iiw/classifier_weights.json. Numpy only; a few minutes
+on 2 cores (--features-cache FILE.npz keeps the edge features, so a rerun only retrains).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pipelines.detect.evaluation import within  # noqa: E402
+from pipelines.detect.iiw.classifier import WEIGHTS_PATH, save_nets, train  # noqa: E402
+from pipelines.detect.iiw.detector import IIWParams, analyse  # noqa: E402
+from pipelines.detect.iiw.features import EXTENDED_FEATURES, PAPER_FEATURES  # noqa: E402
+from server.config import Settings  # noqa: E402
+from training.iiw_sets import REAL_SETS, Example, flight_frames, real_examples, sweep_examples  # noqa: E402
+
+TOLERANCE_PX = 2
+SWEEP_SEEDS = (100, 101, 102, 103)
+FLIGHT_SEEDS = (100, 101)
+CRACK_SHARE = 0.3
+
+
+def edge_samples(example: Example) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(count, F) extended features, (count,) 0/1 labels and (count,) pixel counts of one example's edges."""
+    analysis = analyse(example.image, IIWParams(scope=example.scope, classifier="extended"), classify=False)
+    labels = analysis.edges.labels
+    on = labels > 0
+    near = within(example.cracks, TOLERANCE_PX)
+    size = np.bincount(labels[on], minlength=analysis.edges.count + 1)[1:]
+    hits = np.bincount(labels[on], near[on], minlength=analysis.edges.count + 1)[1:]
+    return analysis.features, (hits >= 0.5 * np.maximum(size, 1)).astype(np.float64), size.astype(np.float64)
+
+
+def collect(shared: Path, per_set: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Features, labels and pixel counts of every training edge, and how many images each source gave."""
+    rows, labels, counts = [], [], []
+    sources = {}
+    for name in REAL_SETS:
+        examples = list(real_examples(shared, name, half="train", limit=per_set))
+        sources[name] = len(examples)
+        for example in examples:
+            x, y, n = edge_samples(example)
+            rows.append(x)
+            labels.append(y)
+            counts.append(n)
+        print(f"{name:32} {len(examples):3} images", file=sys.stderr)
+    sweeps = list(sweep_examples(SWEEP_SEEDS)) + [example for example, _ in flight_frames(FLIGHT_SEEDS, frames=4)]
+    for example in sweeps:
+        x, y, n = edge_samples(example)
+        rows.append(x)
+        labels.append(y)
+        counts.append(n)
+    sources["sample light sweeps and flight frames"] = len(sweeps)
+    return np.concatenate(rows), np.concatenate(labels), np.concatenate(counts), sources
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--shared-data", type=Path, default=Settings().shared_data_dir)
+    parser.add_argument("--per-set", type=int, default=None, help="at most this many images of each real set")
+    parser.add_argument("--out", type=Path, default=WEIGHTS_PATH)
+    parser.add_argument("--features-cache", type=Path, help="keep the edge features in this .npz (read it if present)")
+    args = parser.parse_args()
+    if args.features_cache is not None and args.features_cache.exists():
+        cached = np.load(args.features_cache, allow_pickle=False)
+        x, y, pixels = cached["x"], cached["y"], cached["pixels"]
+        sources = json.loads(str(cached["sources"]))
+    else:
+        x, y, pixels, sources = collect(args.shared_data, args.per_set)
+        if args.features_cache is not None:
+            np.savez(args.features_cache, x=x, y=y, pixels=pixels, sources=json.dumps(sources))
+    print(f"{len(y)} edges, {int(y.sum())} cracks", file=sys.stderr)
+    # Each edge weighs its pixel count (the net is scored on the crack pixels it reports), and the crack edges
+    # together weigh CRACK_SHARE of the loss: less than half, since a missed crack pixel costs F1 less than the
+    # many texture edges a balanced net would let through, more than their few per cent of the pixels.
+    weight = pixels
+    weight = np.where(y > 0, CRACK_SHARE * weight / weight[y > 0].sum(),
+                      (1 - CRACK_SHARE) * weight / weight[y == 0].sum())
+    paper = train(x[:, : len(PAPER_FEATURES)], y, features=PAPER_FEATURES, hidden=4, sample_weight=weight)
+    # A wider extended net (16 hidden, 2000 epochs) scores 2 points more F1 on held-out training edges but
+    # misses cracks on the light sweeps; 8 hidden units it is.
+    extended = train(x, y, features=EXTENDED_FEATURES, hidden=8, sample_weight=weight)
+    for name, net, columns in (("paper", paper, len(PAPER_FEATURES)), ("extended", extended, x.shape[1])):
+        p = net.probability(x[:, :columns]) >= 0.5
+        print(f"{name:9} training edges: cracks found {p[y > 0].mean():.3f}, non-cracks called cracks "
+              f"{p[y == 0].mean():.3f}", file=sys.stderr)
+    save_nets({"paper": paper, "extended": extended}, args.out, provenance={
+        "trained": date.today().isoformat(), "script": "training/train_iiw_classifier.py",
+        "images": sources, "edges": int(len(y)), "crack_edges": int(y.sum()),
+        "method": "backpropagation with momentum 0.9, learning rate 0.5, 1000 full-batch epochs; each edge "
+                  f"weighted by its pixel count, crack edges {CRACK_SHARE:.0%} of the loss",
+    })
+
+
+if __name__ == "__main__":
+    main()
