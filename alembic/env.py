@@ -1,9 +1,9 @@
 """Alembic environment: the URL comes from the caller's config (server.db) or, by default, from IIW settings."""
 from __future__ import annotations
 
-from alembic import context
 from sqlalchemy import engine_from_config, pool
 
+from alembic import context
 from server.config import Settings
 from server.models import Base
 

@@ -14,6 +14,7 @@ from sqlalchemy.engine import make_url
 
 from server.config import Settings
 from server.db import make_engine, session_factory, upgrade
+from tests.support import ingest_into
 
 SHARED_DATA = Settings().shared_data_dir
 POSTGRES_URL = os.environ.get("IIW_TEST_DATABASE_URL")
@@ -127,18 +128,11 @@ def ingested(request, tmp_path_factory, sample_recording, database_backend) -> I
 
     Tests that use it only read; tests that change data build their own database.
     """
-    from pipelines.recordings import open_recording
-    from server.flights.ingest import ingest_recording
-
     root = tmp_path_factory.mktemp("ingested")
     with _empty_database(request, root, database_backend) as url:
         upgrade(url)
         settings = Settings(data_dir=root / "data", database_url=url, viser_port=8190)
-        engine = make_engine(url)
-        flight_id = ingest_recording(session_factory(engine), recording=open_recording(sample_recording),
-                                     data_dir=settings.data_dir)
-        engine.dispose()
-        yield settings, flight_id
+        yield settings, ingest_into(settings, sample_recording)
 
 
 @pytest.fixture(scope="module")
@@ -171,14 +165,7 @@ def tiny_recording(tmp_path_factory) -> Path:
 def own_flight(migrated_settings, tiny_recording) -> tuple[Settings, int]:
     """(settings, flight_id): `tiny_recording` ingested into this test's own database (per backend), free to
     change."""
-    from pipelines.recordings import open_recording
-    from server.flights.ingest import ingest_recording
-
-    engine = make_engine(migrated_settings.resolved_database_url)
-    flight_id = ingest_recording(session_factory(engine), recording=open_recording(tiny_recording),
-                                 data_dir=migrated_settings.data_dir)
-    engine.dispose()
-    return migrated_settings, flight_id
+    return migrated_settings, ingest_into(migrated_settings, tiny_recording)
 
 
 @pytest.fixture(scope="module")

@@ -30,6 +30,20 @@ browser_tests = [
 TEST_PASSWORD = "correct horse battery staple"
 
 
+def ingest_into(settings: Settings, recording: Path, **ingest_options) -> int:
+    """Ingest the recording at `recording` into the (migrated) database of `settings`; the new flight's id."""
+    from pipelines.recordings import open_recording
+    from server.db import make_engine, session_factory
+    from server.flights.ingest import ingest_recording
+
+    engine = make_engine(settings.resolved_database_url)
+    try:
+        return ingest_recording(session_factory(engine), recording=open_recording(recording),
+                                data_dir=settings.data_dir, **ingest_options)
+    finally:
+        engine.dispose()
+
+
 def account_name(role: str) -> str:
     """The name of the test account with `role` (test-admin, test-viewer, ...)."""
     return f"test-{role}"

@@ -100,13 +100,7 @@ def read_realsense(path: Path, *, intrinsics: Intrinsics | None = None,
         if not _same_view(depth_camera, colour_camera, depth_to_colour):
             def align(metres, _d=depth_camera, _c=colour_camera, _x=depth_to_colour):
                 return register_depth(metres, depth_camera=_d, colour_camera=_c, depth_to_colour=_x)
-    warnings: list[str] = []
-    track = None
-    if pose_topic is None:
-        warnings.append("no pose stream: every frame is placed at the origin (no 3D positions are meaningful)")
-    else:
-        track, track_warnings = track_from(index.pose_stamps, index.pose_values, path=path, topic=pose_topic)
-        warnings += track_warnings
+    track, warnings = track_from(index, path=path, topic=pose_topic)
     planned, skipped, plan_warnings = plan_frames(index, streams, track=track, path=path)
     return StreamedRecording(
         path=path, format="realsense", name=path.stem, structure={"kind": "scene", "identifier": path.stem},

@@ -170,8 +170,12 @@ class PoseTrack:
         return interpolate_pose(self.timestamps, self.poses, timestamp, tolerance_s=POSE_TOLERANCE_S)
 
 
-def track_from(stamps: list[float], poses: list[np.ndarray], *, path: Path, topic: str) -> tuple[PoseTrack, list[str]]:
-    """A PoseTrack of the samples whose stamps increase; warnings for those dropped and for clock jumps."""
+def track_from(index: BagIndex, *, path: Path, topic: str | None) -> tuple[PoseTrack | None, list[str]]:
+    """A PoseTrack of the indexed pose samples whose stamps increase (None without a pose topic); warnings for those
+    dropped, for clock jumps, and for a missing pose topic."""
+    if topic is None:
+        return None, ["no pose topic: every frame is placed at the origin (no 3D positions are meaningful)"]
+    stamps, poses = index.pose_stamps, index.pose_values
     if not stamps:
         raise RecordingError(path, f"pose topic {topic} holds no usable pose")
     order = np.argsort(np.asarray(stamps), kind="stable")
@@ -436,13 +440,7 @@ def read_rosbag(path: Path, *, intrinsics: Intrinsics | None = None,
                           extra_topics=(right_info,) if right_info else ())
         types = {name: t.msgtype for name, t in source.topics.items()}
     check_encodings(path, streams, index, types)
-    warnings: list[str] = []
-    track = None
-    if pose_topic is None:
-        warnings.append("no pose topic: every frame is placed at the origin (no 3D positions are meaningful)")
-    else:
-        track, track_warnings = track_from(index.pose_stamps, index.pose_values, path=path, topic=pose_topic)
-        warnings += track_warnings
+    track, warnings = track_from(index, path=path, topic=pose_topic)
     camera = _camera(path, index, intrinsics=intrinsics, options=options, colour=colour,
                      metres_per_unit=metres_per_unit, pose_topic=pose_topic)
     if right:

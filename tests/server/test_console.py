@@ -22,25 +22,17 @@ from server.errors import Conflict
 from server.models import Finding, Flight, ProcessingRun, ReviewEvent, Rivet, RivetSighting
 from server.reviews.crops import MARGIN_PX
 from server.reviews.service import update_review
-from tests.support import account_name, api_client
+from tests.support import account_name, api_client, ingest_into
 
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory, sample_recording, module_database_url):
     """(settings, flight_id) of the sample flight ingested into this module's own database (per backend), free to
     change."""
-    from pipelines.recordings import open_recording
-    from server.flights.ingest import ingest_recording
-
     root = tmp_path_factory.mktemp("console")
-    url = module_database_url
-    upgrade(url)
-    settings = Settings(data_dir=root / "data", database_url=url, viser_port=8390)
-    engine = make_engine(url)
-    flight_id = ingest_recording(session_factory(engine), recording=open_recording(sample_recording),
-                                 data_dir=settings.data_dir)
-    engine.dispose()
-    return settings, flight_id
+    upgrade(module_database_url)
+    settings = Settings(data_dir=root / "data", database_url=module_database_url, viser_port=8390)
+    return settings, ingest_into(settings, sample_recording)
 
 
 @pytest.fixture(scope="module")

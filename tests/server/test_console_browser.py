@@ -8,13 +8,14 @@ import re
 import pytest
 from pypdf import PdfReader
 
-from server.db import make_engine, session_factory, upgrade
+from server.db import upgrade
 from server.scene.service import STATUS_COLOURS
 from tests.support import (
     LiveServer,
     account_name,
     browser_tests,
     ensure_user,
+    ingest_into,
     sign_in_page,
     wait_for,
 )
@@ -25,9 +26,7 @@ pytest.importorskip("playwright.sync_api")
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory, sample_recording, database_backend):
-    from pipelines.recordings import open_recording
     from server.config import Settings
-    from server.flights.ingest import ingest_recording
 
     if database_backend != "sqlite":
         pytest.skip("the browser tests run on SQLite")
@@ -35,11 +34,7 @@ def console(tmp_path_factory, sample_recording, database_backend):
     url = f"sqlite:///{root / 'iiw.sqlite3'}"
     upgrade(url)
     settings = Settings(data_dir=root / "data", database_url=url, viser_port=8490)
-    engine = make_engine(url)
-    flight_id = ingest_recording(session_factory(engine), recording=open_recording(sample_recording),
-                                 data_dir=settings.data_dir)
-    engine.dispose()
-    return settings, flight_id
+    return settings, ingest_into(settings, sample_recording)
 
 
 SELECTED = "id => document.getElementById('finding-facts').innerText.includes(`F${id} ·`)"

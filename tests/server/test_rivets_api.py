@@ -6,20 +6,17 @@ import numpy as np
 import pytest
 from sqlalchemy import func, select
 
-from pipelines.recordings import open_recording
 from pipelines.sample import generate_flight
 from server.db import make_engine, session_factory
-from server.flights.ingest import ingest_recording
 from server.models import Rivet, RivetSighting
 from server.runs.pipeline import PipelineChoice
-from tests.support import api_client
+from tests.support import api_client, ingest_into
 
 
 @pytest.fixture
 def iiw_flight(migrated_settings, tiny_recording):
+    flight_id = ingest_into(migrated_settings, tiny_recording, choice=PipelineChoice(detector="iiw"))
     engine = make_engine(migrated_settings.resolved_database_url)
-    flight_id = ingest_recording(session_factory(engine), recording=open_recording(tiny_recording),
-                                 data_dir=migrated_settings.data_dir, choice=PipelineChoice(detector="iiw"))
     yield migrated_settings, flight_id, engine
     engine.dispose()
 
