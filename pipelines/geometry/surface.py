@@ -73,9 +73,11 @@ def fit_inverse_depth_plane(rays: np.ndarray, depth_m: np.ndarray, *, noise_per_
 
 
 def _weighted_solve(design: np.ndarray, target: np.ndarray, weights: np.ndarray) -> np.ndarray | None:
-    w = np.sqrt(weights)[:, None]
-    a = design * w
-    if np.linalg.matrix_rank(a) < 3:
+    """Weighted least squares by one SVD, which gives both the rank test and the solution (a fit runs it nine
+    times for every crack of every frame, so a second decomposition for the rank would be felt live)."""
+    w = np.sqrt(weights)
+    a = design * w[:, None]
+    u, singular, vt = np.linalg.svd(a, full_matrices=False)
+    if singular[-1] <= singular[0] * max(a.shape) * np.finfo(float).eps:
         return None
-    solution, *_ = np.linalg.lstsq(a, target * w[:, 0], rcond=None)
-    return solution
+    return vt.T @ ((u.T @ (target * w)) / singular)

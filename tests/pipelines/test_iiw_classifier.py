@@ -1,4 +1,5 @@
-"""The IIW classifier: backpropagation with momentum learns separable data, and the shipped weights load."""
+"""The IIW classifier: backpropagation with momentum learns separable data, the shipped weights load, and the
+training script weighs its sources equally."""
 from __future__ import annotations
 
 import numpy as np
@@ -63,3 +64,19 @@ def test_weights_round_trip_through_json_and_the_shipped_ones_load(tmp_path):
     paper, extended = load_net("paper"), load_net("extended")
     assert isinstance(paper, Net) and paper.features == PAPER_FEATURES and paper.w1.shape == (6, 4)
     assert extended.features == EXTENDED_FEATURES and extended.w1.shape[0] == len(EXTENDED_FEATURES)
+
+
+def test_every_training_source_weighs_the_same_and_within_it_cracks_weigh_the_crack_share():
+    from training.train_iiw_classifier import CRACK_SHARE, loss_weights
+
+    assert CRACK_SHARE == 0.3
+    # Source "big": one crack edge of 10 px, non-cracks of 30 and 10 px; source "small": cracks of 5 and 5 px, one
+    # non-crack of 100 px. Each source is half the loss, 0.3 of that its cracks, split by pixel count.
+    pixels = np.array([10.0, 30.0, 10.0, 5.0, 5.0, 100.0])
+    y = np.array([1.0, 0.0, 0.0, 1.0, 1.0, 0.0])
+    source = np.array(["big", "big", "big", "small", "small", "small"])
+    expected = [0.5 * 0.3, 0.5 * 0.7 * 0.75, 0.5 * 0.7 * 0.25, 0.5 * 0.3 * 0.5, 0.5 * 0.3 * 0.5, 0.5 * 0.7]
+    np.testing.assert_allclose(loss_weights(pixels, y, source), expected)
+    # A source with no crack edges keeps only its non-crack share; nothing divides by zero.
+    np.testing.assert_allclose(loss_weights(np.array([4.0, 4.0]), np.array([0.0, 1.0]), np.array(["a", "b"])),
+                               [0.5 * 0.7, 0.5 * 0.3])

@@ -45,14 +45,16 @@ def test_a_sweep_is_deterministic_and_renders_the_physics():
 
 def test_the_sweep_separates_cracks_from_scratches_one_image_does_not():
     """Six sweeps: every crack found and no scratch called a crack with the sweep; from one image alone some
-    scratches are called cracks (that is what the sweep is for)."""
+    scratches are called cracks (that is what the sweep is for). The single image is the first, lit at 0 degrees
+    as in the benchmark: measured 8 of the 13 scratches called cracks there, against none with the sweep (the
+    classifier alone rejects them in the images lit at 90 and 270 degrees, so those would prove nothing)."""
     detector = registry.get("detector", "iiw")
     found = cracks = scratch_alarms = scratches = single_alarms = 0
     for seed in range(6):
         sweep = generate_sweep(seed=seed)
         shape = sweep.crack_mask.shape
         masks = {}
-        for mode, image in (("sweep", sweep.images), ("single", sweep.images[2])):
+        for mode, image in (("sweep", sweep.images), ("single", sweep.images[0])):
             mask = np.zeros(shape, bool)
             for detection in detector.run(image):
                 mask |= detection.full_mask(*shape)

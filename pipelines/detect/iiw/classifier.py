@@ -1,7 +1,7 @@
 """The crack/non-crack classifier (paper section V.C.1.f): a neural net trained by backpropagation with momentum.
 
 The paper's net has 6 inputs, one hidden layer of 4 sigmoid units and one sigmoid output. The same code
-trains the extended net (more inputs, a hidden layer of 8) on the extended features. Inputs are standardised
+trains the extended net (more inputs, a hidden layer of 12) on the extended features. Inputs are standardised
 with the training set's mean and spread, kept with the weights. Numpy only: a training run takes a minute or two.
 """
 from __future__ import annotations
