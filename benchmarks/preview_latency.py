@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -28,6 +27,7 @@ from pathlib import Path
 import cv2
 import httpx
 import numpy as np
+from console_process import serve
 from machine import machine_description
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,22 +92,6 @@ def build_flight(data_dir: Path, database_url: str) -> int:
     with transaction(factory) as session:
         add_user(session, name="bench", role="inspector", password=PASSWORD)
     return flight_id
-
-
-def serve(data_dir: Path, database_url: str, port: int) -> subprocess.Popen:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("IIW_")}
-    env.update(IIW_DATA_DIR=str(data_dir), IIW_DATABASE_URL=database_url, IIW_PORT=str(port), IIW_VISER_PORT="8990")
-    process = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--port", str(port)], cwd=ROOT, env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=2).status_code < 500:
-                return process
-        except httpx.HTTPError:
-            time.sleep(0.3)
-    process.kill()
-    raise RuntimeError(f"the console did not start: {process.stderr.read().decode()[-2000:]}")
 
 
 def swept_params(name: str, step: int) -> dict:

@@ -5,7 +5,8 @@
 2. Flat memory: peak Python allocations while reading every frame of ROS 1 bags of 50 and 400 frames.
 3. Live latency: the sample flight streamed at its recorded rate (10 Hz) and slower to a running console; per
    frame, the time from sending it to receiving its processed answer with the findings (and, of that, the time
-   from its arrival to its commit on the server); frames dropped; the machine's load average before and after,
+   from its arrival to its commit on the server), the console running as `iiw serve` in its own process;
+   frames dropped; the machine's load average before and after,
    since on a shared machine the wall-clock latency is mostly the wait for a core.
 
     .venv/bin/python benchmarks/recordings.py [--frames 12] [--out benchmarks/results/recordings.json]
@@ -17,7 +18,6 @@ import json
 import os
 import sys
 import tempfile
-import threading
 import time
 import tracemalloc
 from datetime import date
@@ -27,6 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from console_process import serve  # noqa: E402
 from machine import machine_description  # noqa: E402
 
 from pipelines.frames import CameraModel, Frame  # noqa: E402
@@ -106,29 +107,23 @@ def flat_memory(root: Path) -> dict:
 
 
 def live_latency(root: Path, frames: int) -> dict:
-    import uvicorn
-
     from server.auth.service import add_user
     from server.db import transaction
     from server.live.cli import stream_recording
-    from server.main import create_app
 
     flight = generate_flight(trajectory="line", seed=0, frames=frames)
     path = write_native(root / "live-native", name=flight.name, structure=flight.structure, camera=flight.camera,
                         frames=flight.frames(), ground_truth=flight.ground_truth)
-    settings = _settings(root / "db-live").model_copy(update={"port": 8765, "viser_port": 8766})
-    app = create_app(settings)
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=settings.port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.05)
-    with transaction(app.state.session_factory) as session:
+    settings = _settings(root / "db-live")
+    with transaction(session_factory(make_engine(settings.resolved_database_url))) as session:
         add_user(session, name="bench", role="inspector", password="benchmark password 7")
+    port = 8765
+    # The console in its own process, as on a ground station: the vehicle's encoding must not take its GIL.
+    console = serve(settings.data_dir, settings.resolved_database_url, port, viser_port=8766)
     out = {"load_average_before": [round(v, 2) for v in os.getloadavg()]}
     try:
         for speed in (1.0, 0.5, 0.25):
-            report = stream_recording(open_recording(path), url=f"http://127.0.0.1:{settings.port}", user="bench",
+            report = stream_recording(open_recording(path), url=f"http://127.0.0.1:{port}", user="bench",
                                       password="benchmark password 7", speed=speed, name=f"live x{speed}")
             latencies = sorted(report.latencies_s.values())
             out[f"speed_{speed}"] = {
@@ -141,8 +136,8 @@ def live_latency(root: Path, frames: int) -> dict:
                 "findings": len(report.findings)}
             print(speed, out[f"speed_{speed}"], flush=True)
     finally:
-        server.should_exit = True
-        thread.join(timeout=20)
+        console.terminate()
+        console.wait(timeout=20)
     out["load_average_after"] = [round(v, 2) for v in os.getloadavg()]
     return out
 

@@ -255,10 +255,11 @@ def _ridge_response(grey: np.ndarray, sigmas: np.ndarray) -> _RidgeMaps:
         ix = cv2.sepFilter2D(grey, cv2.CV_32F, g1, g0, borderType=border)
         iy = cv2.sepFilter2D(grey, cv2.CV_32F, g0, g1, borderType=border)
         half_difference = 0.5 * (ixx - iyy)
-        radius = np.sqrt(half_difference**2 + ixy**2)
+        radius = cv2.magnitude(half_difference, ixy)
         half_trace = 0.5 * (ixx + iyy)
-        curvature = half_trace + radius - np.abs(half_trace - radius)
-        slope = np.float32(_SLOPE_PENALTY / sigma) * np.sqrt(ix**2 + iy**2)
+        # The larger eigenvalue minus the smaller's magnitude: t + r - |t - r| = 2 min(t, r).
+        curvature = 2.0 * np.minimum(half_trace, radius)
+        slope = np.float32(_SLOPE_PENALTY / sigma) * cv2.magnitude(ix, iy)
         ridge = np.float32(sigma**2 * _DEPTH_GAIN) * (curvature - slope)
 
         # Unit vector across the ridge (eigenvector of the larger eigenvalue) from the double angle.
@@ -275,9 +276,9 @@ def _ridge_response(grey: np.ndarray, sigmas: np.ndarray) -> _RidgeMaps:
 
         scale_response = np.minimum(ridge, depth) * inverse_background
         wins = scale_response > response
-        response[wins] = scale_response[wins]
-        across[0][wins] = across_x[wins]
-        across[1][wins] = across_y[wins]
+        np.copyto(response, scale_response, where=wins)
+        np.copyto(across[0], across_x, where=wins)
+        np.copyto(across[1], across_y, where=wins)
     return _RidgeMaps(response, across, darkness)
 
 
@@ -389,28 +390,31 @@ _REMOVABLE_FIRST, _REMOVABLE_SECOND = _zhang_suen_tables()
 _NEIGHBOUR_OFFSETS = ((-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1))
 
 
-def _neighbour_codes(padded: np.ndarray) -> np.ndarray:
-    """8-neighbour code of every interior pixel of a 1-px padded uint8 0/1 image."""
-    height, width = padded.shape[0] - 2, padded.shape[1] - 2
-    codes = np.zeros((height, width), dtype=np.uint8)
+def _neighbour_codes(padded: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """8-neighbour codes of the pixels (ys, xs) (padded coordinates) of a 1-px padded uint8 0/1 image."""
+    codes = np.zeros(len(ys), dtype=np.uint8)
     for bit, (dy, dx) in enumerate(_NEIGHBOUR_OFFSETS):
-        codes |= padded[1 + dy : 1 + dy + height, 1 + dx : 1 + dx + width] << np.uint8(bit)
+        codes |= padded[ys + dy, xs + dx] << np.uint8(bit)
     return codes
 
 
 def _thin(mask: np.ndarray) -> np.ndarray:
-    """(H, W) bool one-pixel-wide skeleton of `mask` (Zhang-Suen thinning)."""
+    """(H, W) bool one-pixel-wide skeleton of `mask` (Zhang-Suen thinning).
+
+    Each sub-iteration looks only at the pixels still set: a crack mask covers a few per cent of a frame, so
+    this is what keeps thinning from costing a live frame tens of milliseconds."""
     padded = np.pad(mask.astype(np.uint8), 1)
-    interior = padded[1:-1, 1:-1]
+    ys, xs = np.nonzero(padded)
     changed = True
     while changed:
         changed = False
         for table in (_REMOVABLE_FIRST, _REMOVABLE_SECOND):
-            removable = (interior == 1) & table[_neighbour_codes(padded)]
+            removable = table[_neighbour_codes(padded, ys, xs)]
             if removable.any():
-                interior[removable] = 0
+                padded[ys[removable], xs[removable]] = 0
+                ys, xs = ys[~removable], xs[~removable]
                 changed = True
-    return interior.astype(bool)
+    return padded[1:-1, 1:-1].astype(bool)
 
 
 def _skeleton_length(skeleton: np.ndarray, groups: np.ndarray, group_count: int) -> np.ndarray:

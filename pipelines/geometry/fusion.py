@@ -117,6 +117,8 @@ _ZERO_WEIGHT_SIGMAS = 6.0
 # covariances is.
 _CHI3_MEDIAN = 1.538
 _FUSION_ITERATIONS = 10
+# A nanometre: far below any position's uncertainty, so further iterations change nothing that matters.
+_CONVERGED_M = 1e-9
 
 
 def robust_mean(positions: np.ndarray, covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -129,10 +131,14 @@ def robust_mean(positions: np.ndarray, covariances: np.ndarray) -> tuple[np.ndar
     weighted residuals when that exceeds 1.
     """
     positions = np.asarray(positions, dtype=np.float64)
+    if len(positions) == 1:
+        # What the iteration below converges to at once; fusion asks it of every new observation, live included.
+        return positions[0].copy(), np.array(covariances[0], dtype=np.float64)
     information = np.linalg.inv(np.asarray(covariances, dtype=np.float64))
     weights = np.ones(len(positions))
     mean = np.median(positions, axis=0)
     for _ in range(_FUSION_ITERATIONS):
+        previous = mean
         offsets = positions - mean
         mahalanobis = np.sqrt(np.einsum("ni,nij,nj->n", offsets, information, offsets))
         spread = max(1.0, float(np.median(mahalanobis)) / _CHI3_MEDIAN)
@@ -142,6 +148,8 @@ def robust_mean(positions: np.ndarray, covariances: np.ndarray) -> tuple[np.ndar
             weights = np.ones(len(positions))
         total = np.einsum("n,nij->ij", weights, information)
         mean = np.linalg.solve(total, np.einsum("n,nij,nj->i", weights, information, positions))
+        if np.max(np.abs(mean - previous)) < _CONVERGED_M:
+            break
     total = np.einsum("n,nij->ij", weights, information)
     covariance = np.linalg.inv(total)
     if len(positions) > 1:

@@ -14,6 +14,8 @@ import numpy as np
 
 _TUKEY_C = 4.685
 _ITERATIONS = 8
+# Normal equations square the condition number: 1e-12 here is about 1e-6 on the points themselves.
+_SINGULAR_NORMAL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -73,11 +75,12 @@ def fit_inverse_depth_plane(rays: np.ndarray, depth_m: np.ndarray, *, noise_per_
 
 
 def _weighted_solve(design: np.ndarray, target: np.ndarray, weights: np.ndarray) -> np.ndarray | None:
-    """Weighted least squares by one SVD, which gives both the rank test and the solution (a fit runs it nine
-    times for every crack of every frame, so a second decomposition for the rank would be felt live)."""
-    w = np.sqrt(weights)
-    a = design * w[:, None]
-    u, singular, vt = np.linalg.svd(a, full_matrices=False)
-    if singular[-1] <= singular[0] * max(a.shape) * np.finfo(float).eps:
+    """Weighted least squares through the 3x3 normal equations (a fit solves nine times for every crack of every
+    frame, live included, and an (N, 3) decomposition each time would be felt); None when the weighted points
+    do not span a plane (normal matrix numerically singular)."""
+    weighted = design * weights[:, None]
+    normal = weighted.T @ design
+    singular = np.linalg.svd(normal, compute_uv=False)
+    if singular[-1] <= singular[0] * _SINGULAR_NORMAL:
         return None
-    return vt.T @ ((u.T @ (target * w)) / singular)
+    return np.linalg.solve(normal, weighted.T @ target)
