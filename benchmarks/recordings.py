@@ -8,6 +8,8 @@
    from its arrival to its commit on the server), the console running as `iiw serve` in its own process;
    frames dropped; the machine's load average before and after,
    since on a shared machine the wall-clock latency is mostly the wait for a core.
+4. Live frame cost: what one live frame costs the console on its own (decoding, processing, fusion, commit),
+   and per stage under cProfile.
 
     .venv/bin/python benchmarks/recordings.py [--frames 12] [--out benchmarks/results/recordings.json]
 """
@@ -106,6 +108,55 @@ def flat_memory(root: Path) -> dict:
     return out
 
 
+# What each stage of a live frame costs, by the function that does it (cProfile cumulative time).
+LIVE_STAGES = {"detector": ("registry.py", "run"), "localization": ("processing.py", "locate"),
+               "fusion": ("fusion.py", "add_frame"), "decoding": ("protocol.py", "decode_message"),
+               "finding rows": ("service.py", "_write_findings")}
+
+
+def live_frame_cost(root: Path, frames: int) -> dict:
+    """Seconds one live frame costs the console (LiveSession.add_frame after decoding, no network), median over
+    the flight; then the same frames again under cProfile, per stage."""
+    import cProfile
+    import pstats
+
+    from server.live.protocol import decode_message, encode_frame
+    from server.live.service import start_session
+    from server.runs.pipeline import PipelineChoice
+
+    flight = generate_flight(trajectory="line", seed=0, frames=frames)
+    messages = [encode_frame(frame) for frame in flight.frames()]
+    settings = _settings(root / "db-cost")
+    factory = session_factory(make_engine(settings.resolved_database_url))
+
+    def session():
+        return start_session(factory, data_dir=settings.data_dir, name=f"cost {time.monotonic()}",
+                             structure=flight.structure, camera=flight.camera, choice=PipelineChoice())
+
+    def add(live, message):
+        frame, parts = decode_message(message, camera=live.camera, index=live.next_index)
+        live.add_frame(frame, parts=parts)
+
+    live, seconds = session(), []
+    for message in messages:
+        start = time.perf_counter()
+        add(live, message)
+        seconds.append(time.perf_counter() - start)
+    live, profile = session(), cProfile.Profile()
+    profile.enable()
+    for message in messages:
+        add(live, message)
+    profile.disable()
+    stats = pstats.Stats(profile).stats
+    profiled = {stage: sum(entry[3] for (file, _, name), entry in stats.items()
+                           if file.endswith(f"/{suffix}") and name == function) / len(messages)
+                for stage, (suffix, function) in LIVE_STAGES.items()}
+    out = {"frames": frames, "median_s": round(float(np.median(seconds[1:])), 3),
+           "profiled_s": {stage: round(value, 3) for stage, value in profiled.items()}}
+    print(out, flush=True)
+    return out
+
+
 def live_latency(root: Path, frames: int) -> dict:
     from server.auth.service import add_user
     from server.db import transaction
@@ -143,7 +194,7 @@ def live_latency(root: Path, frames: int) -> dict:
 
 
 PARTS = {"same_findings": same_findings, "flat_memory": lambda root, _frames: flat_memory(root),
-         "live_latency": live_latency}
+         "live_latency": live_latency, "live_frame_cost": live_frame_cost}
 
 
 def main() -> None:
