@@ -22,7 +22,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipelines.detect.evaluation import within  # noqa: E402
-from pipelines.detect.iiw.classifier import WEIGHTS_PATH, save_nets, train  # noqa: E402
+from pipelines.detect.iiw.classifier import WEIGHTS_PATH, Net, train  # noqa: E402
 from pipelines.detect.iiw.detector import IIWParams, analyse  # noqa: E402
 from pipelines.detect.iiw.features import EXTENDED_FEATURES, PAPER_FEATURES  # noqa: E402
 from server.config import Settings  # noqa: E402
@@ -35,6 +35,13 @@ FLIGHT_SEEDS = (100, 101)
 # costs F1 less than the many texture edges a balanced net would let through, more than their few per cent of
 # the pixels.
 CRACK_SHARE = 0.3
+
+
+def save_nets(nets: dict[str, Net], path: Path = WEIGHTS_PATH, *, provenance: dict | None = None) -> None:
+    """Write the named nets (and how they were trained) as one small JSON file, the layout
+    pipelines.detect.iiw.classifier.load_net reads."""
+    data = {"provenance": provenance or {}, "nets": {name: net.to_json() for name, net in nets.items()}}
+    path.write_text(json.dumps(data, indent=1) + "\n")
 
 
 def edge_samples(example: Example) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,19 +1,18 @@
 """Crack masks from IIW's shipped crack-segmentation network (a small U-Net, training/train_crackseg.py), run
 through onnxruntime in overlapping tiles so that an image of any size is seen at its own resolution.
 
-Each connected group of crack pixels is one detection; its skeleton gives the crack's length and its area over
-that length the mean width (crack_size_px), measured from the pixels rather than guessed from a box.
+Each connected group of crack pixels is one detection whose mask is the crack's own pixels, so localization
+(pipelines/geometry/sizing.py) measures its length along the skeleton and its widths in millimetres from them,
+rather than guessing them from a box.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from pipelines.detect.baseline import _skeleton_length, _thin
 from pipelines.detect.onnx_model import LoadedModel, ModelError, load_model, resolve_model_path, rgb_uint8
 from pipelines.detect.types import Detection
 from pipelines.params import slider
@@ -106,29 +105,3 @@ def _starts(length: int, tile: int) -> list[int]:
     step = max(_MULTIPLE, (tile - _OVERLAP_PX) // _MULTIPLE * _MULTIPLE)
     starts = list(range(0, length - tile, step))
     return starts + [length - tile]
-
-
-@dataclass(frozen=True)
-class CrackSize:
-    """length_px: skeleton length (1 per orthogonal step, sqrt 2 per diagonal) plus the width the thinning took
-    off the ends. mean_width_px: area / length.
-    max_width_px: twice the largest distance from a crack pixel to the background (the widest point)."""
-
-    length_px: float
-    mean_width_px: float
-    max_width_px: float
-
-
-def crack_size_px(mask: np.ndarray) -> CrackSize:
-    """Length and widths in pixels of the crack in `mask` ((h, w) bool); zeros for an empty mask."""
-    if not mask.any():
-        return CrackSize(0.0, 0.0, 0.0)
-    skeleton = _thin(mask)
-    skeleton_length = float(_skeleton_length(skeleton, skeleton.astype(np.int32), 2)[1])
-    # Thinning eats about half the width at each end; the area over the skeleton length estimates that width.
-    area = float(mask.sum())
-    length = skeleton_length + max(area / max(skeleton_length, 1.0) - 1.0, 0.0)
-    distance = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)
-    # A one-pixel-wide line has distance 1 at its centre: its width is 2 * 1 - 1.
-    max_width = 2.0 * float(distance.max()) - 1.0
-    return CrackSize(length, area / max(length, 1.0), max_width)

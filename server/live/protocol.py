@@ -68,13 +68,9 @@ class StorableParts:
     depth_png: bytes | None
 
 
-def decode_frame(message: bytes, *, camera: CameraModel, index: int) -> Frame:
-    """The Frame in a binary message, checked against the session's camera; BadInput says what is wrong."""
-    return decode_message(message, camera=camera, index=index)[0]
-
-
 def decode_message(message: bytes, *, camera: CameraModel, index: int) -> tuple[Frame, StorableParts]:
-    """decode_frame, with the parts that can be stored as they came."""
+    """The Frame in a binary message, checked against the session's camera (BadInput says what is wrong), and
+    the parts that can be stored as they came."""
     header, offset = read_header(message)
     kept: dict[str, bytes] = {}
 

@@ -269,10 +269,3 @@ def live_flight(session: Session, flight_id: int) -> Flight:
     if flight is None or flight.source_format != LIVE_FORMAT:
         raise NotFound(f"no live session flight {flight_id}")
     return flight
-
-
-def require_live(session: Session, flight_id: int) -> Flight:
-    flight = live_flight(session, flight_id)
-    if flight.status != "live":
-        raise Conflict(f"flight {flight_id} is {flight.status}, no longer live")
-    return flight

@@ -1,16 +1,14 @@
-"""The crack-mask detector's tiling, grouping and measuring, on a hand-made per-pixel ONNX model whose answer is
+"""The crack-mask detector's tiling and grouping, on a hand-made per-pixel ONNX model whose answer is
 known everywhere: probability = 1 - the pixel's mean brightness (dark pixels are cracks)."""
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
 from pipelines import registry
-from pipelines.detect.crackseg import _starts, crack_probability, crack_size_px
+from pipelines.detect.crackseg import _starts, crack_probability
 from pipelines.detect.onnx_model import ModelError, load_model
 
 onnx = pytest.importorskip("onnx")
@@ -63,21 +61,6 @@ def test_a_dark_line_becomes_one_crack_with_its_length_and_width(tmp_path):
     crack = detections[0]
     assert crack.kind == "crack" and crack.bbox == (50, 100, 250, 103)
     assert crack.mask.all() and crack.confidence == pytest.approx(1 - 20 / 255, abs=1e-5)
-    size = crack_size_px(crack.mask)
-    assert size.length_px == pytest.approx(200, abs=2)
-    assert size.mean_width_px == pytest.approx(3, abs=0.1)
-    assert size.max_width_px == pytest.approx(3, abs=0.1)
-
-
-def test_crack_size_of_drawn_lines():
-    straight = np.zeros((20, 120), dtype=bool)
-    straight[10, 10:110] = True
-    assert crack_size_px(straight).length_px == pytest.approx(100)
-    assert crack_size_px(straight).mean_width_px == pytest.approx(1)
-    diagonal = np.zeros((60, 60), dtype=np.uint8)
-    cv2.line(diagonal, (5, 5), (54, 54), 1, 1)
-    assert crack_size_px(diagonal.astype(bool)).length_px == pytest.approx(1 + 49 * math.sqrt(2), rel=0.01)
-    assert crack_size_px(np.zeros((5, 5), bool)).length_px == 0.0
 
 
 def test_incompatible_models_get_one_clear_error(tmp_path):

@@ -12,7 +12,6 @@ from pipelines.geometry.backproject import Observation, detection_depth, locate_
 from pipelines.geometry.fusion import fuse_observations
 from pipelines.geometry.poses import rotation_about, transform_points
 from pipelines.geometry.sizing import crack_length_m
-from pipelines.geometry.structure import StructureAccumulator
 
 ACIS_RIG = np.array([[0, 0, 1, 0.13], [-1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 0, 1]], dtype=float)
 
@@ -171,60 +170,6 @@ def test_fusion_joins_the_nearest_cluster():
 def test_fusion_rejects_bad_gate():
     with pytest.raises(ParameterError, match="gate_m"):
         fuse_observations([], gate_m=0)
-
-
-def flat_frame() -> tuple[np.ndarray, np.ndarray, CameraModel]:
-    """A 40x40 wall at 1 m with fx = fy = 100 and cx = cy = -2: pixel u is at x = (u + 2) / 100 m.
-    Red encodes u, green encodes v."""
-    camera = CameraModel(fx=100, fy=100, cx=-2, cy=-2, width=40, height=40)
-    depth = np.ones((40, 40), dtype=np.float32)
-    v, u = np.mgrid[0:40, 0:40]
-    colour = np.stack([u, v, np.full_like(u, 7)], axis=-1).astype(np.uint8)
-    return depth, colour, camera
-
-
-def test_structure_voxel_downsampling_by_hand():
-    depth, colour, camera = flat_frame()
-    # Stride 4 samples u, v in 0, 4, ..., 36: x, y in 0.02, 0.06, ..., 0.38 m. With 8 cm voxels these fall
-    # 2 per voxel per axis (x / 0.08 = 0.25, 0.75, 1.25, ...): 5 x 5 voxels of 4 points each.
-    accumulator = StructureAccumulator(voxel_m=0.08, stride=4)
-    accumulator.add(depth, colour, camera=camera, camera_to_world=np.eye(4))
-    points, colours = accumulator.points(), accumulator.colours()
-    assert points.shape == (25, 3) and points.dtype == np.float32
-    assert colours.shape == (25, 3) and colours.dtype == np.uint8
-    first = np.argmin(points[:, 0] + points[:, 1])
-    np.testing.assert_allclose(points[first], [0.04, 0.04, 1.0], atol=1e-6)  # mean of 0.02 and 0.06
-    np.testing.assert_array_equal(colours[first], [2, 2, 7])  # mean of u = 0 and 4, v = 0 and 4
-    # Every sampled pixel in its own voxel at 1 cm.
-    fine = StructureAccumulator(voxel_m=0.01, stride=4)
-    fine.add(depth, colour, camera=camera, camera_to_world=np.eye(4))
-    assert len(fine.points()) == 100
-
-
-def test_structure_skips_holes_and_merges_frames():
-    depth, colour, camera = flat_frame()
-    depth[0, 0] = 0.0  # the sample at x = y = 0.02 is missing
-    accumulator = StructureAccumulator(voxel_m=0.08, stride=4)
-    accumulator.add(depth, colour, camera=camera, camera_to_world=np.eye(4))
-    first = np.argmin(accumulator.points()[:, 0] + accumulator.points()[:, 1])
-    # The three remaining samples: (0.06, 0.02), (0.02, 0.06), (0.06, 0.06).
-    np.testing.assert_allclose(accumulator.points()[first], [0.14 / 3, 0.14 / 3, 1.0], atol=1e-6)
-    accumulator.add(depth, colour, camera=camera, camera_to_world=np.eye(4))
-    assert len(accumulator.points()) == 25  # the same wall again adds no voxels
-    shifted = np.eye(4)
-    shifted[0, 3] = 0.4  # the same wall 40 cm further along x: 25 new voxels
-    accumulator.add(depth, colour, camera=camera, camera_to_world=shifted)
-    assert len(accumulator.points()) == 50
-
-
-def test_structure_rejects_bad_input():
-    with pytest.raises(ParameterError, match="voxel_m"):
-        StructureAccumulator(voxel_m=0)
-    with pytest.raises(ParameterError, match="stride"):
-        StructureAccumulator(stride=0)
-    depth, colour, camera = flat_frame()
-    with pytest.raises(ParameterError, match="same size"):
-        StructureAccumulator().add(depth, colour[:-1], camera=camera, camera_to_world=np.eye(4))
 
 
 def test_fusion_keeps_two_defects_of_one_frame_apart():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipelines.detect.iiw.classifier import Net, load_net, save_nets, train
+from pipelines.detect.iiw.classifier import Net, load_net, train
 from pipelines.detect.iiw.features import EXTENDED_FEATURES, PAPER_FEATURES
 from pipelines.errors import PipelineError
 
@@ -55,6 +55,8 @@ def test_one_class_only_is_refused():
 def test_weights_round_trip_through_json_and_the_shipped_ones_load(tmp_path):
     x, y = _separable()
     net = train(x, y, features=PAPER_FEATURES, hidden=4, epochs=50)
+    from training.train_iiw_classifier import save_nets
+
     path = tmp_path / "weights.json"
     save_nets({"paper": net}, path, provenance={"test": True})
     loaded = load_net("paper", path)

@@ -110,10 +110,10 @@ def test_image_decoding_raises_only_message_errors(height, width, step, encoding
 @given(data=st.binary(max_size=600))
 def test_live_frame_parser_raises_only_bad_input(data):
     from server.errors import BadInput
-    from server.live.protocol import decode_frame
+    from server.live.protocol import decode_message
 
     try:
-        decode_frame(data, camera=CAMERA, index=0)
+        decode_message(data, camera=CAMERA, index=0)
     except BadInput:
         pass
 

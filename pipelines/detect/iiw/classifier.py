@@ -91,12 +91,6 @@ def train(
     return Net(tuple(features), w1, b1, w2, float(b2), mean, scale)
 
 
-def save_nets(nets: dict[str, Net], path: Path = WEIGHTS_PATH, *, provenance: dict | None = None) -> None:
-    """Write the named nets (and how they were trained) as one small JSON file."""
-    data = {"provenance": provenance or {}, "nets": {name: net.to_json() for name, net in nets.items()}}
-    path.write_text(json.dumps(data, indent=1) + "\n")
-
-
 _LOADED: dict[Path, dict[str, Net]] = {}
 
 
