@@ -1,17 +1,19 @@
 """Localization benchmark: the ACIS method and IIW's side by side on the same sample flights.
 
-    nice -n 10 .venv/bin/python benchmarks/localization.py [--seeds 100 101] [--frames 30] [--quick]
+    nice -n 10 .venv/bin/python benchmarks/localization.py [--seeds 100 101 102 103 104] [--frames 30] [--quick]
 
 Every flight is rendered once and run through the baseline detector once; each frame's detections are then
 located and fused twice: ACIS as published (box centre at the median mask depth, Algorithm 1's 150 mm duplicate
-rejection) and IIW (crack line on a robust surface plane, covariance-weighted multi-view fusion with class, shape
-and same-frame tests). The flights cover both trajectories, standoffs of 0.5 to 2 m, depth noise of 0.5x to 4x a
-RealSense D455's, and stereo-only flights (depth from the rendered stereo pair by pipelines.geometry.stereo).
+rejection) and IIW (crack line on a robust surface plane, its ends found in the image, covariance-weighted
+multi-view fusion with class, shape and same-frame tests). The flights cover both trajectories, standoffs of
+0.5 to 2 m, depth noise of 0.5x to 4x a RealSense D455's, and stereo-only flights (depth from the rendered
+stereo pair by pipelines.geometry.stereo).
 
 Scored against every crack fully in view in at least one frame: one-to-one matching within 150 mm (the ACIS
 gate), per-axis RMSE, mean 3D error, missed cracks, duplicates (extra findings on a true crack's line) and false
-findings, and the length error of the matched cracks longer than 20 mm. Seeds from 100 up were never used for
-tuning. Writes benchmarks/results/localization.json and docs/images/localization-error-vs-standoff.png.
+findings, and the length error of the matched cracks longer than 20 mm. Seeds 1-99 are the tuning seeds; the
+README says which seeds from 100 up were looked at while a method was built. Writes
+benchmarks/results/localization.json and docs/images/localization-error-vs-standoff.png.
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ import argparse
 import json
 import time
 from datetime import date
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -63,7 +66,7 @@ def run_flight(*, trajectory: str, seed: int, frames: int, options: RenderOption
             started = time.perf_counter()
             depth = stereo_depth(frame.colour, right=frame.right, camera=camera)
             seconds["stereo"] += time.perf_counter() - started
-        for method, locate in (("ACIS", locate_detection), ("IIW", locate_crack)):
+        for method, locate in (("ACIS", locate_detection), ("IIW", partial(locate_crack, image=frame.colour))):
             started = time.perf_counter()
             for detection in detections:
                 observation = locate(detection, depth=depth, camera=camera, body_to_world=frame.body_to_world)

@@ -58,9 +58,10 @@ def process_frame(
 
     detector_params: validated by `detector.validate`. A chain whose output is not an image of the frame's own
     shape (a stereo display mode) raises ParameterError, since detections must stay in the frame's pixels.
-    locator: 'iiw' (pipelines.geometry.backproject.locate_crack, with `localization`) or 'acis' (the box centre,
-    as published). A frame without depth but with a right image and a stereo camera gets its depth from the
-    pair (pipelines.geometry.stereo, with `stereo`).
+    locator: 'iiw' (pipelines.geometry.backproject.locate_crack, with `localization`; crack ends are found in
+    the frame's own colour image, not the enhanced one, so that a display filter never changes a length) or
+    'acis' (the box centre, as published). A frame without depth but with a right image and a stereo camera
+    gets its depth from the pair (pipelines.geometry.stereo, with `stereo`).
     """
     enhanced, _right = chain.apply(frame.colour, right=frame.right)
     if enhanced.shape != frame.colour.shape:
@@ -78,7 +79,7 @@ def process_frame(
     else:
         def locate(d):
             return locate_crack(d, depth=depth, camera=camera, body_to_world=frame.body_to_world,
-                                params=localization)
+                                params=localization, image=frame.colour)
     observations = tuple(None if depth is None else locate(d) for d in detections)
     rivets = () if detector.name != "iiw" else rivet_sightings(
         enhanced, params=detector_params, depth=depth, camera=camera, body_to_world=frame.body_to_world)

@@ -10,16 +10,20 @@ the depth step into the crack and outliers) or, where no plane fits, at the robu
 pixels. The position is the point halfway along the crack in 3D, as ground truth and inspectors define it;
 the length runs along the line; every observation carries a covariance from the depth noise model, the
 pixel uncertainty and the pose uncertainty. Pixels are undistorted with the camera's OpenCV model first.
+Given the image, the line's ends are found again in it (pipelines.geometry.line_ends): cut at the rim of the
+rivet a crack starts from, and moved to the crack's own visible tip, instead of wherever the detector's mask
+happened to stop.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from pipelines.detect.types import Detection
 from pipelines.frames import CameraModel
+from pipelines.geometry.line_ends import RivetEnd, refine_ends, search_margin_px
 from pipelines.geometry.params import LocalizationParams
 from pipelines.geometry.poses import transform_points
 from pipelines.geometry.sizing import (
@@ -38,6 +42,8 @@ from pipelines.geometry.surface import PlaneFit, fit_inverse_depth_plane
 _CORRELATED_NOISE_FLOOR = 0.1
 # At most this many depth pixels go into a surface fit (evenly subsampled beyond).
 _MAX_FIT_PIXELS = 4000
+# Paint either side of a crack is sampled this many pixels beyond the edge of its mask.
+_PAINT_GAP_PX = 1.0
 # A stored crack line keeps at most this many points.
 _MAX_LINE_POINTS = 64
 
@@ -51,7 +57,8 @@ class Observation:
     length_m: estimated length in metres. truncated: the box touches the image border, so the defect may
     continue out of view and its position is biased.
     IIW's method also gives: covariance (3, 3) world m^2; polyline (N, 3) world metres along the crack;
-    width_max_m, width_mean_m; depth_source 'plane' or 'mask'. The ACIS method leaves them None.
+    width_max_m, width_mean_m; depth_source 'plane' or 'mask'; rivet_ends, how many of the line's ends were
+    cut at a rivet's rim (0 when the ends were not looked for in the image). The ACIS method leaves them None.
     """
 
     position: np.ndarray
@@ -66,6 +73,7 @@ class Observation:
     width_max_m: float | None = None
     width_mean_m: float | None = None
     depth_source: str | None = None
+    rivet_ends: int | None = None
 
 
 def pixel_rays(u, v, *, camera: CameraModel) -> np.ndarray:
@@ -207,6 +215,32 @@ def _level_plane(depth_m: np.ndarray, *, noise_per_m2: float) -> PlaneFit:
     return PlaneFit(np.array([0.0, 0.0, 1.0 / z]), covariance, len(kept), len(kept) / len(depth_m), noise_per_m2)
 
 
+def _refined_ends(local_line: np.ndarray, detection: Detection, image: np.ndarray, *, params: LocalizationParams,
+                  radius_px: np.ndarray) -> tuple[np.ndarray, list[RivetEnd]]:
+    """The detection's centre line (in its box's pixels) with its ends found in `image` (line_ends), and the
+    rivets it was cut at (their centres in the box's pixels too)."""
+    x0, y0 = detection.bbox[:2]
+    side_px = float(np.mean(widths_px(detection.mask, local_line))) / 2 + _PAINT_GAP_PX
+    margin = search_margin_px(radius_px=float(radius_px.max()), side_px=side_px)
+    grey, (gx, gy) = _grey_window(image, detection.bbox, margin_px=int(np.ceil(margin)))
+    shift = np.array([x0 - gx, y0 - gy], dtype=np.float64)
+    line, rivets = refine_ends(local_line + shift, grey, radius_px=radius_px, min_contrast=params.rivet_min_contrast,
+                               side_px=side_px)
+    return line - shift, [replace(r, x=r.x - shift[0], y=r.y - shift[1]) for r in rivets]
+
+
+def _grey_window(image: np.ndarray, bbox, *, margin_px: int) -> tuple[np.ndarray, tuple[int, int]]:
+    """(h, w) float32 grey crop of `image` ((H, W, 3) RGB or (H, W)) around bbox with margin_px, and its
+    top-left corner (x, y) in the image."""
+    x0, y0, x1, y1 = bbox
+    height, width = image.shape[:2]
+    wx0, wy0 = max(x0 - margin_px, 0), max(y0 - margin_px, 0)
+    window = image[wy0 : min(y1 + margin_px, height), wx0 : min(x1 + margin_px, width)]
+    if window.ndim == 3:
+        window = cv2.cvtColor(np.ascontiguousarray(window), cv2.COLOR_RGB2GRAY)
+    return window.astype(np.float32), (wx0, wy0)
+
+
 def _skew(vector: np.ndarray) -> np.ndarray:
     x, y, z = vector
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
@@ -231,13 +265,15 @@ def point_covariance(in_camera: np.ndarray, *, depth_sigma_m: float, camera: Cam
 
 def locate_crack(
     detection: Detection, *, depth: np.ndarray, camera: CameraModel, body_to_world: np.ndarray,
-    params: LocalizationParams | None = None,
+    params: LocalizationParams | None = None, image: np.ndarray | None = None,
 ) -> Observation | None:
     """IIW: the detection's crack line in world coordinates, its midpoint, size and covariance; None when
     neither the surroundings nor the crack's own pixels have usable depth.
 
     depth: (H, W) float32 metres registered to the colour image, 0 where missing. body_to_world: (4, 4).
-    params: LocalizationParams (defaults when None).
+    params: LocalizationParams (defaults when None). image: the (H, W, 3) RGB or (H, W) grey image the detection
+    was made in; with it the line's ends are found in the image (cut at a rivet's rim, moved to the crack's
+    tip), without it they are the mask's, corrected for its width.
     """
     params = params or LocalizationParams()
     model = _surface_depth(detection, depth, camera=camera, params=params)
@@ -247,6 +283,20 @@ def locate_crack(
     local_line = trim_end_hooks(centre_line_px(detection.mask))
     if len(local_line) == 0:
         return None
+    focal = float(np.sqrt(camera.fx * camera.fy))
+    mask = detection.mask
+    refined, rivets = False, []
+    if image is not None and len(local_line) >= 3:
+        end_rays = pixel_rays(local_line[[0, -1], 0] + x0, local_line[[0, -1], 1] + y0, camera=camera)
+        end_z = model.depth(end_rays)
+        if np.all(np.isfinite(end_z) & (end_z > 0)):
+            local_line, rivets = _refined_ends(local_line, detection, image, params=params,
+                                               radius_px=params.rivet_radius_mm / 1000 * focal / end_z)
+            # The mask's pixels on a rivet are the rivet's: they would widen the crack at its end.
+            rows, cols = np.ogrid[: mask.shape[0], : mask.shape[1]]
+            for rivet in rivets:
+                mask = mask & (np.hypot(cols - rivet.x, rows - rivet.y) > rivet.radius_px)
+            refined = True
     line_px = local_line + [x0, y0]
     rays = pixel_rays(line_px[:, 0], line_px[:, 1], camera=camera)
     z = model.depth(rays)
@@ -257,10 +307,10 @@ def locate_crack(
     mid_ray = (midpoint[:2] / midpoint[2])[None]
     depth_sigma = float(model.sigma(mid_ray, noise_per_m2=params.depth_noise_per_m2)[0])
     camera_to_world = body_to_world @ camera.camera_to_body
-    focal = float(np.sqrt(camera.fx * camera.fy))
-    across_px = widths_px(detection.mask, local_line)
+    across_px = widths_px(mask, local_line)
     widths_m = across_px * z / focal
-    correction_m = end_correction_px(float(np.mean(across_px))) * float(np.mean(z)) / focal
+    # Ends found in the image are the crack's own; only a mask's ends need the correction.
+    correction_m = 0.0 if refined else end_correction_px(float(np.mean(across_px))) * float(np.mean(z)) / focal
     step = max(1, int(np.ceil(len(in_camera) / _MAX_LINE_POINTS)))
     kept = np.unique(np.r_[np.arange(0, len(in_camera), step), len(in_camera) - 1])
     return Observation(
@@ -279,4 +329,5 @@ def locate_crack(
         width_max_m=float(np.max(widths_m)),
         width_mean_m=float(np.mean(widths_m)),
         depth_source=model.source,
+        rivet_ends=len(rivets),
     )

@@ -7,7 +7,9 @@ position, which is updated as members join.
 
 One refinement over the paper: when the frame of each observation is given, an observation never joins a
 cluster that already holds one from its own frame. The detector separated those two defects in one image,
-so they are two cracks, however close; without this, the 150 mm gate fuses neighbouring cracks into one.
+so they are two cracks, however close; without this, the 150 mm gate fuses neighbouring cracks into one. The
+one exception is a view cut by the image border, where the detector may break one crack into stretches of one
+line: those join one finding.
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ import numpy as np
 
 from pipelines.errors import ParameterError
 from pipelines.geometry.backproject import Observation
+from pipelines.geometry.sizing import polyline_length
 
 
 @dataclass(frozen=True)
@@ -88,7 +91,8 @@ class FusedCrack:
     members: indices into the observation list. position: (3,) world metres, the robust, covariance-weighted
     mean of the members that are not truncated (all members when every one is). covariance: (3, 3) m^2 of that
     mean, scaled up when the members scatter more than their own covariances allow. length_m: the longest
-    consistent length of the same members (longest_consistent_length); width_max_m, width_mean_m: their medians
+    consistent length of the same members (longest_consistent_length; of those that were cut at the crack's
+    rivet, when enough were: _measured_from_rivets); width_max_m, width_mean_m: their medians
     (None when not measured). polyline: (N, 3) world metres, the most typical member's crack line moved onto the
     fused position. view: (3,) mean unit viewing direction.
     """
@@ -208,6 +212,21 @@ def longest_consistent_length(lengths: Sequence[float | None]) -> float | None:
     return float(known[known <= median + _LENGTH_CONSISTENCY_SIGMAS * sigma].max())
 
 
+# A crack's length is taken from the views that found its rivet once at least this many did, and at least
+# this share of its views: one stray rim at a free end must not choose the length.
+_MIN_RIVET_VIEWS = 2
+_MIN_RIVET_VIEW_SHARE = 0.25
+
+
+def _measured_from_rivets(views: list[Observation]) -> list[Observation]:
+    """The views to take a crack's length from: those that cut it at the most rivet rims, when enough did (a
+    view that missed the rivet a crack starts from measured it across the rivet), else all of them."""
+    most = max((o.rivet_ends or 0) for o in views)
+    at_rivets = [o for o in views if (o.rivet_ends or 0) == most]
+    enough = len(at_rivets) >= max(_MIN_RIVET_VIEWS, _MIN_RIVET_VIEW_SHARE * len(views))
+    return at_rivets if most and enough else views
+
+
 def _fuse(members: list[int], observations: Sequence[Observation]) -> FusedCrack:
     seen = [observations[i] for i in members]
     whole = [o for o in seen if not o.truncated] or seen
@@ -217,7 +236,7 @@ def _fuse(members: list[int], observations: Sequence[Observation]) -> FusedCrack
         known = [v for v in values if v is not None]
         return float(np.median(known)) if known else None
 
-    length = longest_consistent_length([o.length_m for o in whole])
+    length = longest_consistent_length([o.length_m for o in _measured_from_rivets(whole)])
     typical = min(whole, key=lambda o: abs(o.length_m - length) if length is not None else 0.0)
     polyline = None if typical.polyline is None else typical.polyline + (position - typical.position)
     return FusedCrack(
@@ -232,9 +251,10 @@ def _unit(vector: np.ndarray) -> np.ndarray:
     return vector / max(float(np.linalg.norm(vector)), 1e-12)
 
 
-def _compatible(a: FusedCrack, b: FusedCrack, *, frames, gate_m, shape_gate_m, depth_gate_m) -> bool:
-    """Same kind; closer than gate_m across the viewing ray and depth_gate_m along it; never seen in one frame;
-    lines that run together (shape_gate_m, across the ray)."""
+def _compatible(a: FusedCrack, b: FusedCrack, *, observations, frames, gate_m, shape_gate_m, depth_gate_m) -> bool:
+    """Same kind; closer than gate_m across the viewing ray and depth_gate_m along it; lines that run together
+    (shape_gate_m, across the ray); never seen in one frame, unless what each saw there is a different stretch
+    of one crack line (_stretches_of_one_line)."""
     if a.kind != b.kind:
         return False
     view = _unit(a.view + b.view)
@@ -242,20 +262,75 @@ def _compatible(a: FusedCrack, b: FusedCrack, *, frames, gate_m, shape_gate_m, d
     along = float(offset @ view)
     if np.linalg.norm(offset - along * view) >= gate_m or abs(along) >= max(depth_gate_m, gate_m):
         return False
-    if frames is not None and {frames[m] for m in a.members} & {frames[m] for m in b.members}:
-        return False
     if a.polyline is not None and b.polyline is not None:
         if shape_distance(a.polyline, b.polyline, view=view) >= shape_gate_m:
             return False
+    if frames is not None:
+        for frame in {frames[m] for m in a.members} & {frames[m] for m in b.members}:
+            seen = [[observations[m] for m in f.members if frames[m] == frame] for f in (a, b)]
+            pieces = [[o.polyline for o in side] for side in seen]
+            # Only a view cut by the image border breaks a crack up: elsewhere two detections are two cracks.
+            cut = any(o.truncated for side in seen for o in side)
+            if not cut or a.polyline is None or b.polyline is None or not _stretches_of_one_line(
+                    *pieces, line=max(a.polyline, b.polyline, key=polyline_length), view=view,
+                    shape_gate_m=shape_gate_m):
+                return False
     return True
 
 
-def _crack_tests(*, gate_m: float, shape_gate_m: float, depth_gate_m: float, frames) -> dict:
+# Two detections of one frame are stretches of one crack if they overlap along it by at most this fraction of
+# the shorter one.
+_MAX_STRETCH_OVERLAP = 0.25
+
+
+def _stretches_of_one_line(pieces_a: list[np.ndarray], pieces_b: list[np.ndarray], *, line: np.ndarray,
+                           view: np.ndarray, shape_gate_m: float) -> bool:
+    """Whether the crack lines (each (N, 3)) that one frame gave two findings are stretches of one crack
+    `line` (M, 3) that the detector broke apart (at the image border, at a faint stretch): every piece runs
+    along `line` (median distance across the view under shape_gate_m) and no piece of one finding overlaps
+    one of the other along it by more than _MAX_STRETCH_OVERLAP. Two cracks side by side fail the first test;
+    one stretch seen twice, the second."""
+    across = np.eye(3) - np.outer(view, view)
+    line = line @ across
+    spans = []
+    for pieces in (pieces_a, pieces_b):
+        spans.append([])
+        for piece in pieces:
+            flat = piece @ across
+            if median_distance_to_line(flat, line) >= shape_gate_m:
+                return False
+            positions = _arc_positions(flat, line)
+            spans[-1].append((positions.min(), positions.max()))
+    for low_a, high_a in spans[0]:
+        for low_b, high_b in spans[1]:
+            overlap = min(high_a, high_b) - max(low_a, low_b)
+            if overlap > _MAX_STRETCH_OVERLAP * max(min(high_a - low_a, high_b - low_b), 1e-9):
+                return False
+    return True
+
+
+def _arc_positions(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """(N,) arc length along an (M, 3) polyline of the nearest point on it to each of (N, 3) points."""
+    if len(line) == 1:
+        return np.zeros(len(points))
+    start, along = line[:-1], np.diff(line, axis=0)
+    t = np.clip(np.einsum("nmk,mk->nm", points[:, None] - start[None], along)
+                / np.maximum((along**2).sum(axis=1), 1e-18), 0.0, 1.0)
+    gaps = np.linalg.norm(points[:, None] - (start[None] + t[..., None] * along[None]), axis=2)
+    segment = np.argmin(gaps, axis=1)
+    offsets = np.concatenate([[0.0], np.cumsum(np.linalg.norm(along, axis=1))])
+    rows = np.arange(len(points))
+    return offsets[segment] + t[rows, segment] * np.linalg.norm(along[segment], axis=1)
+
+
+def _crack_tests(*, observations: Sequence[Observation], gate_m: float, shape_gate_m: float, depth_gate_m: float,
+                 frames) -> dict:
     """The keyword arguments of _compatible, checked."""
     if not gate_m > 0 or not shape_gate_m > 0:
         raise ParameterError(f"gate_m and shape_gate_m must be positive distances in metres, not {gate_m!r}, "
                              f"{shape_gate_m!r}")
-    return {"frames": frames, "gate_m": gate_m, "shape_gate_m": shape_gate_m, "depth_gate_m": depth_gate_m}
+    return {"observations": observations, "frames": frames, "gate_m": gate_m, "shape_gate_m": shape_gate_m,
+            "depth_gate_m": depth_gate_m}
 
 
 def _require_covariances(observations: Sequence[Observation]) -> None:
@@ -290,11 +365,13 @@ def fuse_cracks(
     An observation joins the nearest finding of its kind closer than gate_m metres across the viewing ray
     (and depth_gate_m along it: a wrong depth moves an observation along its ray, and the robust fusion drops
     it), whose crack line its own follows within shape_gate_m (median distance, across the ray), and that was
-    not seen in the observation's own frame (frames: frame index of each observation, optional). Findings are
+    not seen in the observation's own frame (frames: frame index of each observation, optional) unless, in a
+    view cut by the image border, the two are stretches of one crack line. Findings are
     re-fused as members join; afterwards, findings that have drifted together (the same tests, between fused
     findings) are merged until none is left to merge. Returns findings in order of their first observation.
     """
-    tests = _crack_tests(gate_m=gate_m, shape_gate_m=shape_gate_m, depth_gate_m=depth_gate_m, frames=frames)
+    tests = _crack_tests(observations=observations, gate_m=gate_m, shape_gate_m=shape_gate_m,
+                         depth_gate_m=depth_gate_m, frames=frames)
     if frames is not None and len(frames) != len(observations):
         raise ParameterError(f"frames has {len(frames)} entries for {len(observations)} observations")
     _require_covariances(observations)
@@ -342,8 +419,8 @@ class CrackFusion:
         self.observations: list[Observation] = []
         self.frames: list[int] = []
         self.keep_same_frame_apart = keep_same_frame_apart
-        self._tests = _crack_tests(gate_m=gate_m, shape_gate_m=shape_gate_m, depth_gate_m=depth_gate_m,
-                                   frames=self.frames if keep_same_frame_apart else None)
+        self._tests = _crack_tests(observations=self.observations, gate_m=gate_m, shape_gate_m=shape_gate_m,
+                                   depth_gate_m=depth_gate_m, frames=self.frames if keep_same_frame_apart else None)
         self._found: list[FusedCrack] = []  # in order of their keys, as fuse_cracks keeps them
 
     @property

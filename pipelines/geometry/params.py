@@ -35,6 +35,16 @@ class LocalizationParams(BaseModel):
         0.005, ge=0.0001, le=0.1, step=0.0001, unit="1/m",
         help="Depth noise model sigma_z = k z^2 (RealSense D455: about 0.005)",
     )
+    rivet_radius_mm: float = slider(
+        3.2, ge=0.0, le=10.0, step=0.1, unit="mm",
+        help="Radius of the rivet heads cracks start from (MS20470 1/8 in: 3.2); a crack line that runs into a "
+        "rivet head is cut at its rim. 0 turns the test off",
+    )
+    rivet_min_contrast: float = slider(
+        0.03, ge=0.005, le=0.5, step=0.005, unit="fraction",
+        help="How much brighter than its rim a rivet head at a crack's end must be (a fraction of the local "
+        "brightness) before the line is cut there",
+    )
     pixel_sigma_px: float = slider(
         1.0, ge=0.1, le=10.0, step=0.1, unit="px", help="Uncertainty of a crack's image position"
     )

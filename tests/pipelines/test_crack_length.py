@@ -1,6 +1,8 @@
 """Crack length across observations and at rivets, and the sample renderer beyond the panel's edge (issue 6)."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -78,3 +80,18 @@ def test_the_renderer_shows_background_and_no_depth_beyond_the_panel():
     assert np.all(depth[:, : column - 5] == 0.0)
     assert np.all(colour[:, : column - 5] == BACKGROUND_RGB)
     assert np.all(colour[:, column + 5 :] == 200)
+
+
+def test_a_rivet_crack_s_length_comes_from_the_views_that_found_its_rivet():
+    # Views that found the rivet measure from its rim (27, 27.5 mm); those that missed it measure across the
+    # rivet (31, 32 mm). Longest consistent of the rivet views: 27.5 mm.
+    def view(x, length, rivet_ends):
+        return replace(seen(x, length=length), rivet_ends=rivet_ends)
+
+    views = [view(0.0, 0.027, 1), view(0.001, 0.0275, 1), view(0.002, 0.031, 0), view(0.003, 0.032, 0)]
+    assert fuse_cracks(views, frames=[0, 1, 2, 3])[0].length_m == pytest.approx(0.0275)
+    # One view of five finding a rim (a stray one at a free end) does not choose the length: all views do,
+    # and 32 mm is the longest consistent one (median 31 mm, sigma max(1.4826 x 0.5, 3 % of 31) = 0.93 mm, limit
+    # 33.8 mm).
+    views = [view(0.0, 0.027, 1), *(view(0.001 * k, 0.030 + 0.0005 * k, 0) for k in range(1, 5))]
+    assert fuse_cracks(views, frames=[0, 1, 2, 3, 4])[0].length_m == pytest.approx(0.032)

@@ -187,7 +187,8 @@ def test_centre_line_follows_a_thick_line_in_any_direction(degrees):
 
 
 def rendered_crack(*, length_mm: float, width_mm: float, standoff_m: float):
-    """A dark crack of known size painted on the sample panel and seen square-on by the sample's 600 px camera."""
+    """A dark crack of known size painted on the sample panel and seen square-on by the sample's 600 px camera:
+    its detection (the pixels darker than half way), depth, camera, body pose and the image."""
     texture = np.full((TEXTURE_HEIGHT, TEXTURE_WIDTH, 3), 170, np.uint8)
     # A capsule: every texel within width_mm / 2 of the centre segment, length_mm long, around (1500, 650).
     v, u = np.mgrid[600:701, 1400:1601].astype(float)
@@ -206,18 +207,29 @@ def rendered_crack(*, length_mm: float, width_mm: float, standoff_m: float):
     rows, cols = np.nonzero(mask)
     y0, y1, x0, x1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
     detection = Detection(kind="crack", confidence=1.0, bbox=(x0, y0, x1, y1), mask=mask[y0:y1, x0:x1])
-    return detection, render_depth(camera, camera_to_world), camera, body
+    return detection, render_depth(camera, camera_to_world), camera, body, image
 
 
 @pytest.mark.parametrize("length_mm, width_mm, standoff_m", [(60.0, 3.0, 0.5), (40.0, 5.0, 1.0)])
 def test_length_and_width_of_a_rendered_crack_of_known_size(length_mm, width_mm, standoff_m):
-    detection, depth, camera, body = rendered_crack(length_mm=length_mm, width_mm=width_mm, standoff_m=standoff_m)
+    detection, depth, camera, body, _ = rendered_crack(length_mm=length_mm, width_mm=width_mm, standoff_m=standoff_m)
     observation = locate_crack(detection, depth=depth, camera=camera, body_to_world=body)
     assert observation.length_m * 1000 == pytest.approx(length_mm, rel=0.05)
     assert observation.width_mean_m * 1000 == pytest.approx(width_mm, rel=0.2)
     assert observation.width_max_m >= observation.width_mean_m
     np.testing.assert_allclose(observation.position, panel_to_world(np.array([[1500.0, 650.0]]))[0], atol=0.002)
 
+
+
+@pytest.mark.parametrize("length_mm, width_mm, standoff_m", [(60.0, 3.0, 0.5), (40.0, 2.0, 1.0), (40.0, 5.0, 1.0)])
+def test_with_its_image_a_rendered_crack_is_measured_to_its_painted_tips(length_mm, width_mm, standoff_m):
+    # A capsule painted length_mm between the centres of its round ends, in whole 1 mm texels: end to end its
+    # paint reaches length_mm + width_mm, plus up to half a texel at either end.
+    detection, depth, camera, body, image = rendered_crack(length_mm=length_mm, width_mm=width_mm,
+                                                           standoff_m=standoff_m)
+    observation = locate_crack(detection, depth=depth, camera=camera, body_to_world=body, image=image)
+    assert length_mm <= observation.length_m * 1000 <= length_mm + width_mm + 1.0
+    np.testing.assert_allclose(observation.position, panel_to_world(np.array([[1500.0, 650.0]]))[0], atol=0.002)
 
 # --- fusion ---------------------------------------------------------------------------------------
 
@@ -272,6 +284,30 @@ def test_fusion_merges_one_crack_and_keeps_a_parallel_neighbour_apart():
     # A wider shape gate merges the neighbours, where the frames allow it.
     wide = fuse_cracks(observations[:4], frames=[0, 1, 2, 3], shape_gate_m=0.05)
     assert len(wide) == 1
+
+
+def test_a_crack_broken_at_the_image_border_is_one_finding_but_two_cracks_in_one_frame_stay_two():
+    # A 120 mm crack along x: whole in frame 0; in frame 1, cut by the border, the detector gave two stretches
+    # of it (x -60..-10 mm and 0..20 mm): one finding.
+    def along_x(x0, x1, y=0.0):
+        xs = np.linspace(x0, x1, 9)
+        return np.column_stack([xs, np.full(9, y), np.ones(9)])
+
+    whole = seen([0, 0, 1], line=along_x(-0.06, 0.06), length=0.12)
+    first = seen([-0.035, 0, 1], line=along_x(-0.06, -0.01), truncated=True, length=0.05)
+    second = seen([0.01, 0, 1], line=along_x(0.0, 0.02), truncated=True, length=0.02)
+    found = fuse_cracks([whole, first, second], frames=[0, 1, 1])
+    assert [f.members for f in found] == [[0, 1, 2]]
+    assert found[0].length_m == pytest.approx(0.12)  # the whole view's: the border-cut ones do not set it
+    # The same two stretches seen whole, away from the border, are two detections the detector kept apart.
+    apart = [whole, replace(first, truncated=False), replace(second, truncated=False)]
+    assert len(fuse_cracks(apart, frames=[0, 1, 1])) == 2
+    # Two stretches of one frame that overlap along the line are not pieces of it (one place seen twice).
+    overlapping = replace(second, polyline=along_x(-0.03, 0.0), position=np.array([-0.015, 0, 1]))
+    assert len(fuse_cracks([whole, first, overlapping], frames=[0, 1, 1])) == 2
+    # A parallel neighbour 20 mm off the line, in the border-cut frame, stays apart.
+    neighbour = replace(second, polyline=along_x(0.0, 0.02, y=0.02), position=np.array([0.01, 0.02, 1]))
+    assert len(fuse_cracks([whole, first, neighbour], frames=[0, 1, 1])) == 2
 
 
 def test_findings_that_drift_together_are_reassociated():
