@@ -180,13 +180,22 @@ def shape_distance(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None = No
 
 def median_distance_to_line(points: np.ndarray, line: np.ndarray) -> float:
     """Median over (N, 3) points of the distance to the nearest segment of an (M, 3) polyline."""
+    return float(np.median(_nearest_on_line(points, line)[0]))
+
+
+def _nearest_on_line(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For (N, 3) points, the distance to the nearest point of an (M, 3) polyline and that point's arc length
+    along it: two (N,) arrays."""
     if len(line) == 1:
-        return float(np.median(np.linalg.norm(points - line[0], axis=1)))
-    start, end = line[:-1], line[1:]
-    along = end - start
-    t = np.einsum("nmk,mk->nm", points[:, None] - start[None], along) / np.maximum((along**2).sum(axis=1), 1e-18)
-    nearest = start[None] + np.clip(t, 0.0, 1.0)[..., None] * along[None]
-    return float(np.median(np.linalg.norm(points[:, None] - nearest, axis=2).min(axis=1)))
+        return np.linalg.norm(points - line[0], axis=1), np.zeros(len(points))
+    start, along = line[:-1], np.diff(line, axis=0)
+    t = np.clip(np.einsum("nmk,mk->nm", points[:, None] - start[None], along)
+                / np.maximum((along**2).sum(axis=1), 1e-18), 0.0, 1.0)
+    gaps = np.linalg.norm(points[:, None] - (start[None] + t[..., None] * along[None]), axis=2)
+    segment = np.argmin(gaps, axis=1)
+    rows = np.arange(len(points))
+    offsets = np.concatenate([[0.0], np.cumsum(np.linalg.norm(along, axis=1))])
+    return gaps[rows, segment], offsets[segment] + t[rows, segment] * np.linalg.norm(along[segment], axis=1)
 
 
 # A length counts as consistent with the others up to this many robust standard deviations above their median,
@@ -286,7 +295,7 @@ _MAX_STRETCH_OVERLAP = 0.25
 def _stretches_of_one_line(pieces_a: list[np.ndarray], pieces_b: list[np.ndarray], *, line: np.ndarray,
                            view: np.ndarray, shape_gate_m: float) -> bool:
     """Whether the crack lines (each (N, 3)) that one frame gave two findings are stretches of one crack
-    `line` (M, 3) that the detector broke apart (at the image border, at a faint stretch): every piece runs
+    `line` (M, 3) that the detector broke apart (near the image border): every piece runs
     along `line` (median distance across the view under shape_gate_m) and no piece of one finding overlaps
     one of the other along it by more than _MAX_STRETCH_OVERLAP. Two cracks side by side fail the first test;
     one stretch seen twice, the second."""
@@ -296,10 +305,9 @@ def _stretches_of_one_line(pieces_a: list[np.ndarray], pieces_b: list[np.ndarray
     for pieces in (pieces_a, pieces_b):
         spans.append([])
         for piece in pieces:
-            flat = piece @ across
-            if median_distance_to_line(flat, line) >= shape_gate_m:
+            distances, positions = _nearest_on_line(piece @ across, line)
+            if np.median(distances) >= shape_gate_m:
                 return False
-            positions = _arc_positions(flat, line)
             spans[-1].append((positions.min(), positions.max()))
     for low_a, high_a in spans[0]:
         for low_b, high_b in spans[1]:
@@ -307,20 +315,6 @@ def _stretches_of_one_line(pieces_a: list[np.ndarray], pieces_b: list[np.ndarray
             if overlap > _MAX_STRETCH_OVERLAP * max(min(high_a - low_a, high_b - low_b), 1e-9):
                 return False
     return True
-
-
-def _arc_positions(points: np.ndarray, line: np.ndarray) -> np.ndarray:
-    """(N,) arc length along an (M, 3) polyline of the nearest point on it to each of (N, 3) points."""
-    if len(line) == 1:
-        return np.zeros(len(points))
-    start, along = line[:-1], np.diff(line, axis=0)
-    t = np.clip(np.einsum("nmk,mk->nm", points[:, None] - start[None], along)
-                / np.maximum((along**2).sum(axis=1), 1e-18), 0.0, 1.0)
-    gaps = np.linalg.norm(points[:, None] - (start[None] + t[..., None] * along[None]), axis=2)
-    segment = np.argmin(gaps, axis=1)
-    offsets = np.concatenate([[0.0], np.cumsum(np.linalg.norm(along, axis=1))])
-    rows = np.arange(len(points))
-    return offsets[segment] + t[rows, segment] * np.linalg.norm(along[segment], axis=1)
 
 
 def _crack_tests(*, observations: Sequence[Observation], gate_m: float, shape_gate_m: float, depth_gate_m: float,
