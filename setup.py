@@ -1,9 +1,23 @@
-"""Package list: server and pipelines, plus web/ and alembic/ shipped as the data packages iiw_web and iiw_alembic."""
-from setuptools import find_packages, setup
+"""Package layout: the top-level folders install under the one import name `iiw`.
 
-DATA_PACKAGES = {"iiw_web": "web", "iiw_alembic": "alembic", "iiw_alembic.versions": "alembic/versions"}
+server/ -> iiw.server, pipelines/ -> iiw.pipelines, web/ -> iiw.web (data), alembic/ -> iiw.migrations, so that
+nothing generic such as `server` lands in site-packages. `iiw` itself is a namespace package with no folder.
+"""
 
-setup(
-    packages=find_packages(include=["server", "server.*", "pipelines", "pipelines.*"]) + list(DATA_PACKAGES),
-    package_dir=DATA_PACKAGES,
-)
+from setuptools import find_namespace_packages, setup
+
+FOLDERS = {"iiw.server": "server", "iiw.pipelines": "pipelines", "iiw.web": "web", "iiw.migrations": "alembic"}
+
+
+def packages() -> list[str]:
+    names = []
+    for package, folder in FOLDERS.items():
+        names.append(package)
+        names += [
+            f"{package}.{sub}"
+            for sub in find_namespace_packages(where=folder, exclude=["__pycache__*", "*.__pycache__*"])
+        ]
+    return names
+
+
+setup(packages=packages(), package_dir=FOLDERS)

@@ -1,11 +1,12 @@
 """Alembic environment: the URL comes from the caller's config (server.db) or, by default, from IIW settings."""
+
 from __future__ import annotations
 
 from sqlalchemy import engine_from_config, pool
 
 from alembic import context
-from server.config import Settings
-from server.models import Base
+from iiw.server.config import Settings
+from iiw.server.models import Base
 
 config = context.config
 if not config.get_main_option("sqlalchemy.url"):
@@ -19,7 +20,9 @@ def run_migrations_offline() -> None:
 
 
 def run_migrations_online() -> None:
-    engine = engine_from_config(config.get_section(config.config_ini_section, {}), prefix="sqlalchemy.", poolclass=pool.NullPool)
+    engine = engine_from_config(
+        config.get_section(config.config_ini_section, {}), prefix="sqlalchemy.", poolclass=pool.NullPool
+    )
     with engine.connect() as connection:
         context.configure(
             connection=connection, target_metadata=Base.metadata, render_as_batch=connection.dialect.name == "sqlite"

@@ -1,4 +1,5 @@
 """The console as its own `iiw serve` process, for benchmarks whose client must not share the server's GIL."""
+
 from __future__ import annotations
 
 import os
@@ -15,10 +16,16 @@ ROOT = Path(__file__).resolve().parents[1]
 def serve(data_dir: Path, database_url: str, port: int, *, viser_port: int = 8990) -> subprocess.Popen:
     """Start `iiw serve` on `port` over `database_url` (migrated) and `data_dir`; returns once /api/health answers."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("IIW_")}
-    env.update(IIW_DATA_DIR=str(data_dir), IIW_DATABASE_URL=database_url, IIW_PORT=str(port),
-               IIW_VISER_PORT=str(viser_port))
-    process = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--port", str(port)], cwd=ROOT, env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    env.update(
+        IIW_DATA_DIR=str(data_dir), IIW_DATABASE_URL=database_url, IIW_PORT=str(port), IIW_VISER_PORT=str(viser_port)
+    )
+    process = subprocess.Popen(
+        [sys.executable, "-m", "iiw.server.cli", "serve", "--port", str(port)],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         try:

@@ -7,6 +7,7 @@ Renders a sample flight, ingests it into a temporary SQLite database, then times
 frames (load from shared storage, filter chain, detector, localization; the coordinator's database writes are not
 part of it) and checks every run gives the same detections. Writes benchmarks/results/dask_scaling.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,15 +36,15 @@ def main() -> None:
 
     from distributed import Client, LocalCluster
 
-    from pipelines.recordings import open_recording
-    from server.cli_commands import write_sample_flight
-    from server.db import make_engine, session_factory, upgrade
-    from server.executor.service import DaskExecutor, InProcessExecutor
-    from server.executor.storage import FrameStorage, StoredFrame
-    from server.flights.ingest import ingest_recording
-    from server.models import Flight
-    from server.runs.pipeline import PipelineChoice
-    from server.runs.process import camera_model
+    from iiw.pipelines.recordings import open_recording
+    from iiw.server.cli_commands import write_sample_flight
+    from iiw.server.db import make_engine, session_factory, upgrade
+    from iiw.server.executor.service import DaskExecutor, InProcessExecutor
+    from iiw.server.executor.storage import FrameStorage, StoredFrame
+    from iiw.server.flights.ingest import ingest_recording
+    from iiw.server.models import Flight
+    from iiw.server.runs.pipeline import PipelineChoice
+    from iiw.server.runs.process import camera_model
 
     work = Path(tempfile.mkdtemp(prefix="iiw-dask-bench-"))
     recording = write_sample_flight(work / "flight", trajectory="zigzag", seed=5, frames=args.frames, layout="native")
@@ -67,8 +68,10 @@ def main() -> None:
     seconds, reference = timed(InProcessExecutor(storage))
     rows.append({"executor": "inprocess", "workers": 0, "seconds": round(seconds, 2)})
     for workers in (1, 2):
-        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-                Client(cluster) as client:
+        with (
+            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+            Client(cluster) as client,
+        ):
             executor = DaskExecutor(storage, client=client, chunk_frames=args.chunk)
             timed(executor)  # warm-up: each worker process imports OpenCV and the pipelines once
             seconds, results = timed(executor)
@@ -79,10 +82,17 @@ def main() -> None:
         row["frames_per_s"] = round(len(frames) / row["seconds"], 2)
         if row["executor"] == "dask":
             row["speedup_vs_1_worker"] = round(base / row["seconds"], 2)
-    report = {"machine": machine_description(), "date": date.today().isoformat(),
-              "load_average_1min_at_end": round(os.getloadavg()[0], 2), "frames": len(frames),
-              "chunk_frames": args.chunk, "chain": list(CHAIN), "detector": "baseline", "same_detections": True,
-              "runs": rows}
+    report = {
+        "machine": machine_description(),
+        "date": date.today().isoformat(),
+        "load_average_1min_at_end": round(os.getloadavg()[0], 2),
+        "frames": len(frames),
+        "chunk_frames": args.chunk,
+        "chain": list(CHAIN),
+        "detector": "baseline",
+        "same_detections": True,
+        "runs": rows,
+    }
     out = ROOT / "benchmarks" / "results" / "dask_scaling.json"
     out.write_text(json.dumps(report, indent=2) + "\n")
     print(json.dumps(report, indent=2))

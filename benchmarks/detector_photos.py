@@ -5,6 +5,7 @@
 Two settings: the defaults (tuned for riveted aircraft panels, which reject long straight dark lines as seams)
 and the same with the seam limits lifted, since road and concrete cracks often cross the whole photo.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -16,10 +17,10 @@ import cv2
 import numpy as np
 from machine import machine_description
 
-from pipelines import registry
-from pipelines.detect.evaluation import PixelScore
-from pipelines.recordings.images import load_still
-from server.config import Settings
+from iiw.pipelines import registry
+from iiw.pipelines.detect.evaluation import PixelScore
+from iiw.pipelines.recordings.images import load_still
+from iiw.server.config import Settings
 
 SETS = {"cfd_crackforest": "*.jpg", "deepcrack_samples": "*.png", "uav75": "*.jpg"}
 SEAM_LIMITS_LIFTED = {"max_span_fraction": 1.0, "max_length_px": 5000.0, "straight_line_px": 5000.0}
@@ -52,12 +53,22 @@ def main() -> None:
         images = len(list((folder / "images").glob(pattern)))
         for setting, params in (("defaults", {}), ("seam limits lifted", SEAM_LIMITS_LIFTED)):
             score = score_set(folder, pattern, params)
-            rows.append({"set": name, "images": images, "setting": setting,
-                         "precision": score.precision, "recall": score.recall})
-            print(f"{name:18} {images:3} images, {setting:18}: precision {score.precision:.2f}, recall {score.recall:.2f}")
+            rows.append(
+                {
+                    "set": name,
+                    "images": images,
+                    "setting": setting,
+                    "precision": score.precision,
+                    "recall": score.recall,
+                }
+            )
+            print(
+                f"{name:18} {images:3} images, {setting:18}: precision {score.precision:.2f}, recall {score.recall:.2f}"
+            )
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"date": date.today().isoformat(), "machine": machine_description(),
-                                    "rows": rows}, indent=2) + "\n")
+    args.out.write_text(
+        json.dumps({"date": date.today().isoformat(), "machine": machine_description(), "rows": rows}, indent=2) + "\n"
+    )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@
 - Sample flight frames (line and zigzag, seed 0): crack pixel scores against the ground-truth polylines drawn at
   their widths, and rivet recall (a found centre within 2 px of a projected ground-truth centre) and error.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,18 +26,22 @@ from machine import machine_description
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipelines import registry  # noqa: E402
-from pipelines.detect.evaluation import PixelScore, within  # noqa: E402
-from pipelines.detect.iiw.detector import IIWParams, find_image_rivets  # noqa: E402
-from server.config import Settings  # noqa: E402
+from iiw.pipelines import registry  # noqa: E402
+from iiw.pipelines.detect.evaluation import PixelScore, within  # noqa: E402
+from iiw.pipelines.detect.iiw.detector import IIWParams, find_image_rivets  # noqa: E402
+from iiw.server.config import Settings  # noqa: E402
 from training.iiw_sets import REAL_SETS, flight_frames, half_of, polyline_mask, real_examples  # noqa: E402
 
-BASELINE_SETTINGS = {"defaults": {}, "seam limits lifted": {"max_span_fraction": 1.0, "max_length_px": 5000.0,
-                                                            "straight_line_px": 5000.0}}
+BASELINE_SETTINGS = {
+    "defaults": {},
+    "seam limits lifted": {"max_span_fraction": 1.0, "max_length_px": 5000.0, "straight_line_px": 5000.0},
+}
 # Seeds the classifier never saw (it trained on flights 100-101 and sweeps 100-103).
 FLIGHT_SEEDS = (0,)
-IIW_SETTINGS = {"paper net": {"scope": "image", "classifier": "paper"},
-                "extended net": {"scope": "image", "classifier": "extended"}}
+IIW_SETTINGS = {
+    "paper net": {"scope": "image", "classifier": "paper"},
+    "extended net": {"scope": "image", "classifier": "extended"},
+}
 
 
 def predicted_mask(detector: registry.Entry, params: dict, image: np.ndarray) -> np.ndarray:
@@ -53,8 +58,12 @@ def f1(score: PixelScore) -> float:
 
 
 def score_row(score: PixelScore, **fields) -> dict:
-    return {**fields, "precision": round(score.precision, 4), "recall": round(score.recall, 4),
-            "f1": round(f1(score), 4)}
+    return {
+        **fields,
+        "precision": round(score.precision, 4),
+        "recall": round(score.recall, 4),
+        "f1": round(f1(score), 4),
+    }
 
 
 def real_sets(shared: Path, per_set: int | None) -> list[dict]:
@@ -77,10 +86,22 @@ def real_sets(shared: Path, per_set: int | None) -> list[dict]:
                     scores["unseen half"].add(predicted, example.cracks, tolerance_px=2)
             seconds = (time.perf_counter() - started) / len(examples)
             for subset, score in scores.items():
-                rows.append(score_row(score, set=set_name, images=len(examples), detector=detector_name,
-                                      setting=setting, subset=subset, seconds_per_image=round(seconds, 3)))
-            print(f"{set_name:32} {detector_name:8} {setting:18} F1 all {f1(scores['all']):.3f} "
-                  f"unseen {f1(scores['unseen half']):.3f}", file=sys.stderr)
+                rows.append(
+                    score_row(
+                        score,
+                        set=set_name,
+                        images=len(examples),
+                        detector=detector_name,
+                        setting=setting,
+                        subset=subset,
+                        seconds_per_image=round(seconds, 3),
+                    )
+                )
+            print(
+                f"{set_name:32} {detector_name:8} {setting:18} F1 all {f1(scores['all']):.3f} "
+                f"unseen {f1(scores['unseen half']):.3f}",
+                file=sys.stderr,
+            )
     return rows
 
 
@@ -98,11 +119,13 @@ def rivet_match(found: list, truth: np.ndarray) -> tuple[int, list[float]]:
 
 
 def sweeps(count: int) -> dict:
-    from pipelines.sample.sweep import generate_sweep
+    from iiw.pipelines.sample.sweep import generate_sweep
 
     entry = registry.get("detector", "iiw")
-    tallies = {mode: {"cracks": 0, "cracks_found": 0, "scratches": 0, "scratches_called_cracks": 0}
-               for mode in ("sweep", "single image")}
+    tallies = {
+        mode: {"cracks": 0, "cracks_found": 0, "scratches": 0, "scratches_called_cracks": 0}
+        for mode in ("sweep", "single image")
+    }
     rivets, rivets_found, errors = 0, 0, []
     for seed in range(count):
         sample = generate_sweep(seed=seed)
@@ -124,27 +147,43 @@ def sweeps(count: int) -> dict:
         tally["crack_recall"] = round(tally["cracks_found"] / max(tally["cracks"], 1), 4)
         tally["scratch_false_alarm"] = round(tally["scratches_called_cracks"] / max(tally["scratches"], 1), 4)
     print(f"sweeps: {tallies}", file=sys.stderr)
-    return {"sweeps": count, "confusion": tallies, "rivets": rivets, "rivet_recall": round(rivets_found / rivets, 4),
-            "rivet_centre_error_px": round(float(np.mean(errors)), 3) if errors else None}
+    return {
+        "sweeps": count,
+        "confusion": tallies,
+        "rivets": rivets,
+        "rivet_recall": round(rivets_found / rivets, 4),
+        "rivet_centre_error_px": round(float(np.mean(errors)), 3) if errors else None,
+    }
 
 
 def flights(frames: int) -> list[dict]:
-    settings = [("baseline", "defaults", {}), ("iiw", "rivet ROIs", {"scope": "rivets"}),
-                ("iiw", "whole image", {"scope": "image"})]
+    settings = [
+        ("baseline", "defaults", {}),
+        ("iiw", "rivet ROIs", {"scope": "rivets"}),
+        ("iiw", "whole image", {"scope": "image"}),
+    ]
     scores = {key[:2]: PixelScore() for key in settings}
     rivets, rivets_found, errors, count = 0, 0, [], 0
     for example, centres in flight_frames(FLIGHT_SEEDS, frames=frames):
         count += 1
         for detector, setting, params in settings:
-            scores[(detector, setting)].add(predicted_mask(registry.get("detector", detector), params, example.image),
-                                            example.cracks, tolerance_px=2)
+            scores[(detector, setting)].add(
+                predicted_mask(registry.get("detector", detector), params, example.image),
+                example.cracks,
+                tolerance_px=2,
+            )
         matched, error = rivet_match(find_image_rivets(example.image), centres)
         rivets += len(centres)
         rivets_found += matched
         errors += error
     rows = [score_row(score, detector=d, setting=s, frames=count) for (d, s), score in scores.items()]
-    rows.append({"rivets": rivets, "rivet_recall": round(rivets_found / max(rivets, 1), 4),
-                 "rivet_centre_error_px": round(float(np.mean(errors)), 3) if errors else None})
+    rows.append(
+        {
+            "rivets": rivets,
+            "rivet_recall": round(rivets_found / max(rivets, 1), 4),
+            "rivet_centre_error_px": round(float(np.mean(errors)), 3) if errors else None,
+        }
+    )
     print(f"flights: {rows}", file=sys.stderr)
     return rows
 
@@ -157,10 +196,14 @@ def main() -> None:
     parser.add_argument("--flight-frames", type=int, default=5, help="frames per sample flight (default 5)")
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name("results") / "iiw_detector.json")
     args = parser.parse_args()
-    result = {"date": date.today().isoformat(), "machine": machine_description(),
-              "paper": {"cracks_found": 0.715, "false_alarms": 0.27, "test_edges": "7 cracks, 15 non-cracks"},
-              "sweeps": sweeps(args.sweeps), "flights": flights(args.flight_frames),
-              "real_sets": real_sets(args.shared_data, args.per_set)}
+    result = {
+        "date": date.today().isoformat(),
+        "machine": machine_description(),
+        "paper": {"cracks_found": 0.715, "false_alarms": 0.27, "test_edges": "7 cracks, 15 non-cracks"},
+        "sweeps": sweeps(args.sweeps),
+        "flights": flights(args.flight_frames),
+        "real_sets": real_sets(args.shared_data, args.per_set),
+    }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
 

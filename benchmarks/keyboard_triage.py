@@ -6,6 +6,7 @@ review history. Writes benchmarks/results/keyboard_triage.json.
 The flight is the line sample (seed 0, 14 frames) ingested with the baseline detector at min_length_px 8, which
 flags 37 candidates, real cracks and clutter alike: a realistic queue to work through.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,14 +18,14 @@ from pathlib import Path
 from sqlalchemy import select
 
 from benchmarks.machine import machine_description
-from pipelines.recordings import open_recording
-from server.cli_commands import write_sample_flight
-from server.config import Settings
-from server.db import make_engine, session_factory, upgrade
-from server.flights.ingest import ingest_recording
-from server.models import Finding, ReviewEvent
-from server.reviews.service import DISPOSITIONS
-from server.runs.pipeline import PipelineChoice
+from iiw.pipelines.recordings import open_recording
+from iiw.server.cli_commands import write_sample_flight
+from iiw.server.config import Settings
+from iiw.server.db import make_engine, session_factory, upgrade
+from iiw.server.flights.ingest import ingest_recording
+from iiw.server.models import Finding, ReviewEvent
+from iiw.server.reviews.service import DISPOSITIONS
+from iiw.server.runs.pipeline import PipelineChoice
 from tests.support import LiveServer, account_name, ensure_user, launched_chromium, sign_in_page
 
 RESULTS = Path(__file__).parent / "results" / "keyboard_triage.json"
@@ -41,8 +42,12 @@ def main() -> None:
     upgrade(url)
     settings = Settings(data_dir=root / "data", database_url=url, viser_port=8590)
     engine = make_engine(url)
-    flight_id = ingest_recording(session_factory(engine), recording=open_recording(recording),
-                                 data_dir=settings.data_dir, choice=PipelineChoice(params=DETECTOR_PARAMS))
+    flight_id = ingest_recording(
+        session_factory(engine),
+        recording=open_recording(recording),
+        data_dir=settings.data_dir,
+        choice=PipelineChoice(params=DETECTOR_PARAMS),
+    )
     names = list(DISPOSITIONS)
     with LiveServer(settings) as live, launched_chromium() as browser:
         ensure_user(live.app, name=account_name("inspector"), role="inspector")
@@ -60,18 +65,26 @@ def main() -> None:
             expected[finding["id"]] = names[int(key) - 1]
             page.keyboard.press(key)
         last = queue[-1]["id"]
-        page.wait_for_function("id => document.querySelector(`#findings tbody tr[data-finding-id='${id}'] .disposition`)"
-                               ".innerText !== '–'", arg=last, **PATIENT)
+        page.wait_for_function(
+            "id => document.querySelector(`#findings tbody tr[data-finding-id='${id}'] .disposition`)"
+            ".innerText !== '–'",
+            arg=last,
+            **PATIENT,
+        )
         elapsed = time.monotonic() - started
     with session_factory(engine)() as session:
         findings = {f.id: f for f in session.scalars(select(Finding).where(Finding.flight_id == flight_id))}
         events = session.scalars(select(ReviewEvent).where(ReviewEvent.field == "disposition")).all()
     recorded = {e.finding_id: e.after for e in events}
     result = {
-        "machine": machine_description(), "date": date.today().isoformat(),
-        "findings": len(queue), "triaged_from_keyboard": sum(findings[i].disposition == d for i, d in expected.items()),
-        "disposition_events": len(events), "history_matches": recorded == expected,
-        "seconds": round(elapsed, 1), "seconds_per_finding": round(elapsed / len(queue), 2),
+        "machine": machine_description(),
+        "date": date.today().isoformat(),
+        "findings": len(queue),
+        "triaged_from_keyboard": sum(findings[i].disposition == d for i, d in expected.items()),
+        "disposition_events": len(events),
+        "history_matches": recorded == expected,
+        "seconds": round(elapsed, 1),
+        "seconds_per_finding": round(elapsed / len(queue), 2),
         "detector_params": DETECTOR_PARAMS,
     }
     RESULTS.write_text(json.dumps(result, indent=2) + "\n")

@@ -9,6 +9,7 @@ Reports p50/p95/max latency per request kind and overall, throughput, 409 confli
 errors, anything else unexpected), and checks afterwards that every save is in the history exactly once.
 All traffic goes to 127.0.0.1; every loop is bounded. Writes benchmarks/results/load.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -54,7 +55,9 @@ class Tally:
         self.conflicts = 0
         self.saves = 0
 
-    async def call(self, kind: str, client: httpx.AsyncClient, method: str, url: str, **kwargs) -> httpx.Response | None:
+    async def call(
+        self, kind: str, client: httpx.AsyncClient, method: str, url: str, **kwargs
+    ) -> httpx.Response | None:
         started = time.perf_counter()
         try:
             response = await client.request(method, url, **kwargs)
@@ -70,8 +73,9 @@ class Tally:
 async def reviewer(number: int, *, base: str, flight_id: int, rounds: int, tally: Tally) -> None:
     rng = random.Random(number)
     async with httpx.AsyncClient(base_url=base, timeout=60) as client:
-        login = await tally.call("login", client, "POST", "/api/auth/login",
-                                 json={"name": f"reviewer-{number}", "password": PASSWORD})
+        login = await tally.call(
+            "login", client, "POST", "/api/auth/login", json={"name": f"reviewer-{number}", "password": PASSWORD}
+        )
         if login is None or login.status_code != 200:
             return
         client.headers["X-CSRF-Token"] = login.json()["csrf_token"]
@@ -85,10 +89,17 @@ async def reviewer(number: int, *, base: str, flight_id: int, rounds: int, tally
                 opened = await tally.call("open finding", client, "GET", f"/api/findings/{finding_id}")
                 if opened is None or opened.status_code != 200:
                     return
-                saved = await tally.call("save review", client, "PATCH", f"/api/findings/{finding_id}/review",
-                                         json={"version": opened.json()["version"],
-                                               "disposition": rng.choice(DISPOSITIONS),
-                                               "notes": f"reviewer {number} at {time.time():.6f}"})
+                saved = await tally.call(
+                    "save review",
+                    client,
+                    "PATCH",
+                    f"/api/findings/{finding_id}/review",
+                    json={
+                        "version": opened.json()["version"],
+                        "disposition": rng.choice(DISPOSITIONS),
+                        "notes": f"reviewer {number} at {time.time():.6f}",
+                    },
+                )
                 if saved is not None and saved.status_code == 409:
                     tally.conflicts += 1
                     continue
@@ -109,12 +120,12 @@ def main() -> None:
 
     from sqlalchemy import func, select
 
-    from pipelines.recordings import open_recording
-    from server.auth.service import add_user
-    from server.cli_commands import write_sample_flight
-    from server.db import make_engine, session_factory, transaction, upgrade
-    from server.flights.ingest import ingest_recording
-    from server.models import ReviewEvent
+    from iiw.pipelines.recordings import open_recording
+    from iiw.server.auth.service import add_user
+    from iiw.server.cli_commands import write_sample_flight
+    from iiw.server.db import make_engine, session_factory, transaction, upgrade
+    from iiw.server.flights.ingest import ingest_recording
+    from iiw.server.models import ReviewEvent
 
     work = Path(tempfile.mkdtemp(prefix="iiw-load-"))
     url = args.database_url or f"sqlite:///{work / 'iiw.sqlite3'}"
@@ -122,8 +133,7 @@ def main() -> None:
     engine = make_engine(url)
     factory = session_factory(engine)
     reviewed = write_sample_flight(work / "reviewed", trajectory="line", seed=2, frames=args.frames, layout="native")
-    other = write_sample_flight(work / "other", trajectory="zigzag", seed=3, frames=args.ingest_frames,
-                                layout="native")
+    other = write_sample_flight(work / "other", trajectory="zigzag", seed=3, frames=args.ingest_frames, layout="native")
     flight_id = ingest_recording(factory, recording=open_recording(reviewed), data_dir=work / "data")
     with transaction(factory) as session:
         for number in range(args.reviewers):
@@ -133,8 +143,13 @@ def main() -> None:
     env.update(IIW_DATA_DIR=str(work / "data"), IIW_DATABASE_URL=url)
     port = free_port()
     base = f"http://127.0.0.1:{port}"
-    server = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--port", str(port)], env=env, cwd=ROOT,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    server = subprocess.Popen(
+        [sys.executable, "-m", "iiw.server.cli", "serve", "--port", str(port)],
+        env=env,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     ingest = None
     try:
         deadline = time.monotonic() + 120
@@ -147,15 +162,26 @@ def main() -> None:
             if time.monotonic() > deadline or server.poll() is not None:
                 raise SystemExit("the console did not start")
             time.sleep(0.3)
-        ingest = subprocess.Popen([sys.executable, "-m", "server.cli", "ingest", str(other)], env=env, cwd=ROOT,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        ingest = subprocess.Popen(
+            [sys.executable, "-m", "iiw.server.cli", "ingest", str(other)],
+            env=env,
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         tally = Tally()
         started = time.perf_counter()
 
         async def everyone() -> None:
-            await asyncio.wait_for(asyncio.gather(*(
-                reviewer(n, base=base, flight_id=flight_id, rounds=args.rounds, tally=tally)
-                for n in range(args.reviewers))), timeout=DEADLINE_S)
+            await asyncio.wait_for(
+                asyncio.gather(
+                    *(
+                        reviewer(n, base=base, flight_id=flight_id, rounds=args.rounds, tally=tally)
+                        for n in range(args.reviewers)
+                    )
+                ),
+                timeout=DEADLINE_S,
+            )
 
         asyncio.run(everyone())
         elapsed = time.perf_counter() - started
@@ -173,21 +199,34 @@ def main() -> None:
     everything = [value for values in tally.latencies.values() for value in values]
 
     def summary(values: list[float]) -> dict:
-        return {"requests": len(values), "p50_ms": round(1000 * percentile(values, 50), 1),
-                "p95_ms": round(1000 * percentile(values, 95), 1), "max_ms": round(1000 * max(values), 1)}
+        return {
+            "requests": len(values),
+            "p50_ms": round(1000 * percentile(values, 50), 1),
+            "p95_ms": round(1000 * percentile(values, 95), 1),
+            "max_ms": round(1000 * max(values), 1),
+        }
 
     report = {
-        "machine": machine_description(), "date": date.today().isoformat(),
+        "machine": machine_description(),
+        "date": date.today().isoformat(),
         "load_average_1min_at_end": round(os.getloadavg()[0], 2),
         "database": "postgresql" if url.startswith("postgresql") else "sqlite",
-        "reviewers": args.reviewers, "rounds": args.rounds, "seconds": round(elapsed, 1),
+        "reviewers": args.reviewers,
+        "rounds": args.rounds,
+        "seconds": round(elapsed, 1),
         "requests_per_s": round(len(everything) / elapsed, 1),
-        "overall": summary(everything), "by_kind": {kind: summary(v) for kind, v in tally.latencies.items()},
-        "saves": tally.saves, "conflicts_409_retried": tally.conflicts, "errors": len(tally.errors),
+        "overall": summary(everything),
+        "by_kind": {kind: summary(v) for kind, v in tally.latencies.items()},
+        "saves": tally.saves,
+        "conflicts_409_retried": tally.conflicts,
+        "errors": len(tally.errors),
         "error_samples": tally.errors[:10],
         "every_save_in_history_once": events == tally.saves,
-        "ingest_meanwhile": {"frames": args.ingest_frames, "exit_code": ingest_code,
-                             "still_running_when_reviewers_finished": ingest_running_at_end},
+        "ingest_meanwhile": {
+            "frames": args.ingest_frames,
+            "exit_code": ingest_code,
+            "still_running_when_reviewers_finished": ingest_running_at_end,
+        },
     }
     out = ROOT / "benchmarks" / "results" / "load.json"
     out.write_text(json.dumps(report, indent=2) + "\n")

@@ -15,6 +15,7 @@ findings, and the length error of the matched cracks longer than 20 mm. Seeds 1-
 README says which seeds from 100 up were looked at while a method was built. Writes
 benchmarks/results/localization.json and docs/images/localization-error-vs-standoff.png.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,14 +29,14 @@ import cv2
 import numpy as np
 from machine import machine_description
 
-from pipelines import registry
-from pipelines.geometry.backproject import locate_crack, locate_detection
-from pipelines.geometry.evaluation import score_localization, visible_defects
-from pipelines.geometry.fusion import fuse_cracks, fuse_observations, median_distance_to_line
-from pipelines.geometry.stereo import stereo_depth
-from pipelines.sample import generate_flight
-from pipelines.sample.noise import DEPTH_NOISE_PER_M2
-from pipelines.sample.options import RenderOptions
+from iiw.pipelines import registry
+from iiw.pipelines.geometry.backproject import locate_crack, locate_detection
+from iiw.pipelines.geometry.evaluation import score_localization, visible_defects
+from iiw.pipelines.geometry.fusion import fuse_cracks, fuse_observations, median_distance_to_line
+from iiw.pipelines.geometry.stereo import stereo_depth
+from iiw.pipelines.sample import generate_flight
+from iiw.pipelines.sample.noise import DEPTH_NOISE_PER_M2
+from iiw.pipelines.sample.options import RenderOptions
 
 GATE_M = 0.15
 # An extra finding this close to a true crack's line is a duplicate of it; further away, a false finding.
@@ -86,13 +87,20 @@ def run_flight(*, trajectory: str, seed: int, frames: int, options: RenderOption
             findings = fuse_cracks(observations, gate_m=GATE_M, frames=frame_of)
         fusion_s = time.perf_counter() - started
         crack_findings = [f for f in findings if f.kind == "crack"]
-        rows.append(score(crack_findings, shown, cracks) | {
-            "method": method, "trajectory": trajectory, "seed": seed, "frames": flight.frame_count,
-            "standoff_m": options.standoff_m, "depth_noise_per_m2": options.depth_noise_per_m2,
-            "depth": "stereo" if not options.depth else "rgbd",
-            "seconds_per_frame": (seconds["detect"] + seconds["stereo"] + seconds[method] + fusion_s) / frames,
-            "locate_seconds_per_frame": (seconds[method] + fusion_s) / frames,
-        })
+        rows.append(
+            score(crack_findings, shown, cracks)
+            | {
+                "method": method,
+                "trajectory": trajectory,
+                "seed": seed,
+                "frames": flight.frame_count,
+                "standoff_m": options.standoff_m,
+                "depth_noise_per_m2": options.depth_noise_per_m2,
+                "depth": "stereo" if not options.depth else "rgbd",
+                "seconds_per_frame": (seconds["detect"] + seconds["stereo"] + seconds[method] + fusion_s) / frames,
+                "locate_seconds_per_frame": (seconds[method] + fusion_s) / frames,
+            }
+        )
     return rows
 
 
@@ -126,11 +134,17 @@ def score(findings, shown: list[dict], cracks: list[dict]) -> dict:
             partial += 1  # a crack never wholly in view: found, but not scored
     errors = np.abs(length_errors) if length_errors else np.zeros(0)
     return {
-        "cracks_shown": len(shown), "found": result.matched, "missed": len(shown) - result.matched,
-        "mean_error_mm": result.mean_error_m * 1000, "rmse_xyz_mm": [float(v) * 1000 for v in result.rmse_xyz_m],
-        "errors_mm": {str(crack_id): float(np.linalg.norm(result.offsets_m[k]) * 1000)
-                      for k, (crack_id, _) in enumerate(pairs)},
-        "duplicates": duplicates, "false_findings": false_findings, "partly_seen_cracks_found": partial,
+        "cracks_shown": len(shown),
+        "found": result.matched,
+        "missed": len(shown) - result.matched,
+        "mean_error_mm": result.mean_error_m * 1000,
+        "rmse_xyz_mm": [float(v) * 1000 for v in result.rmse_xyz_m],
+        "errors_mm": {
+            str(crack_id): float(np.linalg.norm(result.offsets_m[k]) * 1000) for k, (crack_id, _) in enumerate(pairs)
+        },
+        "duplicates": duplicates,
+        "false_findings": false_findings,
+        "partly_seen_cracks_found": partial,
         "length_errors": [float(e) for e in length_errors],
         "length_mean_abs_error": float(errors.mean()) if errors.size else float("nan"),
         "lengths_within_10_percent": float(np.mean(errors <= 0.10)) if errors.size else float("nan"),
@@ -144,8 +158,11 @@ def summarise(rows: list[dict]) -> dict:
     lengths = np.abs([e for r in rows for e in r["length_errors"]])
     squared = [np.square(r["rmse_xyz_mm"]) * r["found"] for r in rows if r["found"]]
     return {
-        "flights": len(rows), "shown": sum(r["cracks_shown"] for r in rows), "found": found,
-        "missed": sum(r["missed"] for r in rows), "duplicates": sum(r["duplicates"] for r in rows),
+        "flights": len(rows),
+        "shown": sum(r["cracks_shown"] for r in rows),
+        "found": found,
+        "missed": sum(r["missed"] for r in rows),
+        "duplicates": sum(r["duplicates"] for r in rows),
         "false_findings": sum(r["false_findings"] for r in rows),
         "mean_error_mm": float(np.mean(errors)) if errors else float("nan"),
         "rmse_xyz_mm": (np.sqrt(np.sum(squared, axis=0) / found).tolist() if found else [float("nan")] * 3),
@@ -190,20 +207,39 @@ def plot_error_vs_standoff(summary: dict, path: Path) -> None:
     for standoff in STANDOFFS_M:
         x, _ = point(standoff, 1.0)
         cv2.line(image, (x, top), (x, height - bottom), grey, 1)
-        cv2.putText(image, f"{standoff:g} m", (x - 18, height - bottom + 22), cv2.FONT_HERSHEY_SIMPLEX, 0.45, black,
-                    1, cv2.LINE_AA)
+        cv2.putText(
+            image,
+            f"{standoff:g} m",
+            (x - 18, height - bottom + 22),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.45,
+            black,
+            1,
+            cv2.LINE_AA,
+        )
     cv2.rectangle(image, (left, top), (width - right, height - bottom), black, 1)
-    cv2.putText(image, "mean 3D error (mm, log) vs standoff", (left, top - 14), cv2.FONT_HERSHEY_SIMPLEX, 0.55,
-                black, 1, cv2.LINE_AA)
+    cv2.putText(
+        image,
+        "mean 3D error (mm, log) vs standoff",
+        (left, top - 14),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.55,
+        black,
+        1,
+        cv2.LINE_AA,
+    )
     colours = {"ACIS": (40, 40, 220), "IIW": (200, 120, 0)}  # BGR: red and blue
     legend_y = top + 10
     for method in METHODS:
         for trajectory, dashed in (("line", False), ("zigzag", True)):
-            series = [(s, summary["by_standoff"][f"{method} {trajectory} {s:g}"]["mean_error_mm"]) for s in STANDOFFS_M
-                      if f"{method} {trajectory} {s:g}" in summary["by_standoff"]]
+            series = [
+                (s, summary["by_standoff"][f"{method} {trajectory} {s:g}"]["mean_error_mm"])
+                for s in STANDOFFS_M
+                if f"{method} {trajectory} {s:g}" in summary["by_standoff"]
+            ]
             series = [(s, e) for s, e in series if np.isfinite(e)]
             points = [point(s, e) for s, e in series]
-            for a, b in zip(points, points[1:]):
+            for a, b in zip(points, points[1:], strict=False):
                 if dashed:
                     for t in np.linspace(0, 1, 12)[::2]:
                         p0 = (int(a[0] + (b[0] - a[0]) * t), int(a[1] + (b[1] - a[1]) * t))
@@ -216,8 +252,16 @@ def plot_error_vs_standoff(summary: dict, path: Path) -> None:
                 cv2.circle(image, p, 4, colours[method], -1, cv2.LINE_AA)
             x0 = width - right + 15
             cv2.line(image, (x0, legend_y), (x0 + 30, legend_y), colours[method], 2, cv2.LINE_AA)
-            cv2.putText(image, f"{method} {trajectory}{' (dashed)' if dashed else ''}", (x0 + 36, legend_y + 5),
-                        cv2.FONT_HERSHEY_SIMPLEX, 0.42, black, 1, cv2.LINE_AA)
+            cv2.putText(
+                image,
+                f"{method} {trajectory}{' (dashed)' if dashed else ''}",
+                (x0 + 36, legend_y + 5),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.42,
+                black,
+                1,
+                cv2.LINE_AA,
+            )
             legend_y += 22
     path.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(path), image)
@@ -234,25 +278,43 @@ def main() -> None:
     seeds = args.seeds[:1] if args.quick else args.seeds
     plans = []
     for trajectory in ("line", "zigzag"):
-        for standoff in ((1.0,) if args.quick else STANDOFFS_M):
+        for standoff in (1.0,) if args.quick else STANDOFFS_M:
             plans += [(trajectory, seed, RenderOptions(standoff_m=standoff)) for seed in seeds]
         if not args.quick:
-            plans += [(trajectory, seeds[0], RenderOptions(depth_noise_per_m2=DEPTH_NOISE_PER_M2 * k))
-                      for k in NOISE_MULTIPLES]
+            plans += [
+                (trajectory, seeds[0], RenderOptions(depth_noise_per_m2=DEPTH_NOISE_PER_M2 * k))
+                for k in NOISE_MULTIPLES
+            ]
         plans.append((trajectory, seeds[0], RenderOptions(stereo_baseline_m=STEREO_BASELINE_M, depth=False)))
     rows = []
     for number, (trajectory, seed, options) in enumerate(plans, start=1):
         flight_rows = run_flight(trajectory=trajectory, seed=seed, frames=args.frames, options=options)
         rows += flight_rows
-        described = (f"{trajectory} seed {seed} {options.standoff_m:g} m noise {options.depth_noise_per_m2:g}"
-                     f"{' stereo' if not options.depth else ''}")
-        print(f"[{number}/{len(plans)}] {described}: " + "; ".join(
-            f"{r['method']} {r['found']}/{r['cracks_shown']} found, {r['mean_error_mm']:.1f} mm, "
-            f"{r['duplicates']} dup, {r['false_findings']} false" for r in flight_rows), flush=True)
+        described = (
+            f"{trajectory} seed {seed} {options.standoff_m:g} m noise {options.depth_noise_per_m2:g}"
+            f"{' stereo' if not options.depth else ''}"
+        )
+        print(
+            f"[{number}/{len(plans)}] {described}: "
+            + "; ".join(
+                f"{r['method']} {r['found']}/{r['cracks_shown']} found, {r['mean_error_mm']:.1f} mm, "
+                f"{r['duplicates']} dup, {r['false_findings']} false"
+                for r in flight_rows
+            ),
+            flush=True,
+        )
     rgbd = [r for r in rows if r["depth"] == "rgbd"]
     nominal = [r for r in rgbd if r["depth_noise_per_m2"] == DEPTH_NOISE_PER_M2]
-    summary = {"date": date.today().isoformat(), "machine": machine_description(), "frames": args.frames,
-               "seeds": seeds, "at_1m": {}, "by_standoff": {}, "by_noise": {}, "stereo_1m": {}}
+    summary = {
+        "date": date.today().isoformat(),
+        "machine": machine_description(),
+        "frames": args.frames,
+        "seeds": seeds,
+        "at_1m": {},
+        "by_standoff": {},
+        "by_noise": {},
+        "stereo_1m": {},
+    }
     for method in METHODS:
         mine = [r for r in nominal if r["method"] == method]
         for trajectory in ("line", "zigzag"):
@@ -264,17 +326,25 @@ def main() -> None:
                     summary["by_standoff"][f"{method} {trajectory} {standoff:g}"] = summarise(group)
         summary["at_1m"][method] = summarise([r for r in mine if r["standoff_m"] == 1.0])
         for k in (1.0, *NOISE_MULTIPLES):
-            group = [r for r in rgbd if r["method"] == method and r["standoff_m"] == 1.0
-                     and np.isclose(r["depth_noise_per_m2"], DEPTH_NOISE_PER_M2 * k) and r["seed"] == seeds[0]]
+            group = [
+                r
+                for r in rgbd
+                if r["method"] == method
+                and r["standoff_m"] == 1.0
+                and np.isclose(r["depth_noise_per_m2"], DEPTH_NOISE_PER_M2 * k)
+                and r["seed"] == seeds[0]
+            ]
             if group:
                 summary["by_noise"][f"{method} {k:g}x"] = summarise(group)
         summary["stereo_1m"][method] = summarise([r for r in rows if r["depth"] == "stereo" and r["method"] == method])
     summary["at_1m"]["both_found"] = common_error([r for r in nominal if r["standoff_m"] == 1.0])
     for key, s in summary["at_1m"].items():
         if key in METHODS:
-            print(f"{key} at 1 m: {s['found']}/{s['shown']} found, mean 3D error {s['mean_error_mm']:.1f} mm, RMSE "
-                  f"{'/'.join(f'{v:.1f}' for v in s['rmse_xyz_mm'])} mm, {s['duplicates']} duplicates, lengths "
-                  f"within 10%: {s['lengths_within_10_percent']:.0%}")
+            print(
+                f"{key} at 1 m: {s['found']}/{s['shown']} found, mean 3D error {s['mean_error_mm']:.1f} mm, RMSE "
+                f"{'/'.join(f'{v:.1f}' for v in s['rmse_xyz_mm'])} mm, {s['duplicates']} duplicates, lengths "
+                f"within 10%: {s['lengths_within_10_percent']:.0%}"
+            )
     print("on the cracks both found at 1 m:", summary["at_1m"]["both_found"])
     summary["runs"] = rows
     args.out.parent.mkdir(parents=True, exist_ok=True)

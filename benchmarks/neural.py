@@ -10,6 +10,7 @@
 - Crack masks: pixel precision, recall and F1 (2 px tolerance) on the test part of each shared crack-mask set
   (training/crack_sets.py; the crack model never saw it) for every registered crack detector.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,12 +27,12 @@ from machine import machine_description
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from pipelines import registry  # noqa: E402
-from pipelines.detect.box_evaluation import BoxScorer  # noqa: E402
-from pipelines.detect.evaluation import PixelScore  # noqa: E402
-from pipelines.detect.onnx_model import SHIPPED_MODELS  # noqa: E402
-from pipelines.recordings.images import load_still  # noqa: E402
-from server.config import Settings  # noqa: E402
+from iiw.pipelines import registry  # noqa: E402
+from iiw.pipelines.detect.box_evaluation import BoxScorer  # noqa: E402
+from iiw.pipelines.detect.evaluation import PixelScore  # noqa: E402
+from iiw.pipelines.detect.onnx_model import SHIPPED_MODELS  # noqa: E402
+from iiw.pipelines.recordings.images import load_still  # noqa: E402
+from iiw.server.config import Settings  # noqa: E402
 from training.crack_sets import crack_sets  # noqa: E402
 from training.skin_data import CLASS_NAMES, image_paths, read_labels  # noqa: E402
 
@@ -52,10 +53,19 @@ def speed(valid: Path, runs: int) -> list[dict]:
             yolo.run(image, params)
         fps = len(images) / (time.perf_counter() - started)
         cpu_ms = 1000 * (time.process_time() - cpu_started) / len(images)
-        rows.append({"detector": "yolo (shipped defect model)", "input": size, "threads": 2, "fps": round(fps, 1),
-                     "cpu_ms_per_frame": round(cpu_ms, 1), "load_average": round(os.getloadavg()[0], 1)})
-        print(f"yolo at {size}: {fps:.1f} FPS on 2 threads ({cpu_ms:.0f} CPU-ms per frame, "
-              f"load {os.getloadavg()[0]:.1f})")
+        rows.append(
+            {
+                "detector": "yolo (shipped defect model)",
+                "input": size,
+                "threads": 2,
+                "fps": round(fps, 1),
+                "cpu_ms_per_frame": round(cpu_ms, 1),
+                "load_average": round(os.getloadavg()[0], 1),
+            }
+        )
+        print(
+            f"yolo at {size}: {fps:.1f} FPS on 2 threads ({cpu_ms:.0f} CPU-ms per frame, load {os.getloadavg()[0]:.1f})"
+        )
     crackseg = registry.get("detector", "crackseg")
     frame = cv2.resize(images[0], (640, 480))
     params = crackseg.validate({"threads": 2})
@@ -64,8 +74,15 @@ def speed(valid: Path, runs: int) -> list[dict]:
     for _ in range(10):
         crackseg.run(frame, params)
     fps = 10 / (time.perf_counter() - started)
-    rows.append({"detector": "crackseg", "input": "640x480", "threads": 2, "fps": round(fps, 1),
-                 "load_average": round(os.getloadavg()[0], 1)})
+    rows.append(
+        {
+            "detector": "crackseg",
+            "input": "640x480",
+            "threads": 2,
+            "fps": round(fps, 1),
+            "load_average": round(os.getloadavg()[0], 1),
+        }
+    )
     print(f"crackseg at 640x480: {fps:.1f} FPS on 2 threads")
     return rows
 
@@ -86,9 +103,10 @@ def defects(valid: Path, sizes: list[int], variants: list[str]) -> list[dict]:
             continue
         for size in sizes:
             scorer = BoxScorer(num_classes=len(CLASS_NAMES), operating_confidence=0.25)
-            params = yolo.validate({"model": str(model), "confidence_threshold": 0.01, "max_detections": 300,
-                                    "input_size_px": size})
-            for path, labels in zip(paths, truths):
+            params = yolo.validate(
+                {"model": str(model), "confidence_threshold": 0.01, "max_detections": 300, "input_size_px": size}
+            )
+            for path, labels in zip(paths, truths, strict=False):
                 image = load_still(path)
                 height, width = image.shape[:2]
                 detections = yolo.run(image, params)
@@ -100,17 +118,27 @@ def defects(valid: Path, sizes: list[int], variants: list[str]) -> list[dict]:
             per_class = scorer.score()
             present = [s for s in per_class if s.labelled]
             row = {
-                "variant": variant, "model": name, "input": size or "native",
+                "variant": variant,
+                "model": name,
+                "input": size or "native",
                 "mAP50": round(float(np.mean([s.ap for s in present])), 4),
                 "precision": round(float(np.mean([s.precision for s in present])), 4),
                 "recall": round(float(np.mean([s.recall for s in present])), 4),
-                "classes": {c: {"labelled": s.labelled, "precision": round(s.precision, 4),
-                                "recall": round(s.recall, 4), "AP50": round(s.ap, 4)}
-                            for c, s in zip(CLASS_NAMES, per_class)},
+                "classes": {
+                    c: {
+                        "labelled": s.labelled,
+                        "precision": round(s.precision, 4),
+                        "recall": round(s.recall, 4),
+                        "AP50": round(s.ap, 4),
+                    }
+                    for c, s in zip(CLASS_NAMES, per_class, strict=False)
+                },
             }
             rows.append(row)
-            print(f"{variant} input {row['input']}: mAP50 {row['mAP50']:.3f} P {row['precision']:.3f} "
-                  f"R {row['recall']:.3f}; crack AP50 {row['classes']['crack']['AP50']:.3f}")
+            print(
+                f"{variant} input {row['input']}: mAP50 {row['mAP50']:.3f} P {row['precision']:.3f} "
+                f"R {row['recall']:.3f}; crack AP50 {row['classes']['crack']['AP50']:.3f}"
+            )
     return rows
 
 
@@ -140,10 +168,20 @@ def masks(shared_data: Path) -> list[dict]:
                 print(f"{set_name:18} {label:30}: failed ({type(error).__name__}: {error})")
                 continue
             f1 = 2 * score.precision * score.recall / (score.precision + score.recall) if score.reported else 0.0
-            rows.append({"set": set_name, "test_images": len(items), "detector": label,
-                         "precision": round(score.precision, 4), "recall": round(score.recall, 4), "f1": round(f1, 4)})
-            print(f"{set_name:18} {len(items):3} test images, {label:30}: P {score.precision:.3f} "
-                  f"R {score.recall:.3f} F1 {f1:.3f}")
+            rows.append(
+                {
+                    "set": set_name,
+                    "test_images": len(items),
+                    "detector": label,
+                    "precision": round(score.precision, 4),
+                    "recall": round(score.recall, 4),
+                    "f1": round(f1, 4),
+                }
+            )
+            print(
+                f"{set_name:18} {len(items):3} test images, {label:30}: P {score.precision:.3f} "
+                f"R {score.recall:.3f} F1 {f1:.3f}"
+            )
     return rows
 
 
@@ -151,8 +189,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--shared-data", type=Path, default=Settings().shared_data_dir)
     parser.add_argument("--speed-images", type=int, default=40)
-    parser.add_argument("--defect-sizes", type=int, nargs="+", default=[0],
-                        help="input sizes for the defect metrics (0: the model's own, its training size)")
+    parser.add_argument(
+        "--defect-sizes",
+        type=int,
+        nargs="+",
+        default=[0],
+        help="input sizes for the defect metrics (0: the model's own, its training size)",
+    )
     parser.add_argument("--variants", nargs="+", choices=list(DEFECT_MODELS), default=list(DEFECT_MODELS))
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--skip-defects", action="store_true")

@@ -12,6 +12,7 @@ filter alone, in this process on the same decoded frame: frames per second. Writ
 benchmarks/results/preview_latency.json; the load average is recorded, since other work on the machine slows
 every figure.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,19 +34,23 @@ from machine import machine_description
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pipelines import registry  # noqa: E402
-from pipelines.frames import CameraModel, Frame  # noqa: E402
-from pipelines.sample import generate_flight  # noqa: E402
-from server.enhance.buffers import keep_freed_image_buffers  # noqa: E402
+from iiw.pipelines import registry  # noqa: E402
+from iiw.pipelines.frames import CameraModel, Frame  # noqa: E402
+from iiw.pipelines.sample import generate_flight  # noqa: E402
+from iiw.server.enhance.buffers import keep_freed_image_buffers  # noqa: E402
 
 WIDTH, HEIGHT = 1280, 720
 FRAMES = 3
 PASSWORD = "benchmark-password"
 # The parameter each filter's requests sweep, as a slider drag would, over its range.
 SWEPT = {
-    "high_frequency_emphasis": "high_pass_gain", "stereo_emphasis": "high_pass_gain",
-    "augmented_stereo_emphasis": "depth_offset_px", "unsharp_mask": "amount", "clahe": "clip_limit",
-    "disparity_adjust": "horizontal_px", "stereo_view": "mode",
+    "high_frequency_emphasis": "high_pass_gain",
+    "stereo_emphasis": "high_pass_gain",
+    "augmented_stereo_emphasis": "depth_offset_px",
+    "unsharp_mask": "amount",
+    "clahe": "clip_limit",
+    "disparity_adjust": "horizontal_px",
+    "stereo_view": "mode",
 }
 
 
@@ -72,14 +77,15 @@ class StereoRecording:
 
     def frames(self):
         for index, (left, right) in enumerate(self.pairs):
-            yield Frame(index=index, timestamp=0.1 * index, colour=left, depth=None, body_to_world=np.eye(4),
-                        right=right)
+            yield Frame(
+                index=index, timestamp=0.1 * index, colour=left, depth=None, body_to_world=np.eye(4), right=right
+            )
 
 
 def build_flight(data_dir: Path, database_url: str) -> int:
-    from server.auth.service import add_user
-    from server.db import make_engine, session_factory, transaction, upgrade
-    from server.flights.ingest import ingest_recording
+    from iiw.server.auth.service import add_user
+    from iiw.server.db import make_engine, session_factory, transaction, upgrade
+    from iiw.server.flights.ingest import ingest_recording
 
     upgrade(database_url)
     factory = session_factory(make_engine(database_url))
@@ -130,8 +136,10 @@ def measure_http(client: httpx.Client, *, server_pid: int, flight_id: int, name:
             stage, duration = part.strip().split(";dur=")
             stages.setdefault(stage, []).append(float(duration))
     return {
-        "median_ms": round(float(np.median(times)), 1), "p95_ms": round(float(np.percentile(times, 95)), 1),
-        "max_ms": round(max(times), 1), "requests": len(times),
+        "median_ms": round(float(np.median(times)), 1),
+        "p95_ms": round(float(np.percentile(times, 95)), 1),
+        "max_ms": round(max(times), 1),
+        "requests": len(times),
         # What a preview costs the server, whatever else the machine is doing: on an idle machine the round trip
         # approaches this (less, as OpenCV uses both cores).
         "server_cpu_ms_per_request": round((cpu_seconds(server_pid) - cpu_start) * 1000.0 / len(times), 1),
@@ -155,8 +163,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--requests", type=int, default=60, help="measured previews per filter (default 60)")
     parser.add_argument("--quick", action="store_true", help="15 previews per filter, 1 s per FPS figure")
-    parser.add_argument("--only", action="append", metavar="FILTER",
-                        help="measure just this filter (repeat); prints, and writes no results file")
+    parser.add_argument(
+        "--only",
+        action="append",
+        metavar="FILTER",
+        help="measure just this filter (repeat); prints, and writes no results file",
+    )
     parser.add_argument("--port", type=int, default=8771)
     args = parser.parse_args()
     requests = 15 if args.quick else args.requests
@@ -171,13 +183,16 @@ def main() -> None:
             with httpx.Client(base_url=f"http://127.0.0.1:{args.port}", timeout=60) as client:
                 client.post("/api/auth/login", json={"name": "bench", "password": PASSWORD}).raise_for_status()
                 client.headers["X-CSRF-Token"] = client.cookies.get("iiw_csrf", "")
-                latency = {name or "none": measure_http(client, server_pid=server.pid, flight_id=flight_id,
-                                                        name=name, requests=requests)
-                           for name in names}
+                latency = {
+                    name or "none": measure_http(
+                        client, server_pid=server.pid, flight_id=flight_id, name=name, requests=requests
+                    )
+                    for name in names
+                }
         finally:
             server.terminate()
             server.wait(timeout=30)
-        from server.frames.storage import load_colour
+        from iiw.server.frames.storage import load_colour
 
         folder = next((data_dir / "flights").iterdir()).name
         left = load_colour(data_dir, f"flights/{folder}/frames/000001.jpg")
@@ -185,10 +200,13 @@ def main() -> None:
     keep_freed_image_buffers()  # as the server does, so the figures are the server's
     fps = {name: round(measure_fps(name, left, right, seconds=1.0 if args.quick else 3.0), 1) for name in names[1:]}
     result = {
-        "date": date.today().isoformat(), "machine": machine_description(),
+        "date": date.today().isoformat(),
+        "machine": machine_description(),
         "load_average_1min": {"before": round(load_before[0], 2), "after": round(os.getloadavg()[0], 2)},
-        "frame": f"{WIDTH}x{HEIGHT} RGB, JPEG out", "requests_per_filter": requests,
-        "http_latency": latency, "filter_fps": fps,
+        "frame": f"{WIDTH}x{HEIGHT} RGB, JPEG out",
+        "requests_per_filter": requests,
+        "http_latency": latency,
+        "filter_fps": fps,
         "target": "high_frequency_emphasis p95 <= 40 ms",
     }
     if "high_frequency_emphasis" in latency:

@@ -13,6 +13,7 @@
 
     .venv/bin/python benchmarks/recordings.py [--frames 12] [--out benchmarks/results/recordings.json]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,20 +33,27 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from console_process import serve  # noqa: E402
 from machine import machine_description  # noqa: E402
 
-from pipelines.frames import CameraModel, Frame  # noqa: E402
-from pipelines.recordings import open_recording  # noqa: E402
-from pipelines.recordings.file_writers import write_file_recording, write_ros_bag  # noqa: E402
-from pipelines.recordings.writers import write_native, write_tum  # noqa: E402
-from pipelines.sample import generate_flight  # noqa: E402
-from pipelines.sample.options import RenderOptions  # noqa: E402
-from server.config import Settings  # noqa: E402
-from server.db import make_engine, session_factory, upgrade  # noqa: E402
-from server.findings.service import export_json  # noqa: E402
-from server.flights.ingest import ingest_recording  # noqa: E402
-from server.flights.service import get_flight  # noqa: E402
+from iiw.pipelines.frames import CameraModel, Frame  # noqa: E402
+from iiw.pipelines.recordings import open_recording  # noqa: E402
+from iiw.pipelines.recordings.file_writers import write_file_recording, write_ros_bag  # noqa: E402
+from iiw.pipelines.recordings.writers import write_native, write_tum  # noqa: E402
+from iiw.pipelines.sample import generate_flight  # noqa: E402
+from iiw.pipelines.sample.options import RenderOptions  # noqa: E402
+from iiw.server.config import Settings  # noqa: E402
+from iiw.server.db import make_engine, session_factory, upgrade  # noqa: E402
+from iiw.server.findings.service import export_json  # noqa: E402
+from iiw.server.flights.ingest import ingest_recording  # noqa: E402
+from iiw.server.flights.service import get_flight  # noqa: E402
 
-LAYOUTS = {"tum": "tum", "ros1": "flight.bag", "ros2": "ros2", "ros2-mcap": "mcap", "realsense-bag": "d455.bag",
-           "realsense-db3": "d455.db3", "stereo": "stereo"}
+LAYOUTS = {
+    "tum": "tum",
+    "ros1": "flight.bag",
+    "ros2": "ros2",
+    "ros2-mcap": "mcap",
+    "realsense-bag": "d455.bag",
+    "realsense-db3": "d455.db3",
+    "stereo": "stereo",
+}
 
 
 def _settings(root: Path) -> Settings:
@@ -69,20 +77,31 @@ def _nearest_mm(found: list[dict], reference: list[dict]) -> list[float]:
 
 def same_findings(root: Path, frames: int) -> dict:
     flight = generate_flight(trajectory="line", seed=0, frames=frames, options=RenderOptions(stereo_baseline_m=0.1))
-    native = write_native(root / "native", name=flight.name, structure=flight.structure, camera=flight.camera,
-                          frames=flight.frames(), ground_truth=flight.ground_truth)
+    native = write_native(
+        root / "native",
+        name=flight.name,
+        structure=flight.structure,
+        camera=flight.camera,
+        frames=flight.frames(),
+        ground_truth=flight.ground_truth,
+    )
     reference = _ingest(_settings(root / "db-native"), native)
     out = {"frames": frames, "native_findings": len(reference), "formats": {}}
     for layout, name in LAYOUTS.items():
-        path = (write_tum(root / name, camera=flight.camera, frames=flight.frames(), ground_truth=None)
-                if layout == "tum" else
-                write_file_recording(root / name, layout=layout, camera=flight.camera, frames=flight.frames()))
+        path = (
+            write_tum(root / name, camera=flight.camera, frames=flight.frames(), ground_truth=None)
+            if layout == "tum"
+            else write_file_recording(root / name, layout=layout, camera=flight.camera, frames=flight.frames())
+        )
         started = time.perf_counter()
         found = _ingest(_settings(root / f"db-{layout}"), path)
         distances = _nearest_mm(found, reference)
-        out["formats"][layout] = {"findings": len(found), "max_distance_mm": round(max(distances), 3),
-                                  "mean_distance_mm": round(float(np.mean(distances)), 3),
-                                  "ingest_s": round(time.perf_counter() - started, 2)}
+        out["formats"][layout] = {
+            "findings": len(found),
+            "max_distance_mm": round(max(distances), 3),
+            "mean_distance_mm": round(float(np.mean(distances)), 3),
+            "ingest_s": round(time.perf_counter() - started, 2),
+        }
         print(layout, out["formats"][layout], flush=True)
     return out
 
@@ -94,8 +113,9 @@ def flat_memory(root: Path) -> dict:
     depth = np.full((240, 320), 1.0, np.float32)
     out = {"frame_bytes": colour.nbytes + depth.nbytes * 2}
     for count in (50, 400):
-        frames = (Frame(index=i, timestamp=0.1 * i, colour=colour, depth=depth, body_to_world=np.eye(4))
-                  for i in range(count))
+        frames = (
+            Frame(index=i, timestamp=0.1 * i, colour=colour, depth=depth, body_to_world=np.eye(4)) for i in range(count)
+        )
         path = write_ros_bag(root / f"long{count}.bag", camera=camera, frames=frames, version=1)
         recording = open_recording(path)
         tracemalloc.start()
@@ -109,9 +129,13 @@ def flat_memory(root: Path) -> dict:
 
 
 # What each stage of a live frame costs, by the function that does it (cProfile cumulative time).
-LIVE_STAGES = {"detector": ("registry.py", "run"), "localization": ("processing.py", "locate"),
-               "fusion": ("fusion.py", "add_frame"), "decoding": ("protocol.py", "decode_message"),
-               "finding rows": ("service.py", "_write_findings")}
+LIVE_STAGES = {
+    "detector": ("registry.py", "run"),
+    "localization": ("processing.py", "locate"),
+    "fusion": ("fusion.py", "add_frame"),
+    "decoding": ("protocol.py", "decode_message"),
+    "finding rows": ("service.py", "_write_findings"),
+}
 
 
 def live_frame_cost(root: Path, frames: int) -> dict:
@@ -120,9 +144,9 @@ def live_frame_cost(root: Path, frames: int) -> dict:
     import cProfile
     import pstats
 
-    from server.live.protocol import decode_message, encode_frame
-    from server.live.service import start_session
-    from server.runs.pipeline import PipelineChoice
+    from iiw.server.live.protocol import decode_message, encode_frame
+    from iiw.server.live.service import start_session
+    from iiw.server.runs.pipeline import PipelineChoice
 
     flight = generate_flight(trajectory="line", seed=0, frames=frames)
     messages = [encode_frame(frame) for frame in flight.frames()]
@@ -130,8 +154,14 @@ def live_frame_cost(root: Path, frames: int) -> dict:
     factory = session_factory(make_engine(settings.resolved_database_url))
 
     def session():
-        return start_session(factory, data_dir=settings.data_dir, name=f"cost {time.monotonic()}",
-                             structure=flight.structure, camera=flight.camera, choice=PipelineChoice())
+        return start_session(
+            factory,
+            data_dir=settings.data_dir,
+            name=f"cost {time.monotonic()}",
+            structure=flight.structure,
+            camera=flight.camera,
+            choice=PipelineChoice(),
+        )
 
     def add(live, message):
         frame, parts = decode_message(message, camera=live.camera, index=live.next_index)
@@ -148,23 +178,36 @@ def live_frame_cost(root: Path, frames: int) -> dict:
         add(live, message)
     profile.disable()
     stats = pstats.Stats(profile).stats
-    profiled = {stage: sum(entry[3] for (file, _, name), entry in stats.items()
-                           if file.endswith(f"/{suffix}") and name == function) / len(messages)
-                for stage, (suffix, function) in LIVE_STAGES.items()}
-    out = {"frames": frames, "median_s": round(float(np.median(seconds[1:])), 3),
-           "profiled_s": {stage: round(value, 3) for stage, value in profiled.items()}}
+    profiled = {
+        stage: sum(
+            entry[3] for (file, _, name), entry in stats.items() if file.endswith(f"/{suffix}") and name == function
+        )
+        / len(messages)
+        for stage, (suffix, function) in LIVE_STAGES.items()
+    }
+    out = {
+        "frames": frames,
+        "median_s": round(float(np.median(seconds[1:])), 3),
+        "profiled_s": {stage: round(value, 3) for stage, value in profiled.items()},
+    }
     print(out, flush=True)
     return out
 
 
 def live_latency(root: Path, frames: int) -> dict:
-    from server.auth.service import add_user
-    from server.db import transaction
-    from server.live.cli import stream_recording
+    from iiw.server.auth.service import add_user
+    from iiw.server.db import transaction
+    from iiw.server.live.cli import stream_recording
 
     flight = generate_flight(trajectory="line", seed=0, frames=frames)
-    path = write_native(root / "live-native", name=flight.name, structure=flight.structure, camera=flight.camera,
-                        frames=flight.frames(), ground_truth=flight.ground_truth)
+    path = write_native(
+        root / "live-native",
+        name=flight.name,
+        structure=flight.structure,
+        camera=flight.camera,
+        frames=flight.frames(),
+        ground_truth=flight.ground_truth,
+    )
     settings = _settings(root / "db-live")
     with transaction(session_factory(make_engine(settings.resolved_database_url))) as session:
         add_user(session, name="bench", role="inspector", password="benchmark password 7")
@@ -174,17 +217,27 @@ def live_latency(root: Path, frames: int) -> dict:
     out = {"load_average_before": [round(v, 2) for v in os.getloadavg()]}
     try:
         for speed in (1.0, 0.5, 0.25):
-            report = stream_recording(open_recording(path), url=f"http://127.0.0.1:{port}", user="bench",
-                                      password="benchmark password 7", speed=speed, name=f"live x{speed}")
+            report = stream_recording(
+                open_recording(path),
+                url=f"http://127.0.0.1:{port}",
+                user="bench",
+                password="benchmark password 7",
+                speed=speed,
+                name=f"live x{speed}",
+            )
             latencies = sorted(report.latencies_s.values())
             out[f"speed_{speed}"] = {
-                "rate_hz": 10 * speed, "sent": report.sent, "processed": report.processed, "dropped": report.dropped,
+                "rate_hz": 10 * speed,
+                "sent": report.sent,
+                "processed": report.processed,
+                "dropped": report.dropped,
                 "median_latency_s": round(float(np.median(latencies)), 3),
                 "median_server_s": round(float(np.median(list(report.server_s.values()))), 3),
                 "max_latency_s": round(latencies[-1], 3),
                 "within_1s": sum(latency <= 1.0 for latency in latencies),
                 "processed_while_playing": report.processed_while_playing,
-                "findings": len(report.findings)}
+                "findings": len(report.findings),
+            }
             print(speed, out[f"speed_{speed}"], flush=True)
     finally:
         console.terminate()
@@ -193,8 +246,12 @@ def live_latency(root: Path, frames: int) -> dict:
     return out
 
 
-PARTS = {"same_findings": same_findings, "flat_memory": lambda root, _frames: flat_memory(root),
-         "live_latency": live_latency, "live_frame_cost": live_frame_cost}
+PARTS = {
+    "same_findings": same_findings,
+    "flat_memory": lambda root, _frames: flat_memory(root),
+    "live_latency": live_latency,
+    "live_frame_cost": live_frame_cost,
+}
 
 
 def main() -> None:

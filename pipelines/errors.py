@@ -1,4 +1,5 @@
 """Domain errors raised by the pipelines; the server and CLI map them to messages once, at the edge."""
+
 from __future__ import annotations
 
 from pathlib import Path

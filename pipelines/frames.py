@@ -1,4 +1,5 @@
 """The types that flow through the pipelines: a camera model and the frames of a recording."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

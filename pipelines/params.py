@@ -1,4 +1,5 @@
 """Slider metadata on pydantic fields: one declaration gives validation, the browser's sliders and provenance."""
+
 from __future__ import annotations
 
 from typing import Any

@@ -3,6 +3,7 @@
 Ingest, re-processing runs, live sessions and the parallel executor all call `process_frame` on each frame and
 then store and fuse what it returns, so a frame is processed the same way wherever it comes from.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -11,15 +12,15 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel
 
-from pipelines import registry
-from pipelines.detect.iiw.sightings import RivetSighting, rivet_sightings
-from pipelines.detect.types import Detection
-from pipelines.enhance.chain import FilterChain
-from pipelines.errors import ParameterError
-from pipelines.frames import CameraModel, Frame
-from pipelines.geometry.backproject import Observation, locate_crack, locate_detection
-from pipelines.geometry.params import LocalizationParams
-from pipelines.geometry.stereo import StereoParams, stereo_depth
+from iiw.pipelines import registry
+from iiw.pipelines.detect.iiw.sightings import RivetSighting, rivet_sightings
+from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.enhance.chain import FilterChain
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.geometry.backproject import Observation, locate_crack, locate_detection
+from iiw.pipelines.geometry.params import LocalizationParams
+from iiw.pipelines.geometry.stereo import StereoParams, stereo_depth
 
 Locator = Literal["iiw", "acis"]
 
@@ -74,14 +75,29 @@ def process_frame(
     if depth is None and frame.right is not None and camera.right is not None:
         depth = from_stereo = stereo_depth(frame.colour, right=frame.right, camera=camera, params=stereo)
     if locator == "acis":
+
         def locate(d):
             return locate_detection(d, depth=depth, camera=camera, body_to_world=frame.body_to_world)
     else:
+
         def locate(d):
-            return locate_crack(d, depth=depth, camera=camera, body_to_world=frame.body_to_world,
-                                params=localization, image=frame.colour)
+            return locate_crack(
+                d,
+                depth=depth,
+                camera=camera,
+                body_to_world=frame.body_to_world,
+                params=localization,
+                image=frame.colour,
+            )
+
     observations = tuple(None if depth is None else locate(d) for d in detections)
-    rivets = () if detector.name != "iiw" else rivet_sightings(
-        enhanced, params=detector_params, depth=depth, camera=camera, body_to_world=frame.body_to_world)
-    return FrameResult(index=frame.index, detections=detections, observations=observations, stereo_depth=from_stereo,
-                       rivets=rivets)
+    rivets = (
+        ()
+        if detector.name != "iiw"
+        else rivet_sightings(
+            enhanced, params=detector_params, depth=depth, camera=camera, body_to_world=frame.body_to_world
+        )
+    )
+    return FrameResult(
+        index=frame.index, detections=detections, observations=observations, stereo_depth=from_stereo, rivets=rivets
+    )

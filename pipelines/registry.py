@@ -1,12 +1,14 @@
 """The single list of filters and detectors. The API, the browser's sliders and stored provenance all read it."""
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ValidationError
 
-from pipelines.errors import ParameterError, UnknownPipelineError
+from iiw.pipelines.errors import ParameterError, UnknownPipelineError
 
 Kind = Literal["filter", "detector"]
 
@@ -78,8 +80,8 @@ def register(
 
 def _load_builtin() -> None:
     # Importing the modules runs their @register lines.
-    import pipelines.detect  # noqa: F401
-    import pipelines.enhance  # noqa: F401
+    import iiw.pipelines.detect  # noqa: F401
+    import iiw.pipelines.enhance  # noqa: F401
 
 
 def get(kind: Kind, name: str) -> Entry:

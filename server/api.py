@@ -1,4 +1,5 @@
 """Dependencies shared by the routers: the request's database session and the app's settings."""
+
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -7,7 +8,7 @@ from typing import Annotated
 from fastapi import Depends, Request
 from sqlalchemy.orm import Session
 
-from server.config import Settings
+from iiw.server.config import Settings
 
 
 def get_session(request: Request) -> Iterator[Session]:

@@ -1,16 +1,21 @@
-"""Where the shipped web/ and alembic/ folders are, in a checkout or an installed wheel."""
+"""Where the shipped browser front end and migrations are: the data packages iiw.web and iiw.migrations."""
+
 from __future__ import annotations
 
-import importlib
+import importlib.util
 from pathlib import Path
+from typing import Literal
 
-_CHECKOUT = Path(__file__).resolve().parent.parent
+PACKAGES = {"web": "iiw.web", "migrations": "iiw.migrations"}
 
 
-def asset_dir(name: str) -> Path:
-    """The folder `web` or `alembic`: beside the server package in a checkout, else the wheel's iiw_<name> data."""
-    local = _CHECKOUT / name
-    if local.is_dir():
-        return local
-    # The data packages have no __init__.py, so they import as namespace packages with a one-entry __path__.
-    return Path(next(iter(importlib.import_module(f"iiw_{name}").__path__)))
+def asset_dir(name: Literal["web", "migrations"]) -> Path:
+    """The folder of `name`: web/ or alembic/ in a checkout (editable install), inside the wheel otherwise."""
+    # Both are folders without __init__.py (alembic/ must never shadow the Alembic library), so they import as
+    # namespace packages; importlib.resources cannot read those through setuptools' editable finder, the spec can.
+    spec = importlib.util.find_spec(PACKAGES[name])
+    locations = [Path(p) for p in (spec.submodule_search_locations or [])] if spec else []
+    for location in locations:
+        if location.is_dir():
+            return location
+    raise FileNotFoundError(f"the installed iiw package has no {PACKAGES[name]} folder; reinstall it")

@@ -1,4 +1,5 @@
 """The `iiw` command. Every deliberate error becomes one line on stderr and a non-zero exit, never a traceback."""
+
 from __future__ import annotations
 
 import argparse
@@ -7,8 +8,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from pipelines.errors import PipelineError
-from server.errors import DomainError
+from iiw.pipelines.errors import PipelineError
+from iiw.server.errors import DomainError
 
 EXIT_BAD_INPUT = 2
 
@@ -44,7 +45,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
-        prog="iiw", description="IIW remote inspection console: ingest recordings, detect and locate cracks, review them."
+        prog="iiw",
+        description="IIW remote inspection console: ingest recordings, detect and locate cracks, review them.",
     )
     commands = parser.add_subparsers(title="commands", metavar="COMMAND")
 
@@ -53,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
         sub.set_defaults(run=run)
         return sub
 
-    from server import cli_commands as c
+    from iiw.server import cli_commands as c
 
     serve = command("serve", c.serve, "Serve the console (web pages, API, 3D scenes) and print its URL.")
     serve.add_argument("--host", help="address to listen on (default IIW_HOST or 127.0.0.1)")
@@ -63,36 +65,47 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--port", type=int, help="port to listen on (default IIW_PORT or 8000)")
     demo.add_argument("--no-serve", action="store_true", help="prepare the demo flight and stop")
 
-    sample = command("sample-flight", c.sample_flight, "Write a synthetic riveted-panel RGB-D recording with ground truth.")
+    sample = command(
+        "sample-flight", c.sample_flight, "Write a synthetic riveted-panel RGB-D recording with ground truth."
+    )
     sample.add_argument("out", type=Path, help="folder to create (must not exist or be empty)")
     sample.add_argument("--trajectory", choices=["line", "zigzag"], default="line", help="camera path (default line)")
     sample.add_argument("--seed", type=int, default=0, help="random seed: the same seed writes the same flight")
     sample.add_argument("--frames", type=int, help="number of frames (default: the trajectory's own)")
-    from server.localization.cli import add_render_arguments
+    from iiw.server.localization.cli import add_render_arguments
 
     add_render_arguments(sample)
-    sample.add_argument("--format", choices=["native", "tum", "ros1", "ros2", "ros2-mcap", "realsense-bag",
-                                             "realsense-db3", "video", "stereo"],
-                        default="native", help="layout to write (default native; bags and video carry no ground truth)")
+    sample.add_argument(
+        "--format",
+        choices=["native", "tum", "ros1", "ros2", "ros2-mcap", "realsense-bag", "realsense-db3", "video", "stereo"],
+        default="native",
+        help="layout to write (default native; bags and video carry no ground truth)",
+    )
 
-    ingest = command("ingest", c.ingest, "Ingest a recording folder: detect, locate and fuse cracks; prints the flight id.")
-    from server.recordings.cli import FORMATS, add_recording_arguments
+    ingest = command(
+        "ingest", c.ingest, "Ingest a recording folder: detect, locate and fuse cracks; prints the flight id."
+    )
+    from iiw.server.recordings.cli import FORMATS, add_recording_arguments
 
-    ingest.add_argument("path", type=Path, help="recording: native or TUM folder, ROS/RealSense bag, stereo folder, video")
+    ingest.add_argument(
+        "path", type=Path, help="recording: native or TUM folder, ROS/RealSense bag, stereo folder, video"
+    )
     ingest.add_argument("--format", choices=FORMATS, default="auto", help="layout (default auto)")
     ingest.add_argument("--allow-duplicate", action="store_true", help="ingest even if this recording already was")
     add_recording_arguments(ingest)
-    ingest.add_argument("--intrinsics", type=c.parse_intrinsics, metavar="FX,FY,CX,CY", help="camera intrinsics in pixels")
+    ingest.add_argument(
+        "--intrinsics", type=c.parse_intrinsics, metavar="FX,FY,CX,CY", help="camera intrinsics in pixels"
+    )
     ingest.add_argument("--name", help="flight name (default: the recording's)")
     ingest.add_argument("--detector", default="baseline", help="registered detector to run (default baseline)")
     ingest.add_argument("--params", type=c.parse_json_object, default={}, metavar="JSON", help="detector parameters")
     ingest.add_argument("--model", type=Path, metavar="PATH", help="ONNX model for a neural detector (yolo, crackseg)")
     ingest.add_argument("--gate-mm", type=float, default=150.0, help="duplicate-rejection distance in mm (default 150)")
-    from server.localization.cli import add_localization_arguments
+    from iiw.server.localization.cli import add_localization_arguments
 
     add_localization_arguments(ingest)
 
-    from server.live.cli import add_stream_command
+    from iiw.server.live.cli import add_stream_command
 
     add_stream_command(command)
 
@@ -106,20 +119,23 @@ def _parser() -> argparse.ArgumentParser:
     detect.add_argument("--params", type=c.parse_json_object, default={}, metavar="JSON", help="detector parameters")
     detect.add_argument("--format", choices=["json", "text"], default="json", help="output format (default json)")
     detect.add_argument("--masks", type=Path, metavar="DIR", help="write one binary PNG mask per image here")
-    detect.add_argument("--sweep", action="store_true",
-                        help="the images are one light sweep of one spot (the iiw detector tells scratches by it)")
+    detect.add_argument(
+        "--sweep",
+        action="store_true",
+        help="the images are one light sweep of one spot (the iiw detector tells scratches by it)",
+    )
     detect.add_argument("--model", type=Path, metavar="PATH", help="ONNX model for a neural detector (yolo, crackseg)")
 
-    from server.runs.cli import add_commands as add_run_commands
+    from iiw.server.runs.cli import add_commands as add_run_commands
 
     add_run_commands(command)
 
-    from server.sweeps.cli import add_commands as add_sweep_commands
+    from iiw.server.sweeps.cli import add_commands as add_sweep_commands
 
     add_sweep_commands(command)
 
-    from server.auth.cli import add_commands as add_account_commands
-    from server.reports.cli import add_commands as add_report_commands
+    from iiw.server.auth.cli import add_commands as add_account_commands
+    from iiw.server.reports.cli import add_commands as add_report_commands
 
     add_account_commands(command)
     add_report_commands(command)

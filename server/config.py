@@ -1,4 +1,5 @@
 """Settings, read from the environment with the IIW_ prefix (IIW_DATA_DIR, IIW_DATABASE_URL, ...)."""
+
 from __future__ import annotations
 
 from functools import lru_cache
@@ -25,16 +26,21 @@ class Settings(BaseSettings):
         50.0, gt=1, description="Most an uploaded archive may expand (unpacked / packed size); more is a zip bomb."
     )
     executor: str = Field(
-        "inprocess", pattern=r"^(inprocess|dask://[^/\s]+)$",
+        "inprocess",
+        pattern=r"^(inprocess|dask://[^/\s]+)$",
         description='Where processing runs frame by frame: "inprocess" or a Dask scheduler, "dask://HOST:8786".',
     )
     frames_url: str | None = Field(
-        None, description="Shared storage of the data dir's frames for Dask workers: a path or an fsspec URL "
+        None,
+        description="Shared storage of the data dir's frames for Dask workers: a path or an fsspec URL "
         "(default: the data dir itself, which every worker must then see at the same path).",
     )
     live_queue_frames: int = Field(
-        1, gt=0, le=256, description="Live sessions: frames waiting for processing; when another arrives, the oldest "
-        "waiting one is dropped (small, so that what the inspector sees stays within a second of the vehicle)."
+        1,
+        gt=0,
+        le=256,
+        description="Live sessions: frames waiting for processing; when another arrives, the oldest "
+        "waiting one is dropped (small, so that what the inspector sees stays within a second of the vehicle).",
     )
     shared_data_dir: Path = Field(
         default_factory=lambda: Path(__file__).resolve().parents[1].parent / "shared" / "data",

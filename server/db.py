@@ -1,4 +1,5 @@
 """Engine, sessions and migrations. The schema belongs to Alembic; the app refuses a database not at its head."""
+
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -12,9 +13,9 @@ from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
 from alembic import command
-from server.assets import asset_dir
-from server.config import Settings
-from server.errors import SchemaOutOfDate
+from iiw.server.assets import asset_dir
+from iiw.server.config import Settings
+from iiw.server.errors import SchemaOutOfDate
 
 
 def make_engine(url: str) -> Engine:
@@ -35,7 +36,7 @@ def make_engine(url: str) -> Engine:
 
 def alembic_config(url: str) -> Config:
     config = Config()
-    config.set_main_option("script_location", str(asset_dir("alembic")))
+    config.set_main_option("script_location", str(asset_dir("migrations")))
     config.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
     return config
 

@@ -1,4 +1,5 @@
 """`iiw detect`: a registered detector on still images, with optional binary mask PNGs."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,9 +8,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from pipelines import registry
-from pipelines.recordings.images import load_still
-from server.errors import BadInput
+from iiw.pipelines import registry
+from iiw.pipelines.recordings.images import load_still
+from iiw.server.errors import BadInput
 
 
 def detect_stills(
@@ -42,13 +43,17 @@ def detect_stills(
         for detection in detections:
             mask |= detection.full_mask(height, width)
         masks.append((path.stem, mask))
-        results.append({
-            "image": str(path), "width": width, "height": height,
-            "detections": [
-                {"kind": d.kind, "confidence": round(float(d.confidence), 4), "bbox": [int(v) for v in d.bbox]}
-                for d in detections
-            ],
-        })
+        results.append(
+            {
+                "image": str(path),
+                "width": width,
+                "height": height,
+                "detections": [
+                    {"kind": d.kind, "confidence": round(float(d.confidence), 4), "bbox": [int(v) for v in d.bbox]}
+                    for d in detections
+                ],
+            }
+        )
     if masks_dir is not None:
         masks_dir.mkdir(parents=True, exist_ok=True)
         for stem, mask in masks:

@@ -1,4 +1,5 @@
 """Domain errors. Services raise them; the API and the CLI map them to a status or a message once, at the edge."""
+
 from __future__ import annotations
 
 

@@ -1,4 +1,5 @@
 """GET /api/health: the service answers and its database is reachable at the migration head."""
+
 from __future__ import annotations
 
 from fastapi import APIRouter, Request
@@ -6,8 +7,8 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from sqlalchemy.exc import SQLAlchemyError
 
-from server.auth.access import public
-from server.db import current_revision, head_revision
+from iiw.server.auth.access import public
+from iiw.server.db import current_revision, head_revision
 
 router = APIRouter(tags=["health"])
 

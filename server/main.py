@@ -1,4 +1,5 @@
 """The IIW console: the JSON API under /api, the browser pages and each flight's proxied 3D scene."""
+
 from __future__ import annotations
 
 from collections.abc import AsyncIterator
@@ -11,31 +12,31 @@ from fastapi.staticfiles import StaticFiles
 from sqlalchemy.exc import DataError
 from starlette.concurrency import run_in_threadpool
 
-from pipelines.errors import PipelineError
-from server.assets import asset_dir
-from server.auth.access import authorize, public
-from server.auth.router import router as auth_router
-from server.catalogue.router import router as catalogue_router
-from server.comparison.router import router as comparison_router
-from server.config import Settings, get_settings
-from server.db import prepare_database, session_factory
-from server.enhance.buffers import keep_freed_image_buffers
-from server.enhance.router import router as enhance_router
-from server.errors import DomainError
-from server.findings.router import router as findings_router
-from server.flights.router import router as flights_router
-from server.frames.router import router as frames_router
-from server.health import router as health_router
-from server.live.router import router as live_router
-from server.live.service import fail_orphaned_sessions
-from server.reports.router import router as reports_router
-from server.reviews.router import router as reviews_router
-from server.rivets.router import router as rivets_router
-from server.runs.router import router as runs_router
-from server.scene.router import router as scene_router
-from server.scene.service import SceneServers
-from server.second_opinion.router import router as second_opinion_router
-from server.uploads.router import router as uploads_router
+from iiw.pipelines.errors import PipelineError
+from iiw.server.assets import asset_dir
+from iiw.server.auth.access import authorize, public
+from iiw.server.auth.router import router as auth_router
+from iiw.server.catalogue.router import router as catalogue_router
+from iiw.server.comparison.router import router as comparison_router
+from iiw.server.config import Settings, get_settings
+from iiw.server.db import prepare_database, session_factory
+from iiw.server.enhance.buffers import keep_freed_image_buffers
+from iiw.server.enhance.router import router as enhance_router
+from iiw.server.errors import DomainError
+from iiw.server.findings.router import router as findings_router
+from iiw.server.flights.router import router as flights_router
+from iiw.server.frames.router import router as frames_router
+from iiw.server.health import router as health_router
+from iiw.server.live.router import router as live_router
+from iiw.server.live.service import fail_orphaned_sessions
+from iiw.server.reports.router import router as reports_router
+from iiw.server.reviews.router import router as reviews_router
+from iiw.server.rivets.router import router as rivets_router
+from iiw.server.runs.router import router as runs_router
+from iiw.server.scene.router import router as scene_router
+from iiw.server.scene.service import SceneServers
+from iiw.server.second_opinion.router import router as second_opinion_router
+from iiw.server.uploads.router import router as uploads_router
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -66,8 +67,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
         # The one access check: every route needs a session unless marked @public (server/auth/access.py).
         dependencies=[Depends(authorize)],
-        responses={401: {"description": "Not signed in"},
-                   403: {"description": "The role is too low, or the X-CSRF-Token header is missing or wrong"}},
+        responses={
+            401: {"description": "Not signed in"},
+            403: {"description": "The role is too low, or the X-CSRF-Token header is missing or wrong"},
+        },
     )
     app.state.settings = settings
     app.add_middleware(GZipMiddleware, minimum_size=2048)
@@ -87,13 +90,29 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # PostgreSQL) names nothing stored: the request's mistake, not a server error.
         if isinstance(error, OverflowError) and "SQLite INTEGER" not in str(error):
             raise error
-        return JSONResponse({"detail": "a value in the request is out of range for the database (an id or number "
-                                       "too large, or text with a NUL character)"}, status_code=422)
+        return JSONResponse(
+            {
+                "detail": "a value in the request is out of range for the database (an id or number "
+                "too large, or text with a NUL character)"
+            },
+            status_code=422,
+        )
 
     _document_message_errors(app)
 
-    for router in (auth_router, health_router, flights_router, frames_router, findings_router, catalogue_router,
-                   scene_router, reviews_router, reports_router, second_opinion_router, comparison_router):
+    for router in (
+        auth_router,
+        health_router,
+        flights_router,
+        frames_router,
+        findings_router,
+        catalogue_router,
+        scene_router,
+        reviews_router,
+        reports_router,
+        second_opinion_router,
+        comparison_router,
+    ):
         app.include_router(router)
     app.include_router(uploads_router)
     app.include_router(live_router)
@@ -116,7 +135,8 @@ def _document_message_errors(app: FastAPI) -> None:
             if validation is not None:
                 listed = validation["properties"]["detail"]
                 validation["properties"]["detail"] = {
-                    "title": "Detail", "anyOf": [{k: v for k, v in listed.items() if k != "title"}, {"type": "string"}],
+                    "title": "Detail",
+                    "anyOf": [{k: v for k, v in listed.items() if k != "title"}, {"type": "string"}],
                 }
         return app.openapi_schema
 

@@ -1,5 +1,6 @@
 """Shared fixtures: real databases (SQLite always, PostgreSQL when IIW_TEST_DATABASE_URL is set) and a real
 sample flight rendered and ingested through the same code a user runs."""
+
 from __future__ import annotations
 
 import os
@@ -12,8 +13,8 @@ import pytest
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
 
-from server.config import Settings
-from server.db import make_engine, session_factory, upgrade
+from iiw.server.config import Settings
+from iiw.server.db import make_engine, session_factory, upgrade
 from tests.support import ingest_into
 
 SHARED_DATA = Settings().shared_data_dir
@@ -63,15 +64,18 @@ def pytest_generate_tests(metafunc) -> None:
     """
     if "database_backend" not in metafunc.fixturenames:
         return
-    explicit = {name.strip() for mark in metafunc.definition.iter_markers("parametrize")
-                for name in (mark.args[0].split(",") if isinstance(mark.args[0], str) else mark.args[0])}
+    explicit = {
+        name.strip()
+        for mark in metafunc.definition.iter_markers("parametrize")
+        for name in (mark.args[0].split(",") if isinstance(mark.args[0], str) else mark.args[0])
+    }
     if not explicit & {"database_url", "database_backend"}:
         metafunc.parametrize("database_backend", DATABASES, indirect=True, scope="session")
 
 
 @pytest.fixture(scope="session")
 def database_backend(request) -> str:
-    """"sqlite" or "postgresql": the backend of this test's database fixtures (see pytest_generate_tests)."""
+    """ "sqlite" or "postgresql": the backend of this test's database fixtures (see pytest_generate_tests)."""
     backend = getattr(request, "param", "sqlite")
     if backend == "postgresql":
         request.getfixturevalue("postgres_server_url")
@@ -116,7 +120,7 @@ def migrated_settings(database_url, tmp_path) -> Settings:
 @pytest.fixture(scope="session")
 def sample_recording(tmp_path_factory) -> Path:
     """A short native-format sample flight (line trajectory, seed 0), rendered once per test session."""
-    from server.cli_commands import write_sample_flight
+    from iiw.server.cli_commands import write_sample_flight
 
     out = tmp_path_factory.mktemp("recordings") / "sample-line-s0"
     return write_sample_flight(out, trajectory="line", seed=0, frames=SAMPLE_FRAMES, layout="native")
@@ -147,7 +151,7 @@ def db(ingested):
 @pytest.fixture(scope="module")
 def flight(ingested, db):
     """The `ingested` flight's row."""
-    from server.models import Flight
+    from iiw.server.models import Flight
 
     return db.get(Flight, ingested[1])
 
@@ -155,7 +159,7 @@ def flight(ingested, db):
 @pytest.fixture(scope="session")
 def tiny_recording(tmp_path_factory) -> Path:
     """A 3-frame native sample flight (line, seed 1): quick to ingest for tests that need a flight to change."""
-    from server.cli_commands import write_sample_flight
+    from iiw.server.cli_commands import write_sample_flight
 
     out = tmp_path_factory.mktemp("recordings") / "sample-tiny-s1"
     return write_sample_flight(out, trajectory="line", seed=1, frames=3, layout="native")

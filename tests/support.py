@@ -2,6 +2,7 @@
 
 Every test that talks to the app goes through `api_client` or `LiveServer`, so the way a test signs in lives here only.
 """
+
 from __future__ import annotations
 
 import socket
@@ -14,12 +15,19 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from server.config import Settings
-from server.main import create_app
+from iiw.server.config import Settings
+from iiw.server.main import create_app
 
 CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 browser_tests = [
     pytest.mark.browser,
@@ -32,14 +40,15 @@ TEST_PASSWORD = "correct horse battery staple"
 
 def ingest_into(settings: Settings, recording: Path, **ingest_options) -> int:
     """Ingest the recording at `recording` into the (migrated) database of `settings`; the new flight's id."""
-    from pipelines.recordings import open_recording
-    from server.db import make_engine, session_factory
-    from server.flights.ingest import ingest_recording
+    from iiw.pipelines.recordings import open_recording
+    from iiw.server.db import make_engine, session_factory
+    from iiw.server.flights.ingest import ingest_recording
 
     engine = make_engine(settings.resolved_database_url)
     try:
-        return ingest_recording(session_factory(engine), recording=open_recording(recording),
-                                data_dir=settings.data_dir, **ingest_options)
+        return ingest_recording(
+            session_factory(engine), recording=open_recording(recording), data_dir=settings.data_dir, **ingest_options
+        )
     finally:
         engine.dispose()
 
@@ -53,9 +62,9 @@ def ensure_user(app, *, name: str, role: str, password: str = TEST_PASSWORD) -> 
     """Create the account `name` in the started app's database unless it exists."""
     from sqlalchemy import select
 
-    from server.auth.service import add_user
-    from server.db import transaction
-    from server.models import User
+    from iiw.server.auth.service import add_user
+    from iiw.server.db import transaction
+    from iiw.server.models import User
 
     with transaction(app.state.session_factory) as session:
         if session.scalar(select(User).where(User.name == name)) is None:

@@ -1,5 +1,6 @@
 """A small U-Net for crack masks: three down-sampling steps (8-16-32-48 channels), skip connections, one logit
 per pixel. Fully convolutional: any input whose sides are multiples of 8."""
+
 from __future__ import annotations
 
 import torch

@@ -5,6 +5,7 @@ Each shared folder is itself only the development half of its set (the held-out 
 used); within it, a third of the source photos (chosen by a hash of the photo's name, so the split never
 changes) are kept for testing and the rest train the crack-mask model.
 """
+
 from __future__ import annotations
 
 import math
@@ -50,7 +51,9 @@ def crack_sets(shared_data: Path) -> dict[str, dict[str, list[CrackItem]]]:
         root = shared_data / folder
         if not (root / "images").is_dir():
             continue
-        items = [CrackItem(path, root / "masks" / f"{path.stem}.png") for path in sorted((root / "images").glob(pattern))]
+        items = [
+            CrackItem(path, root / "masks" / f"{path.stem}.png") for path in sorted((root / "images").glob(pattern))
+        ]
         photos = sorted({photo_of(item.image.stem) for item in items}, key=lambda p: (zlib.crc32(p.encode()), p))
         test_photos = set(photos[: math.ceil(len(photos) * TEST_FRACTION)])
         out[name] = {

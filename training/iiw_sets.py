@@ -4,6 +4,7 @@ masks from the shared data folder, and sample-flight frames and light sweeps wit
 Each real set is split in two halves by source photo (crops of one photo share a half): the classifier is
 trained on the "train" half only, so the benchmark can also report the half it never saw.
 """
+
 from __future__ import annotations
 
 import re
@@ -15,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipelines.recordings.images import load_still
+from iiw.pipelines.recordings.images import load_still
 
 # name: (folder under the shared data, image glob, mask folder, how a crop's name ends)
 REAL_SETS = {
@@ -26,8 +27,7 @@ REAL_SETS = {
     "lmm_gaps384": ("lmm_crack_patches/gaps384", "images/*.jpg", "masks"),
     "lmm_crack500": ("lmm_crack_patches/crack500", "images/*.jpg", "masks"),
     "lmm_shadowcrack": ("lmm_crack_patches/shadowcrack", "images/*.jpg", "masks"),
-    "aircraft_skin_innovation_hangar": ("aircraft_skin_innovation_hangar", "images/*.jpg",
-                                        "crack_masks_from_polygons"),
+    "aircraft_skin_innovation_hangar": ("aircraft_skin_innovation_hangar", "images/*.jpg", "crack_masks_from_polygons"),
 }
 # Crops of one photo: "<photo>-<n>" (LMM patches) or "<photo><letter>" (UAV75).
 _CROP_SUFFIX = re.compile(r"(-\d+|(?<=\d)[a-z])$")
@@ -66,14 +66,15 @@ def polyline_mask(shape: tuple[int, int], polylines: list[tuple[np.ndarray, floa
     """(H, W) bool: (N, 2) pixel polylines drawn with their widths in pixels."""
     canvas = np.zeros(shape, dtype=np.uint8)
     for points, width in polylines:
-        cv2.polylines(canvas, [np.rint(points * 16).astype(np.int32)], False, 1, max(1, int(round(width))),
-                      cv2.LINE_8, 4)
+        cv2.polylines(
+            canvas, [np.rint(points * 16).astype(np.int32)], False, 1, max(1, int(round(width))), cv2.LINE_8, 4
+        )
     return canvas.astype(bool)
 
 
 def sweep_examples(seeds) -> Iterator[Example]:
     """Sample light sweeps (pipelines/sample/sweep.py) with their crack and scratch masks, scope 'rivets'."""
-    from pipelines.sample.sweep import generate_sweep
+    from iiw.pipelines.sample.sweep import generate_sweep
 
     for seed in seeds:
         sweep = generate_sweep(seed=seed)
@@ -91,7 +92,7 @@ def _project(points: np.ndarray, frame, camera) -> np.ndarray:
 def flight_frames(seeds, *, frames: int) -> Iterator[tuple[Example, np.ndarray]]:
     """Frames of the sample flights (line and zigzag) of `seeds`, with crack masks drawn from the ground-truth
     polylines at their widths, scope 'rivets', and the (R, 2) pixel centres of the rivets well inside the view."""
-    from pipelines.sample import generate_flight
+    from iiw.pipelines.sample import generate_flight
 
     for seed in seeds:
         for trajectory in ("line", "zigzag"):

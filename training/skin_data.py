@@ -2,6 +2,7 @@
 
 No torch here: the benchmark reads the validation set through the same code.
 """
+
 from __future__ import annotations
 
 import hashlib

@@ -4,6 +4,7 @@ Like the ACIS paper's YOLOv4-SE, the SE blocks sit in the backbone, at the three
 the detection head. The forward pass ends in YOLOv8's export layout, so the `yolo` detector runs it as it
 runs any YOLOv8/11 export: (1, 4 + C, N) with rows cx, cy, w, h in input pixels, then C class scores in 0..1.
 """
+
 from __future__ import annotations
 
 import torch
@@ -34,7 +35,10 @@ class SqueezeExcitation(nn.Module):
     def __init__(self, c: int, reduction: int = 4):
         super().__init__()
         self.gate = nn.Sequential(
-            nn.AdaptiveAvgPool2d(1), nn.Conv2d(c, c // reduction, 1), nn.ReLU(), nn.Conv2d(c // reduction, c, 1),
+            nn.AdaptiveAvgPool2d(1),
+            nn.Conv2d(c, c // reduction, 1),
+            nn.ReLU(),
+            nn.Conv2d(c // reduction, c, 1),
             nn.Sigmoid(),
         )
 
@@ -75,12 +79,12 @@ class SkinDetector(nn.Module):
         f5 = self.lateral[2](c5)
         f4 = self.lateral[1](c4) + nn.functional.interpolate(f5, size=c4.shape[2:], mode="nearest")
         f3 = self.lateral[0](c3) + nn.functional.interpolate(f4, size=c3.shape[2:], mode="nearest")
-        return [head(smooth(f)) for head, smooth, f in zip(self.heads, self.smooth, (f3, f4, f5))]
+        return [head(smooth(f)) for head, smooth, f in zip(self.heads, self.smooth, (f3, f4, f5), strict=False)]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, 4 + C, N): cx, cy, w, h in input pixels and class scores, N = cells over all strides."""
         boxes, scores = [], []
-        for out, stride in zip(self.raw(x), STRIDES):
+        for out, stride in zip(self.raw(x), STRIDES, strict=False):
             ltrb, centres = decode_level(out)
             boxes.append(ltrb_to_cxcywh(ltrb, centres, stride))
             scores.append(out[:, 4:].flatten(2).sigmoid())

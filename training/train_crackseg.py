@@ -7,6 +7,7 @@ small ones), an image of it, a crop (a share --crack-centred of them around a cr
 BCE with positive weight (cracks are a few per cent of the pixels) plus soft Dice. The test part of each set
 (training/crack_sets.py) is never read here.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -18,7 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from server.config import Settings
+from iiw.server.config import Settings
 from training.crack_net import CrackUNet
 from training.crack_sets import crack_sets
 from training.onnx_export import export_onnx
@@ -131,12 +132,26 @@ def export(model: CrackUNet, args: argparse.Namespace, steps: int, seconds: floa
         "names": str({0: "crack"}),
         "stride": "8",
         "description": "IIW crack-mask U-Net: per-pixel crack probability of an RGB image in 0..1",
-        "training": json.dumps({"steps": steps, "batch": args.batch, "crop": CROP, "lr": args.lr,
-                                "pos_weight": args.pos_weight, "crack_centred": args.crack_centred,
-                                "seed": args.seed, "seconds": round(seconds)}),
+        "training": json.dumps(
+            {
+                "steps": steps,
+                "batch": args.batch,
+                "crop": CROP,
+                "lr": args.lr,
+                "pos_weight": args.pos_weight,
+                "crack_centred": args.crack_centred,
+                "seed": args.seed,
+                "seconds": round(seconds),
+            }
+        ),
     }
-    export_onnx(model, torch.zeros(1, 3, 256, 256), args.out, metadata,
-                dynamic_axes={"images": {2: "height", 3: "width"}, "output0": {2: "height", 3: "width"}})
+    export_onnx(
+        model,
+        torch.zeros(1, 3, 256, 256),
+        args.out,
+        metadata,
+        dynamic_axes={"images": {2: "height", 3: "width"}, "output0": {2: "height", 3: "width"}},
+    )
     print(f"exported {args.out} ({args.out.stat().st_size / 1e6:.2f} MB)")
 
 

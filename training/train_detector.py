@@ -7,6 +7,7 @@ each ground-truth box goes to the stride that suits its size; cells whose centre
 within 1.5 strides of its centre are its positives. Losses: sigmoid focal loss on the class scores, GIoU on
 the positives' boxes. A checkpoint is written after every epoch; --export-only turns the last one into ONNX.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -19,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from server.config import Settings
+from iiw.server.config import Settings
 from training.onnx_export import export_onnx
 from training.skin_data import CLASS_NAMES, load_set
 from training.skin_net import STRIDES, SkinDetector, decode_level
@@ -80,7 +81,7 @@ def assign(boxes: list[np.ndarray], size: int, num_classes: int) -> tuple[torch.
 def predictions(model: SkinDetector, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Class logits (B, N, C) and boxes x0 y0 x1 y1 in pixels (B, N, 4) over all strides."""
     logits, boxes = [], []
-    for out, stride in zip(model.raw(x), STRIDES):
+    for out, stride in zip(model.raw(x), STRIDES, strict=False):
         ltrb, centres = decode_level(out)
         x0y0 = centres[None] - ltrb[:, :2]
         x1y1 = centres[None] + ltrb[:, 2:]
@@ -168,13 +169,27 @@ def train(args: argparse.Namespace) -> None:
             schedule.step()
             totals += (cls_loss.item(), box_loss.item())
             if step % 20 == 0:
-                print(f"epoch {epoch} step {step}/{steps_per_epoch} cls {cls_loss.item():.3f} box {box_loss.item():.3f} "
-                      f"{time.time() - started:.0f}s", flush=True)
-        print(f"epoch {epoch} done: cls {totals[0] / steps_per_epoch:.3f} box {totals[1] / steps_per_epoch:.3f} "
-              f"{time.time() - started:.0f}s", flush=True)
-        torch.save({"model": model.state_dict(), "optimiser": optimiser.state_dict(),
-                    "schedule": schedule.state_dict(), "epoch": epoch, "args": vars(args) | {"data": str(args.data),
-                    "out": str(args.out)}, "seconds": time.time() - started}, checkpoint)
+                print(
+                    f"epoch {epoch} step {step}/{steps_per_epoch} cls {cls_loss.item():.3f} box {box_loss.item():.3f} "
+                    f"{time.time() - started:.0f}s",
+                    flush=True,
+                )
+        print(
+            f"epoch {epoch} done: cls {totals[0] / steps_per_epoch:.3f} box {totals[1] / steps_per_epoch:.3f} "
+            f"{time.time() - started:.0f}s",
+            flush=True,
+        )
+        torch.save(
+            {
+                "model": model.state_dict(),
+                "optimiser": optimiser.state_dict(),
+                "schedule": schedule.state_dict(),
+                "epoch": epoch,
+                "args": vars(args) | {"data": str(args.data), "out": str(args.out)},
+                "seconds": time.time() - started,
+            },
+            checkpoint,
+        )
     export(model, args, time.time() - started)
 
 
@@ -195,12 +210,26 @@ def export(model: SkinDetector, args: argparse.Namespace, seconds: float) -> Non
         "stride": str(max(STRIDES)),
         "task": "detect",
         "description": f"IIW aircraft-skin defect detector ({'with' if args.se else 'without'} SE blocks)",
-        "training": json.dumps({"epochs": args.epochs, "size": args.size, "batch": args.batch, "lr": args.lr,
-                                "seed": args.seed, "se": args.se, "seconds": round(seconds),
-                                "init": str(args.init) if getattr(args, "init", None) else None}),
+        "training": json.dumps(
+            {
+                "epochs": args.epochs,
+                "size": args.size,
+                "batch": args.batch,
+                "lr": args.lr,
+                "seed": args.seed,
+                "se": args.se,
+                "seconds": round(seconds),
+                "init": str(args.init) if getattr(args, "init", None) else None,
+            }
+        ),
     }
-    export_onnx(model, torch.zeros(1, 3, args.size, args.size), args.out, metadata,
-                dynamic_axes={"images": {2: "height", 3: "width"}, "output0": {2: "anchors"}})
+    export_onnx(
+        model,
+        torch.zeros(1, 3, args.size, args.size),
+        args.out,
+        metadata,
+        dynamic_axes={"images": {2: "height", 3: "width"}, "output0": {2: "anchors"}},
+    )
     print(f"exported {args.out} ({args.out.stat().st_size / 1e6:.2f} MB)")
 
 

@@ -9,6 +9,7 @@ of the ground-truth crack mask. Each source (a real set, the sweeps, the flight 
 loss. Writes pipelines/detect/iiw/classifier_weights.json. Numpy only; a few minutes
 on 2 cores (--features-cache FILE.npz keeps the edge features, so a rerun only retrains).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,11 +22,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipelines.detect.evaluation import within  # noqa: E402
-from pipelines.detect.iiw.classifier import WEIGHTS_PATH, Net, train  # noqa: E402
-from pipelines.detect.iiw.detector import IIWParams, analyse  # noqa: E402
-from pipelines.detect.iiw.features import EXTENDED_FEATURES, PAPER_FEATURES  # noqa: E402
-from server.config import Settings  # noqa: E402
+from iiw.pipelines.detect.evaluation import within  # noqa: E402
+from iiw.pipelines.detect.iiw.classifier import WEIGHTS_PATH, Net, train  # noqa: E402
+from iiw.pipelines.detect.iiw.detector import IIWParams, analyse  # noqa: E402
+from iiw.pipelines.detect.iiw.features import EXTENDED_FEATURES, PAPER_FEATURES  # noqa: E402
+from iiw.server.config import Settings  # noqa: E402
 from training.iiw_sets import REAL_SETS, Example, flight_frames, real_examples, sweep_examples  # noqa: E402
 
 TOLERANCE_PX = 2
@@ -115,14 +116,24 @@ def main() -> None:
     extended = train(x, y, features=EXTENDED_FEATURES, hidden=12, sample_weight=weight)
     for name, net, columns in (("paper", paper, len(PAPER_FEATURES)), ("extended", extended, x.shape[1])):
         p = net.probability(x[:, :columns]) >= 0.5
-        print(f"{name:9} training edges: cracks found {p[y > 0].mean():.3f}, non-cracks called cracks "
-              f"{p[y == 0].mean():.3f}", file=sys.stderr)
-    save_nets({"paper": paper, "extended": extended}, args.out, provenance={
-        "trained": date.today().isoformat(), "script": "training/train_iiw_classifier.py",
-        "images": sources, "edges": int(len(y)), "crack_edges": int(y.sum()),
-        "method": "backpropagation with momentum 0.9, learning rate 0.5, 1000 full-batch epochs; every source "
-                  f"weighted the same, within it crack edges {CRACK_SHARE:.0%}, each edge by its pixel count",
-    })
+        print(
+            f"{name:9} training edges: cracks found {p[y > 0].mean():.3f}, non-cracks called cracks "
+            f"{p[y == 0].mean():.3f}",
+            file=sys.stderr,
+        )
+    save_nets(
+        {"paper": paper, "extended": extended},
+        args.out,
+        provenance={
+            "trained": date.today().isoformat(),
+            "script": "training/train_iiw_classifier.py",
+            "images": sources,
+            "edges": int(len(y)),
+            "crack_edges": int(y.sum()),
+            "method": "backpropagation with momentum 0.9, learning rate 0.5, 1000 full-batch epochs; every source "
+            f"weighted the same, within it crack edges {CRACK_SHARE:.0%}, each edge by its pixel count",
+        },
+    )
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@
 Prints, per threshold, each set's pixel F1 (2 px tolerance) and their mean; the best mean is the default of
 pipelines/detect/crackseg.py's `threshold`.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -12,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pipelines.detect.crackseg import crack_probability
-from pipelines.detect.evaluation import PixelScore
-from pipelines.detect.onnx_model import SHIPPED_MODELS, load_model
-from server.config import Settings
+from iiw.pipelines.detect.crackseg import crack_probability
+from iiw.pipelines.detect.evaluation import PixelScore
+from iiw.pipelines.detect.onnx_model import SHIPPED_MODELS, load_model
+from iiw.server.config import Settings
 from training.crack_sets import crack_sets
 
 THRESHOLDS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
@@ -29,8 +30,10 @@ def main() -> None:
     model = load_model(args.model, threads=1)
     f1 = {t: [] for t in THRESHOLDS}
     for name, split in crack_sets(args.data).items():
-        maps = [(crack_probability(model, image, tile_px=512), mask) for image, mask in
-                (item.load() for item in split["train"])]
+        maps = [
+            (crack_probability(model, image, tile_px=512), mask)
+            for image, mask in (item.load() for item in split["train"])
+        ]
         for t in THRESHOLDS:
             score = PixelScore()
             for probability, mask in maps:

@@ -1,5 +1,6 @@
 """Crack detectors. Importing this package registers every built-in detector."""
-from pipelines.detect import (
+
+from iiw.pipelines.detect import (
     baseline,  # noqa: F401
     crackseg,  # noqa: F401
     iiw,  # noqa: F401

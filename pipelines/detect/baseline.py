@@ -7,6 +7,7 @@ the centre line by non-maximum suppression across the line, keeping only lines n
 straight lines (panel seams) erased; fragments closer than a gap merged; groups kept when long enough, thin
 and elongated, and not spanning the image.
 """
+
 from __future__ import annotations
 
 import math
@@ -16,10 +17,10 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, model_validator
 
-from pipelines.detect.types import Detection
-from pipelines.errors import ParameterError
-from pipelines.params import slider
-from pipelines.registry import register
+from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.params import slider
+from iiw.pipelines.registry import register
 
 # sigma^2 * (second derivative) of a Gaussian-profile dark line of std sigma, seen at scale sigma, is depth / 2^1.5:
 # this factor makes the response read as the line's depth.
@@ -52,11 +53,18 @@ class BaselineParams(BaseModel):
     )
     scale_count: int = slider(3, ge=1, le=6, step=1, help="Number of ridge scales from the finest to the coarsest")
     contrast_threshold: float = slider(
-        0.06, ge=0.005, le=0.5, step=0.005, unit="fraction",
+        0.06,
+        ge=0.005,
+        le=0.5,
+        step=0.005,
+        unit="fraction",
         help="Least depth of a crack relative to the surrounding surface brightness (0.06: 6 % darker)",
     )
     clutter_multiple: float = slider(
-        3.0, ge=0.0, le=30.0, step=0.5,
+        3.0,
+        ge=0.0,
+        le=30.0,
+        step=0.5,
         help="The threshold is also at least this many times the image's clutter, the 90th percentile of the "
         "response (noise and surface texture); 0 turns this off",
     )
@@ -64,22 +72,38 @@ class BaselineParams(BaseModel):
         0.5, ge=0.1, le=1.0, step=0.05, help="Weaker pixels down to this fraction of the threshold extend a crack"
     )
     max_width_px: float = slider(
-        5.0, ge=1.0, le=50.0, step=0.5, unit="px",
+        5.0,
+        ge=1.0,
+        le=50.0,
+        step=0.5,
+        unit="px",
         help="Widest crack (dark width at half depth); wider dark areas such as paint chips are not cracks",
     )
     min_length_px: float = slider(
         15.0, ge=1.0, le=500.0, step=1.0, unit="px", help="Shortest crack, by how far it reaches (its box diagonal)"
     )
     max_length_px: float = slider(
-        300.0, ge=10.0, le=5000.0, step=10.0, unit="px",
+        300.0,
+        ge=10.0,
+        le=5000.0,
+        step=10.0,
+        unit="px",
         help="Longest crack (skeleton length); longer dark lines are seams or edges",
     )
     max_span_fraction: float = slider(
-        0.5, ge=0.05, le=1.0, step=0.05, unit="fraction",
+        0.5,
+        ge=0.05,
+        le=1.0,
+        step=0.05,
+        unit="fraction",
         help="Lines whose box spans more than this fraction of the image width or height are seams",
     )
     straight_line_px: float = slider(
-        120.0, ge=20.0, le=5000.0, step=10.0, unit="px",
+        120.0,
+        ge=20.0,
+        le=5000.0,
+        step=10.0,
+        unit="px",
         help="Straight dark lines at least this long are seams: erased, with their extension across the image",
     )
     merge_gap_px: float = slider(4.0, ge=0.0, le=30.0, step=1.0, unit="px", help="Fragments this close are one crack")
@@ -268,10 +292,12 @@ def _ridge_response(grey: np.ndarray, sigmas: np.ndarray) -> _RidgeMaps:
         across_x = np.sqrt(np.maximum(0.5 * (1.0 + cos_double), 0.0))
         across_y = np.copysign(np.sqrt(np.maximum(0.5 * (1.0 - cos_double), 0.0)), ixy)
         step = np.float32(_SIDE_DISTANCE_PER_SIGMA * sigma)
-        side_a = cv2.remap(smoothed, columns + step * across_x, rows + step * across_y, cv2.INTER_LINEAR,
-                           borderMode=border)
-        side_b = cv2.remap(smoothed, columns - step * across_x, rows - step * across_y, cv2.INTER_LINEAR,
-                           borderMode=border)
+        side_a = cv2.remap(
+            smoothed, columns + step * across_x, rows + step * across_y, cv2.INTER_LINEAR, borderMode=border
+        )
+        side_b = cv2.remap(
+            smoothed, columns - step * across_x, rows - step * across_y, cv2.INTER_LINEAR, borderMode=border
+        )
         depth = np.minimum(side_a, side_b) - smoothed
 
         scale_response = np.minimum(ridge, depth) * inverse_background
@@ -298,8 +324,13 @@ def _ridge_centre(response: np.ndarray, across: np.ndarray) -> np.ndarray:
     columns, rows = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
     centre = response > 0
     for sign in (1.0, -1.0):
-        beside = cv2.remap(response, columns + sign * across[0], rows + sign * across[1], cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_REFLECT)
+        beside = cv2.remap(
+            response,
+            columns + sign * across[0],
+            rows + sign * across[1],
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REFLECT,
+        )
         centre &= response >= beside
     return centre
 
@@ -339,11 +370,15 @@ def _straight_lines(mask: np.ndarray, *, min_length: float, thickness: int) -> n
     # Thickened by a pixel each way, so that a seam's centre line that jogs by a pixel still counts as one line.
     thick = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
     lines = cv2.HoughLinesP(
-        thick, rho=1, theta=np.pi / 180, threshold=max(1, int(0.5 * min_length)), minLineLength=min_length,
+        thick,
+        rho=1,
+        theta=np.pi / 180,
+        threshold=max(1, int(0.5 * min_length)),
+        minLineLength=min_length,
         maxLineGap=3,
     )
     reach = float(width + height)
-    for x_start, y_start, x_end, y_end in ([] if lines is None else lines.reshape(-1, 4)):
+    for x_start, y_start, x_end, y_end in [] if lines is None else lines.reshape(-1, 4):
         start, end = np.array([x_start, y_start], dtype=np.float64), np.array([x_end, y_end], dtype=np.float64)
         direction = (end - start) / max(np.linalg.norm(end - start), 1e-9)
         first, last = start - reach * direction, start + reach * direction

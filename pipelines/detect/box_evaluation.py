@@ -4,6 +4,7 @@ A detection is a true positive when its IoU with a not yet matched labelled box 
 threshold (greedy, best score first, per image, as in PASCAL VOC and COCO). AP is the area under the
 precision-recall curve with precision made monotone (all-point interpolation, VOC 2010 onwards).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -50,8 +51,14 @@ class BoxScorer:
         self._hits = [[] for _ in range(self.num_classes)]
         self._labelled = np.zeros(self.num_classes, dtype=np.int64)
 
-    def add(self, boxes: np.ndarray, scores: np.ndarray, classes: np.ndarray,
-            true_boxes: np.ndarray, true_classes: np.ndarray) -> None:
+    def add(
+        self,
+        boxes: np.ndarray,
+        scores: np.ndarray,
+        classes: np.ndarray,
+        true_boxes: np.ndarray,
+        true_classes: np.ndarray,
+    ) -> None:
         """One image: detections (K, 4) x0 y0 x1 y1 with scores and class indices; labelled boxes and classes."""
         boxes, scores, classes = np.asarray(boxes).reshape(-1, 4), np.asarray(scores), np.asarray(classes)
         true_boxes, true_classes = np.asarray(true_boxes).reshape(-1, 4), np.asarray(true_classes)
@@ -87,12 +94,14 @@ class BoxScorer:
             recall = true_positives / labelled if labelled else np.zeros(len(hits))
             operating = scores[order] >= self.operating_confidence
             count = int(operating.sum())
-            out.append(ClassScore(
-                labelled=labelled,
-                ap=average_precision(recall, precision) if labelled else 0.0,
-                precision=float(true_positives[count - 1] / count) if count else 0.0,
-                recall=float(true_positives[count - 1] / labelled) if count and labelled else 0.0,
-            ))
+            out.append(
+                ClassScore(
+                    labelled=labelled,
+                    ap=average_precision(recall, precision) if labelled else 0.0,
+                    precision=float(true_positives[count - 1] / count) if count else 0.0,
+                    recall=float(true_positives[count - 1] / labelled) if count and labelled else 0.0,
+                )
+            )
         return out
 
 

@@ -5,6 +5,7 @@ Each connected group of crack pixels is one detection whose mask is the crack's 
 (pipelines/geometry/sizing.py) measures its length along the skeleton and its widths in millimetres from them,
 rather than guessing them from a box.
 """
+
 from __future__ import annotations
 
 import math
@@ -13,10 +14,10 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from pipelines.detect.onnx_model import LoadedModel, ModelError, load_model, resolve_model_path, rgb_uint8
-from pipelines.detect.types import Detection
-from pipelines.params import slider
-from pipelines.registry import register
+from iiw.pipelines.detect.onnx_model import LoadedModel, ModelError, load_model, resolve_model_path, rgb_uint8
+from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.params import slider
+from iiw.pipelines.registry import register
 
 SHIPPED_MODEL = "crackseg.onnx"
 # The network down-samples three times, so tile sides are multiples of 8.
@@ -66,8 +67,9 @@ def detect_crackseg(
             continue
         mask = labels[y : y + h, x : x + w] == group
         confidence = float(probability[y : y + h, x : x + w][mask].mean())
-        detections.append(Detection(kind="crack", confidence=confidence, bbox=(int(x), int(y), int(x + w), int(y + h)),
-                                    mask=mask))
+        detections.append(
+            Detection(kind="crack", confidence=confidence, bbox=(int(x), int(y), int(x + w), int(y + h)), mask=mask)
+        )
     return sorted(detections, key=lambda d: d.confidence, reverse=True)
 
 
@@ -75,8 +77,11 @@ def crack_probability(loaded: LoadedModel, rgb: np.ndarray, *, tile_px: int) -> 
     """(H, W) float32 crack probability of an (H, W, 3) uint8 RGB image, run in overlapping tiles."""
     height, width = rgb.shape[:2]
     if loaded.input_hw is not None:
-        raise ModelError(loaded.path, f"takes a fixed {loaded.input_hw[1]}x{loaded.input_hw[0]} input; a crack-mask "
-                                      "model must take any size (a multiple of 8)")
+        raise ModelError(
+            loaded.path,
+            f"takes a fixed {loaded.input_hw[1]}x{loaded.input_hw[0]} input; a crack-mask "
+            "model must take any size (a multiple of 8)",
+        )
     tile = max(_MULTIPLE, tile_px // _MULTIPLE * _MULTIPLE)
     # Pad to whole multiples of 8 (reflecting, so the border looks like surface, not a black edge).
     padded_h = math.ceil(height / _MULTIPLE) * _MULTIPLE
@@ -90,8 +95,11 @@ def crack_probability(loaded: LoadedModel, rgb: np.ndarray, *, tile_px: int) -> 
             batch = window.transpose(2, 0, 1)[None].astype(np.float32) / 255.0
             output = loaded.run(batch)[0]
             if output.shape != (1, 1, *window.shape[:2]):
-                raise ModelError(loaded.path, f"output shape {output.shape} for a {batch.shape} input; a crack-mask "
-                                              "model gives (1, 1, H, W), one probability per pixel")
+                raise ModelError(
+                    loaded.path,
+                    f"output shape {output.shape} for a {batch.shape} input; a crack-mask "
+                    "model gives (1, 1, H, W), one probability per pixel",
+                )
             total[y0 : y0 + tile, x0 : x0 + tile] += output[0, 0]
             seen[y0 : y0 + tile, x0 : x0 + tile] += 1.0
     return (total / seen)[:height, :width]

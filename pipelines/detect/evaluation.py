@@ -1,4 +1,5 @@
 """Scoring a detector's crack pixels against a ground-truth mask, shared by the tests and the benchmarks."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -4,6 +4,7 @@ Metadata comes from the model's own metadata properties (what Ultralytics and II
 as "[h, w]", `names` as "{0: 'crack', ...}") or, for exports without them, a sidecar JSON beside the model
 (same name, .json: {"imgsz": [h, w] or n, "names": [...] or {...}}); the sidecar wins where both are given.
 """
+
 from __future__ import annotations
 
 import ast
@@ -15,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import onnxruntime
 
-from pipelines.errors import ParameterError, PipelineError
+from iiw.pipelines.errors import ParameterError, PipelineError
 
 SHIPPED_MODELS = Path(__file__).resolve().parent.parent / "models"
 
@@ -115,7 +116,9 @@ def class_names(model: LoadedModel) -> list[str] | None:
         try:
             indexed = {int(k): str(v) for k, v in names.items()}
         except (TypeError, ValueError):
-            raise ModelError(model.path, f"metadata 'names' keys must be class indices, got {list(names)[:3]}") from None
+            raise ModelError(
+                model.path, f"metadata 'names' keys must be class indices, got {list(names)[:3]}"
+            ) from None
         if sorted(indexed) != list(range(len(indexed))):
             raise ModelError(model.path, "metadata 'names' must number the classes 0, 1, 2, ... without gaps")
         return [indexed[i] for i in range(len(indexed))]
@@ -131,8 +134,11 @@ def input_size(model: LoadedModel, requested: int) -> tuple[int, int]:
     """
     if model.input_hw is not None:
         if requested and (requested, requested) != model.input_hw:
-            raise ModelError(model.path, f"takes a fixed {model.input_hw[1]}x{model.input_hw[0]} input, "
-                                         f"not {requested}x{requested}; set the input size to 0")
+            raise ModelError(
+                model.path,
+                f"takes a fixed {model.input_hw[1]}x{model.input_hw[0]} input, "
+                f"not {requested}x{requested}; set the input size to 0",
+            )
         return model.input_hw
     if requested:
         return requested, requested
@@ -141,8 +147,9 @@ def input_size(model: LoadedModel, requested: int) -> tuple[int, int]:
         return size, size
     if isinstance(size, (list, tuple)) and len(size) == 2 and all(isinstance(v, int) and v > 0 for v in size):
         return int(size[0]), int(size[1])
-    raise ModelError(model.path, "takes any input size but names none: add metadata 'imgsz' or a sidecar JSON, "
-                                 "or give an input size")
+    raise ModelError(
+        model.path, "takes any input size but names none: add metadata 'imgsz' or a sidecar JSON, or give an input size"
+    )
 
 
 def rgb_uint8(image: np.ndarray, detector: str) -> np.ndarray:

@@ -12,6 +12,7 @@ training/train_detector.py); `model` names a user's own export instead. Output l
 
 Coordinates are in the letterboxed input's pixels and mapped back to the image. The input is RGB in 0..1.
 """
+
 from __future__ import annotations
 
 import math
@@ -21,7 +22,7 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from pipelines.detect.onnx_model import (
+from iiw.pipelines.detect.onnx_model import (
     LoadedModel,
     ModelError,
     class_names,
@@ -30,9 +31,9 @@ from pipelines.detect.onnx_model import (
     resolve_model_path,
     rgb_uint8,
 )
-from pipelines.detect.types import Detection
-from pipelines.params import slider
-from pipelines.registry import register
+from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.params import slider
+from iiw.pipelines.registry import register
 
 SHIPPED_MODEL = "skin_defects_se.onnx"
 # Ultralytics' letterbox grey, so that exports trained with it see the padding they were trained on.
@@ -52,11 +53,18 @@ class YoloParams(BaseModel):
         0.25, ge=0.01, le=1.0, step=0.01, help="Detections scoring below this are dropped"
     )
     iou_threshold: float = slider(
-        0.45, ge=0.05, le=0.95, step=0.05,
+        0.45,
+        ge=0.05,
+        le=0.95,
+        step=0.05,
         help="Non-maximum suppression: a box overlapping a better one of its class by more than this IoU is dropped",
     )
     input_size_px: int = slider(
-        0, ge=0, le=1536, step=32, unit="px",
+        0,
+        ge=0,
+        le=1536,
+        step=32,
+        unit="px",
         help="Square input the image is letterboxed to; 0 takes the model's own (fixed input or metadata imgsz)",
     )
     threads: int = slider(2, ge=1, le=16, step=1, help="CPU threads onnxruntime may use")
@@ -136,8 +144,10 @@ class Letterbox:
         height, width = image_hw
         (x0, y0), (x1, y1) = self.to_image_xy(np.reshape(box, (2, 2)))
         return (
-            int(np.clip(math.floor(x0), 0, width)), int(np.clip(math.floor(y0), 0, height)),
-            int(np.clip(math.ceil(x1), 0, width)), int(np.clip(math.ceil(y1), 0, height)),
+            int(np.clip(math.floor(x0), 0, width)),
+            int(np.clip(math.floor(y0), 0, height)),
+            int(np.clip(math.ceil(x1), 0, width)),
+            int(np.clip(math.ceil(y1), 0, height)),
         )
 
     def mask_to_image(self, mask: np.ndarray, image_hw: tuple[int, int]) -> np.ndarray:
@@ -215,7 +225,9 @@ def _layout(outputs: list[np.ndarray], num_classes: int, layout: Layout, model: 
         return "yolov8-rows"
     expected = {
         "auto": f"(1, N, {5 + c}) YOLOv5, (1, {4 + c}, N) YOLOv8/11 or (1, K, 6) with NMS",
-        "yolov5": f"(1, N, {5 + c})", "yolov8": f"(1, {4 + c}, N)", "nms": "(1, K, 6)",
+        "yolov5": f"(1, N, {5 + c})",
+        "yolov8": f"(1, {4 + c}, N)",
+        "nms": "(1, K, 6)",
     }[layout]
     raise ModelError(model.path, f"output shape {first} does not fit {c} classes; expected {expected}")
 
@@ -250,10 +262,12 @@ def nms(boxes: np.ndarray, scores: np.ndarray, classes: np.ndarray, *, iou_thres
         rest = rest[~suppressed[rest] & (classes[rest] == classes[index])]
         if rest.size == 0:
             continue
-        inter_w = np.clip(np.minimum(boxes[index, 2], boxes[rest, 2]) - np.maximum(boxes[index, 0], boxes[rest, 0]),
-                          0, None)
-        inter_h = np.clip(np.minimum(boxes[index, 3], boxes[rest, 3]) - np.maximum(boxes[index, 1], boxes[rest, 1]),
-                          0, None)
+        inter_w = np.clip(
+            np.minimum(boxes[index, 2], boxes[rest, 2]) - np.maximum(boxes[index, 0], boxes[rest, 0]), 0, None
+        )
+        inter_h = np.clip(
+            np.minimum(boxes[index, 3], boxes[rest, 3]) - np.maximum(boxes[index, 1], boxes[rest, 1]), 0, None
+        )
         inter = inter_w * inter_h
         iou = inter / np.maximum(areas[index] + areas[rest] - inter, 1e-12)
         suppressed[rest[iou > iou_threshold]] = True
@@ -265,5 +279,8 @@ def _instance_masks(prototypes: np.ndarray, coefficients: np.ndarray, target_hw:
     m, h, w = prototypes.shape
     logits = (coefficients @ prototypes.reshape(m, -1)).reshape(-1, h, w)
     masks = 1.0 / (1.0 + np.exp(-logits))
-    return np.stack([cv2.resize(mask, (target_hw[1], target_hw[0]), interpolation=cv2.INTER_LINEAR)
-                     for mask in masks]) if len(masks) else np.zeros((0, *target_hw), dtype=np.float32)
+    return (
+        np.stack([cv2.resize(mask, (target_hw[1], target_hw[0]), interpolation=cv2.INTER_LINEAR) for mask in masks])
+        if len(masks)
+        else np.zeros((0, *target_hw), dtype=np.float32)
+    )

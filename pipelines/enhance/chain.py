@@ -8,6 +8,7 @@ rectified pair), a monoscopic filter runs on both images; a stereo filter (its r
 "right") receives the right image as the keyword `right` and returns a `StereoPair`, or one composed display
 image (side-by-side, anaglyph, ...) after which the chain carries a mono image.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,8 +17,8 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel
 
-from pipelines import registry
-from pipelines.errors import ParameterError
+from iiw.pipelines import registry
+from iiw.pipelines.errors import ParameterError
 
 RIGHT_INPUT = "right"
 
@@ -57,7 +58,7 @@ class FilterChain:
         steps = []
         for position, item in enumerate(spec or []):
             if not isinstance(item, dict) or not isinstance(item.get("name"), str):
-                raise ParameterError(f"chain step {position}: expected {{\"name\": ..., \"params\": {{...}}}}")
+                raise ParameterError(f'chain step {position}: expected {{"name": ..., "params": {{...}}}}')
             unknown = set(item) - {"name", "params"}
             if unknown:
                 raise ParameterError(f"chain step {position}: unknown key(s) {', '.join(sorted(unknown))}")

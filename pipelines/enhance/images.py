@@ -5,6 +5,7 @@ dtype, so a chain can mix filters freely and a 16-bit recording keeps its depth 
 filtered on their luminance Y (YCrCb, ITU-R BT.601) and keep their chroma: defects are changes of brightness,
 hues do not shift, and one channel costs a third of three (the preview follows a slider at 1280x720).
 """
+
 from __future__ import annotations
 
 import math
@@ -12,7 +13,7 @@ import math
 import cv2
 import numpy as np
 
-from pipelines.errors import ParameterError
+from iiw.pipelines.errors import ParameterError
 
 SUPPORTED_DTYPES = (np.uint8, np.uint16)
 

@@ -3,15 +3,16 @@
 Every filter takes (H, W) grey or (H, W, 3) RGB, uint8 or uint16, and returns the same shape and dtype.
 Colour images are filtered on their luminance and keep their chroma (pipelines.enhance.images).
 """
+
 from __future__ import annotations
 
 import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from pipelines.enhance.images import Luminance, check_image, cv_depth, full_scale, gaussian_blur
-from pipelines.params import slider
-from pipelines.registry import register
+from iiw.pipelines.enhance.images import Luminance, check_image, cv_depth, full_scale, gaussian_blur
+from iiw.pipelines.params import slider
+from iiw.pipelines.registry import register
 
 
 class HighFrequencyEmphasisParams(BaseModel):
@@ -20,21 +21,33 @@ class HighFrequencyEmphasisParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     high_pass_gain: float = slider(
-        2.0, ge=0.0, le=10.0, step=0.1,
+        2.0,
+        ge=0.0,
+        le=10.0,
+        step=0.1,
         help="Sensitivity: gain of the high-pass image (detail finer than the kernel scale); 1 keeps it as is",
     )
     low_pass_fraction: float = slider(
-        0.8, ge=0.0, le=1.0, step=0.05, unit="fraction",
+        0.8,
+        ge=0.0,
+        le=1.0,
+        step=0.05,
+        unit="fraction",
         help="Fraction of the low-pass image (the smooth background) added back; 1 keeps it, 0 removes it",
     )
     kernel_sigma_px: float = slider(
-        3.0, ge=0.5, le=20.0, step=0.5, unit="px",
+        3.0,
+        ge=0.5,
+        le=20.0,
+        step=0.5,
+        unit="px",
         help="Scale separating low from high frequencies: std of the Gaussian low-pass",
     )
 
 
-def emphasise(image: np.ndarray, *, high_pass_gain: float, low_pass_fraction: float,
-              kernel_sigma_px: float) -> tuple[np.ndarray, Luminance, np.ndarray]:
+def emphasise(
+    image: np.ndarray, *, high_pass_gain: float, low_pass_fraction: float, kernel_sigma_px: float
+) -> tuple[np.ndarray, Luminance, np.ndarray]:
     """(emphasised image in the input dtype, its Luminance, float32 (H, W) low-pass of the luminance).
 
     gain * (Y - low) + fraction * low is computed as gain * Y + (fraction - gain) * low in one saturating,
@@ -42,8 +55,14 @@ def emphasise(image: np.ndarray, *, high_pass_gain: float, low_pass_fraction: fl
     """
     luminance = Luminance(image)
     low = gaussian_blur(luminance.values, kernel_sigma_px)
-    emphasised = cv2.addWeighted(luminance.values, float(high_pass_gain), low,
-                                 float(low_pass_fraction - high_pass_gain), 0.0, dtype=cv_depth(image.dtype))
+    emphasised = cv2.addWeighted(
+        luminance.values,
+        float(high_pass_gain),
+        low,
+        float(low_pass_fraction - high_pass_gain),
+        0.0,
+        dtype=cv_depth(image.dtype),
+    )
     return luminance.with_rounded(emphasised), luminance, low
 
 
@@ -58,8 +77,9 @@ def high_frequency_emphasis(
     texture, all fine detail, are amplified while the smooth background (lighting, shading) is attenuated.
     """
     check_image(image, filter_name="high_frequency_emphasis")
-    out, _, _ = emphasise(image, high_pass_gain=high_pass_gain, low_pass_fraction=low_pass_fraction,
-                          kernel_sigma_px=kernel_sigma_px)
+    out, _, _ = emphasise(
+        image, high_pass_gain=high_pass_gain, low_pass_fraction=low_pass_fraction, kernel_sigma_px=kernel_sigma_px
+    )
     return out
 
 
@@ -71,7 +91,11 @@ class UnsharpMaskParams(BaseModel):
     amount: float = slider(1.0, ge=0.0, le=5.0, step=0.1, help="How much of the detail is added back (0: none)")
     radius_px: float = slider(2.0, ge=0.5, le=20.0, step=0.5, unit="px", help="Std of the Gaussian blur")
     threshold: float = slider(
-        0.0, ge=0.0, le=255.0, step=1.0, unit="levels of 255",
+        0.0,
+        ge=0.0,
+        le=255.0,
+        step=1.0,
+        unit="levels of 255",
         help="Detail smaller than this (in 8-bit grey levels; scaled for 16-bit) is left alone, so noise is "
         "not sharpened",
     )
@@ -87,8 +111,9 @@ def unsharp_mask(image: np.ndarray, *, amount: float, radius_px: float, threshol
     check_image(image, filter_name="unsharp_mask")
     luminance = Luminance(image)
     blurred = gaussian_blur(luminance.values, radius_px)
-    sharpened = cv2.addWeighted(luminance.values, 1.0 + float(amount), blurred, -float(amount), 0.0,
-                                dtype=cv_depth(image.dtype))
+    sharpened = cv2.addWeighted(
+        luminance.values, 1.0 + float(amount), blurred, -float(amount), 0.0, dtype=cv_depth(image.dtype)
+    )
     if threshold > 0:
         small = cv2.absdiff(luminance.values, blurred) < np.float32(threshold * full_scale(image.dtype) / 255.0)
         sharpened[small] = luminance.original[small]
@@ -101,7 +126,10 @@ class ClaheParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     clip_limit: float = slider(
-        2.0, ge=1.0, le=40.0, step=0.5,
+        2.0,
+        ge=1.0,
+        le=40.0,
+        step=0.5,
         help="Contrast limit: a tile's histogram bins are clipped at this multiple of the mean bin count",
     )
     tile_grid: int = slider(8, ge=1, le=32, step=1, help="Tiles across each side of the image (8: an 8x8 grid)")

@@ -5,6 +5,7 @@ Each filter takes the left image first and the right image of the rectified pair
 Disparity convention (Middlebury, KITTI): a point at x_left in the left image is at x_right = x_left - d in the
 right image; larger d is nearer the viewer.
 """
+
 from __future__ import annotations
 
 from typing import Literal
@@ -13,11 +14,11 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from pipelines.enhance.chain import StereoPair
-from pipelines.enhance.images import check_pair
-from pipelines.enhance.monoscopic import HighFrequencyEmphasisParams, emphasise
-from pipelines.params import choice, slider
-from pipelines.registry import register
+from iiw.pipelines.enhance.chain import StereoPair
+from iiw.pipelines.enhance.images import check_pair
+from iiw.pipelines.enhance.monoscopic import HighFrequencyEmphasisParams, emphasise
+from iiw.pipelines.params import choice, slider
+from iiw.pipelines.registry import register
 
 RIGHT = ("right",)
 
@@ -28,8 +29,7 @@ def stereo_emphasis(
 ) -> StereoPair:
     """Stereoscopic high-frequency emphasis: the monoscopic emphasis applied to the left and the right image."""
     check_pair(image, right, filter_name="stereo_emphasis")
-    settings = dict(high_pass_gain=high_pass_gain, low_pass_fraction=low_pass_fraction,
-                    kernel_sigma_px=kernel_sigma_px)
+    settings = dict(high_pass_gain=high_pass_gain, low_pass_fraction=low_pass_fraction, kernel_sigma_px=kernel_sigma_px)
     return StereoPair(*(emphasise(side, **settings)[0] for side in (image, right)))
 
 
@@ -37,12 +37,20 @@ class AugmentedStereoParams(HighFrequencyEmphasisParams):
     """Parameters of augmented-stereoscopic emphasis: the emphasis, the feature threshold and the depth offset."""
 
     threshold_sigmas: float = slider(
-        2.5, ge=0.5, le=10.0, step=0.1, unit="std",
+        2.5,
+        ge=0.5,
+        le=10.0,
+        step=0.1,
+        unit="std",
         help="Dynamic threshold: a pixel is a feature where its high-pass magnitude exceeds this many standard "
         "deviations of the image's high-pass",
     )
     depth_offset_px: int = slider(
-        4, ge=-40, le=40, step=1, unit="px",
+        4,
+        ge=-40,
+        le=40,
+        step=1,
+        unit="px",
         help="Extra disparity given to the features: positive makes them loom above the surface, negative sink",
     )
 
@@ -57,8 +65,14 @@ def feature_mask(luminance: np.ndarray, low: np.ndarray, *, threshold_sigmas: fl
 
 @register("filter", "augmented_stereo_emphasis", AugmentedStereoParams, inputs=RIGHT)
 def augmented_stereo_emphasis(
-    image: np.ndarray, *, right: np.ndarray, high_pass_gain: float, low_pass_fraction: float,
-    kernel_sigma_px: float, threshold_sigmas: float, depth_offset_px: int,
+    image: np.ndarray,
+    *,
+    right: np.ndarray,
+    high_pass_gain: float,
+    low_pass_fraction: float,
+    kernel_sigma_px: float,
+    threshold_sigmas: float,
+    depth_offset_px: int,
 ) -> StereoPair:
     """Augmented-stereoscopic emphasis: emphasised features overlaid on the originals with extra disparity.
 
@@ -69,13 +83,13 @@ def augmented_stereo_emphasis(
     Features shifted past the border are dropped.
     """
     check_pair(image, right, filter_name="augmented_stereo_emphasis")
-    settings = dict(high_pass_gain=high_pass_gain, low_pass_fraction=low_pass_fraction,
-                    kernel_sigma_px=kernel_sigma_px)
+    settings = dict(high_pass_gain=high_pass_gain, low_pass_fraction=low_pass_fraction, kernel_sigma_px=kernel_sigma_px)
     out = []
     for side, shift in ((image, 0), (right, -int(depth_offset_px))):
         emphasised, luminance, low = emphasise(side, **settings)
-        features = shifted(feature_mask(luminance.values, low, threshold_sigmas=threshold_sigmas), right_px=shift,
-                           down_px=0)
+        features = shifted(
+            feature_mask(luminance.values, low, threshold_sigmas=threshold_sigmas), right_px=shift, down_px=0
+        )
         overlaid = side.copy()
         overlaid[features] = shifted(emphasised, right_px=shift, down_px=0)[features]
         out.append(overlaid)
@@ -88,7 +102,11 @@ class DisparityAdjustParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     horizontal_px: int = slider(
-        0, ge=-100, le=100, step=1, unit="px",
+        0,
+        ge=-100,
+        le=100,
+        step=1,
+        unit="px",
         help="Shift of the right image to the right (adds to every disparity: the scene recedes)",
     )
     vertical_px: int = slider(

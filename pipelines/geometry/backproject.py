@@ -14,6 +14,7 @@ Given the image, the line's ends are found again in it (pipelines.geometry.line_
 rivet a crack starts from, and moved to the crack's own visible tip, instead of wherever the detector's mask
 happened to stop.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -21,12 +22,12 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from pipelines.detect.types import Detection
-from pipelines.frames import CameraModel
-from pipelines.geometry.line_ends import RivetEnd, refine_ends, search_margin_px
-from pipelines.geometry.params import LocalizationParams
-from pipelines.geometry.poses import transform_points
-from pipelines.geometry.sizing import (
+from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.geometry.line_ends import RivetEnd, refine_ends, search_margin_px
+from iiw.pipelines.geometry.params import LocalizationParams
+from iiw.pipelines.geometry.poses import transform_points
+from iiw.pipelines.geometry.sizing import (
     centre_line_px,
     crack_length_m,
     end_correction_px,
@@ -35,7 +36,7 @@ from pipelines.geometry.sizing import (
     trim_end_hooks,
     widths_px,
 )
-from pipelines.geometry.surface import PlaneFit, fit_inverse_depth_plane
+from iiw.pipelines.geometry.surface import PlaneFit, fit_inverse_depth_plane
 
 # Depth noise of real sensors is correlated between neighbouring pixels (matching windows, speckle), so
 # averaging many pixels stops helping at about this fraction of one pixel's noise.
@@ -163,8 +164,9 @@ def _sampled(rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return rows[::step], cols[::step]
 
 
-def _surface_depth(detection: Detection, depth: np.ndarray, *, camera: CameraModel,
-                   params: LocalizationParams) -> _DepthModel | None:
+def _surface_depth(
+    detection: Detection, depth: np.ndarray, *, camera: CameraModel, params: LocalizationParams
+) -> _DepthModel | None:
     """The depth model of the detection: the surrounding plane, or the crack's own pixels, per params."""
     x0, y0, x1, y1 = detection.bbox
     height, width = depth.shape
@@ -180,7 +182,8 @@ def _surface_depth(detection: Detection, depth: np.ndarray, *, camera: CameraMod
         window = depth[wy0:wy1, wx0:wx1]
         rows, cols = _sampled(*np.nonzero((window > 0) & (near_crack == 0)))
         fit = fit_inverse_depth_plane(
-            pixel_rays(cols + wx0, rows + wy0, camera=camera), window[rows, cols].astype(np.float64),
+            pixel_rays(cols + wx0, rows + wy0, camera=camera),
+            window[rows, cols].astype(np.float64),
             noise_per_m2=params.depth_noise_per_m2,
         )
         good = fit is not None and (
@@ -215,8 +218,14 @@ def _level_plane(depth_m: np.ndarray, *, noise_per_m2: float) -> PlaneFit:
     return PlaneFit(np.array([0.0, 0.0, 1.0 / z]), covariance, len(kept), len(kept) / len(depth_m), noise_per_m2)
 
 
-def _refined_ends(local_line: np.ndarray, detection: Detection, image: np.ndarray, *, params: LocalizationParams,
-                  radius_px: np.ndarray) -> tuple[np.ndarray, list[RivetEnd]]:
+def _refined_ends(
+    local_line: np.ndarray,
+    detection: Detection,
+    image: np.ndarray,
+    *,
+    params: LocalizationParams,
+    radius_px: np.ndarray,
+) -> tuple[np.ndarray, list[RivetEnd]]:
     """The detection's centre line (in its box's pixels) with its ends found in `image` (line_ends), and the
     rivets it was cut at (their centres in the box's pixels too)."""
     x0, y0 = detection.bbox[:2]
@@ -224,8 +233,9 @@ def _refined_ends(local_line: np.ndarray, detection: Detection, image: np.ndarra
     margin = search_margin_px(radius_px=float(radius_px.max()), side_px=side_px)
     grey, (gx, gy) = _grey_window(image, detection.bbox, margin_px=int(np.ceil(margin)))
     shift = np.array([x0 - gx, y0 - gy], dtype=np.float64)
-    line, rivets = refine_ends(local_line + shift, grey, radius_px=radius_px, min_contrast=params.rivet_min_contrast,
-                               side_px=side_px)
+    line, rivets = refine_ends(
+        local_line + shift, grey, radius_px=radius_px, min_contrast=params.rivet_min_contrast, side_px=side_px
+    )
     return line - shift, [replace(r, x=r.x - shift[0], y=r.y - shift[1]) for r in rivets]
 
 
@@ -246,9 +256,15 @@ def _skew(vector: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def point_covariance(in_camera: np.ndarray, *, depth_sigma_m: float, camera: CameraModel,
-                     camera_to_world: np.ndarray, body_to_world: np.ndarray,
-                     params: LocalizationParams) -> np.ndarray:
+def point_covariance(
+    in_camera: np.ndarray,
+    *,
+    depth_sigma_m: float,
+    camera: CameraModel,
+    camera_to_world: np.ndarray,
+    body_to_world: np.ndarray,
+    params: LocalizationParams,
+) -> np.ndarray:
     """(3, 3) world covariance, m^2, of a back-projected camera-frame point (3,): depth along its ray,
     pixel position across it, then the body pose's position and attitude (through the lever arm from the
     body origin)."""
@@ -264,8 +280,13 @@ def point_covariance(in_camera: np.ndarray, *, depth_sigma_m: float, camera: Cam
 
 
 def locate_crack(
-    detection: Detection, *, depth: np.ndarray, camera: CameraModel, body_to_world: np.ndarray,
-    params: LocalizationParams | None = None, image: np.ndarray | None = None,
+    detection: Detection,
+    *,
+    depth: np.ndarray,
+    camera: CameraModel,
+    body_to_world: np.ndarray,
+    params: LocalizationParams | None = None,
+    image: np.ndarray | None = None,
 ) -> Observation | None:
     """IIW: the detection's crack line in world coordinates, its midpoint, size and covariance; None when
     neither the surroundings nor the crack's own pixels have usable depth.
@@ -290,8 +311,9 @@ def locate_crack(
         end_rays = pixel_rays(local_line[[0, -1], 0] + x0, local_line[[0, -1], 1] + y0, camera=camera)
         end_z = model.depth(end_rays)
         if np.all(np.isfinite(end_z) & (end_z > 0)):
-            local_line, rivets = _refined_ends(local_line, detection, image, params=params,
-                                               radius_px=params.rivet_radius_mm / 1000 * focal / end_z)
+            local_line, rivets = _refined_ends(
+                local_line, detection, image, params=params, radius_px=params.rivet_radius_mm / 1000 * focal / end_z
+            )
             # The mask's pixels on a rivet are the rivet's: they would widen the crack at its end.
             rows, cols = np.ogrid[: mask.shape[0], : mask.shape[1]]
             for rivet in rivets:
@@ -322,8 +344,12 @@ def locate_crack(
         length_m=max(polyline_length(in_camera) + correction_m, 0.0),
         truncated=_is_truncated(detection.bbox, depth.shape),
         covariance=point_covariance(
-            midpoint, depth_sigma_m=depth_sigma, camera=camera, camera_to_world=camera_to_world,
-            body_to_world=body_to_world, params=params,
+            midpoint,
+            depth_sigma_m=depth_sigma,
+            camera=camera,
+            camera_to_world=camera_to_world,
+            body_to_world=body_to_world,
+            params=params,
         ),
         polyline=transform_points(camera_to_world, in_camera[kept]),
         width_max_m=float(np.max(widths_m)),

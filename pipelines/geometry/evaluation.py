@@ -1,13 +1,14 @@
 """Scoring located findings against ground truth, shared by the tests and the benchmarks."""
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
-from pipelines.frames import CameraModel
-from pipelines.geometry.poses import transform_points
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.geometry.poses import transform_points
 
 
 @dataclass(frozen=True)
@@ -77,7 +78,9 @@ def score_localization(
     """Match findings to true positions one-to-one, closest pairs first, accepting pairs within `gate_m` metres."""
     f = np.asarray(findings, dtype=np.float64).reshape(-1, 3)
     t = np.asarray(truths, dtype=np.float64).reshape(-1, 3)
-    distances = np.linalg.norm(f[:, None, :] - t[None, :, :], axis=2) if len(f) and len(t) else np.zeros((len(f), len(t)))
+    distances = (
+        np.linalg.norm(f[:, None, :] - t[None, :, :], axis=2) if len(f) and len(t) else np.zeros((len(f), len(t)))
+    )
     used_f, used_t, offsets = set(), set(), []
     for flat in np.argsort(distances, axis=None):
         i, j = np.unravel_index(flat, distances.shape)

@@ -11,6 +11,7 @@ so they are two cracks, however close; without this, the 150 mm gate fuses neigh
 one exception is a view cut by the image border, where the detector may break one crack into stretches of one
 line: those join one finding.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -18,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipelines.errors import ParameterError
-from pipelines.geometry.backproject import Observation
-from pipelines.geometry.sizing import polyline_length
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.geometry.backproject import Observation
+from iiw.pipelines.geometry.sizing import polyline_length
 
 
 @dataclass(frozen=True)
@@ -189,8 +190,11 @@ def _nearest_on_line(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, 
     if len(line) == 1:
         return np.linalg.norm(points - line[0], axis=1), np.zeros(len(points))
     start, along = line[:-1], np.diff(line, axis=0)
-    t = np.clip(np.einsum("nmk,mk->nm", points[:, None] - start[None], along)
-                / np.maximum((along**2).sum(axis=1), 1e-18), 0.0, 1.0)
+    t = np.clip(
+        np.einsum("nmk,mk->nm", points[:, None] - start[None], along) / np.maximum((along**2).sum(axis=1), 1e-18),
+        0.0,
+        1.0,
+    )
     gaps = np.linalg.norm(points[:, None] - (start[None] + t[..., None] * along[None]), axis=2)
     segment = np.argmin(gaps, axis=1)
     rows = np.arange(len(points))
@@ -249,10 +253,16 @@ def _fuse(members: list[int], observations: Sequence[Observation]) -> FusedCrack
     typical = min(whole, key=lambda o: abs(o.length_m - length) if length is not None else 0.0)
     polyline = None if typical.polyline is None else typical.polyline + (position - typical.position)
     return FusedCrack(
-        members=sorted(members), kind=seen[0].kind, position=position, covariance=covariance,
-        confidence=max(o.confidence for o in seen), length_m=length,
-        width_max_m=median_of(o.width_max_m for o in whole), width_mean_m=median_of(o.width_mean_m for o in whole),
-        polyline=polyline, view=_unit(np.mean([_unit(o.position - o.camera_position) for o in seen], axis=0)),
+        members=sorted(members),
+        kind=seen[0].kind,
+        position=position,
+        covariance=covariance,
+        confidence=max(o.confidence for o in seen),
+        length_m=length,
+        width_max_m=median_of(o.width_max_m for o in whole),
+        width_mean_m=median_of(o.width_mean_m for o in whole),
+        polyline=polyline,
+        view=_unit(np.mean([_unit(o.position - o.camera_position) for o in seen], axis=0)),
     )
 
 
@@ -280,9 +290,14 @@ def _compatible(a: FusedCrack, b: FusedCrack, *, observations, frames, gate_m, s
             pieces = [[o.polyline for o in side] for side in seen]
             # Only a view cut by the image border breaks a crack up: elsewhere two detections are two cracks.
             cut = any(o.truncated for side in seen for o in side)
-            if not cut or a.polyline is None or b.polyline is None or not _stretches_of_one_line(
-                    *pieces, line=max(a.polyline, b.polyline, key=polyline_length), view=view,
-                    shape_gate_m=shape_gate_m):
+            if (
+                not cut
+                or a.polyline is None
+                or b.polyline is None
+                or not _stretches_of_one_line(
+                    *pieces, line=max(a.polyline, b.polyline, key=polyline_length), view=view, shape_gate_m=shape_gate_m
+                )
+            ):
                 return False
     return True
 
@@ -292,8 +307,9 @@ def _compatible(a: FusedCrack, b: FusedCrack, *, observations, frames, gate_m, s
 _MAX_STRETCH_OVERLAP = 0.25
 
 
-def _stretches_of_one_line(pieces_a: list[np.ndarray], pieces_b: list[np.ndarray], *, line: np.ndarray,
-                           view: np.ndarray, shape_gate_m: float) -> bool:
+def _stretches_of_one_line(
+    pieces_a: list[np.ndarray], pieces_b: list[np.ndarray], *, line: np.ndarray, view: np.ndarray, shape_gate_m: float
+) -> bool:
     """Whether the crack lines (each (N, 3)) that one frame gave two findings are stretches of one crack
     `line` (M, 3) that the detector broke apart (near the image border): every piece runs
     along `line` (median distance across the view under shape_gate_m) and no piece of one finding overlaps
@@ -317,14 +333,21 @@ def _stretches_of_one_line(pieces_a: list[np.ndarray], pieces_b: list[np.ndarray
     return True
 
 
-def _crack_tests(*, observations: Sequence[Observation], gate_m: float, shape_gate_m: float, depth_gate_m: float,
-                 frames) -> dict:
+def _crack_tests(
+    *, observations: Sequence[Observation], gate_m: float, shape_gate_m: float, depth_gate_m: float, frames
+) -> dict:
     """The keyword arguments of _compatible, checked."""
     if not gate_m > 0 or not shape_gate_m > 0:
-        raise ParameterError(f"gate_m and shape_gate_m must be positive distances in metres, not {gate_m!r}, "
-                             f"{shape_gate_m!r}")
-    return {"observations": observations, "frames": frames, "gate_m": gate_m, "shape_gate_m": shape_gate_m,
-            "depth_gate_m": depth_gate_m}
+        raise ParameterError(
+            f"gate_m and shape_gate_m must be positive distances in metres, not {gate_m!r}, {shape_gate_m!r}"
+        )
+    return {
+        "observations": observations,
+        "frames": frames,
+        "gate_m": gate_m,
+        "shape_gate_m": shape_gate_m,
+        "depth_gate_m": depth_gate_m,
+    }
 
 
 def _require_covariances(observations: Sequence[Observation]) -> None:
@@ -351,8 +374,12 @@ def _join(found: list[FusedCrack], index: int, observations: Sequence[Observatio
 
 
 def fuse_cracks(
-    observations: Sequence[Observation], *, gate_m: float = 0.15, shape_gate_m: float = 0.015,
-    depth_gate_m: float = 0.5, frames: Sequence[int] | None = None,
+    observations: Sequence[Observation],
+    *,
+    gate_m: float = 0.15,
+    shape_gate_m: float = 0.015,
+    depth_gate_m: float = 0.5,
+    frames: Sequence[int] | None = None,
 ) -> list[FusedCrack]:
     """Group IIW observations (with covariance and polyline) into findings.
 
@@ -364,8 +391,9 @@ def fuse_cracks(
     re-fused as members join; afterwards, findings that have drifted together (the same tests, between fused
     findings) are merged until none is left to merge. Returns findings in order of their first observation.
     """
-    tests = _crack_tests(observations=observations, gate_m=gate_m, shape_gate_m=shape_gate_m,
-                         depth_gate_m=depth_gate_m, frames=frames)
+    tests = _crack_tests(
+        observations=observations, gate_m=gate_m, shape_gate_m=shape_gate_m, depth_gate_m=depth_gate_m, frames=frames
+    )
     if frames is not None and len(frames) != len(observations):
         raise ParameterError(f"frames has {len(frames)} entries for {len(observations)} observations")
     _require_covariances(observations)
@@ -408,13 +436,24 @@ class CrackFusion:
     fuse_cracks over the whole flight in rare cases; `batch()` is that fusion, for when the flight ends.
     """
 
-    def __init__(self, *, gate_m: float = 0.15, shape_gate_m: float = 0.015, depth_gate_m: float = 0.5,
-                 keep_same_frame_apart: bool = True):
+    def __init__(
+        self,
+        *,
+        gate_m: float = 0.15,
+        shape_gate_m: float = 0.015,
+        depth_gate_m: float = 0.5,
+        keep_same_frame_apart: bool = True,
+    ):
         self.observations: list[Observation] = []
         self.frames: list[int] = []
         self.keep_same_frame_apart = keep_same_frame_apart
-        self._tests = _crack_tests(observations=self.observations, gate_m=gate_m, shape_gate_m=shape_gate_m,
-                                   depth_gate_m=depth_gate_m, frames=self.frames if keep_same_frame_apart else None)
+        self._tests = _crack_tests(
+            observations=self.observations,
+            gate_m=gate_m,
+            shape_gate_m=shape_gate_m,
+            depth_gate_m=depth_gate_m,
+            frames=self.frames if keep_same_frame_apart else None,
+        )
         self._found: list[FusedCrack] = []  # in order of their keys, as fuse_cracks keeps them
 
     @property
@@ -427,15 +466,23 @@ class CrackFusion:
         first = len(self.observations)
         self.observations.extend(observations)
         self.frames.extend([frame] * len(observations))
-        changed = {self._found[_join(self._found, index, self.observations, self._tests)].members[0]
-                   for index in range(first, len(self.observations))}
+        changed = {
+            self._found[_join(self._found, index, self.observations, self._tests)].members[0]
+            for index in range(first, len(self.observations))
+        }
         removed: set[int] = set()
         unchecked = set(changed)
         while unchecked:
             key = min(unchecked)
             position = next(i for i, f in enumerate(self._found) if f.members[0] == key)
-            partner = next((i for i, f in enumerate(self._found)
-                            if i != position and _compatible(self._found[position], f, **self._tests)), None)
+            partner = next(
+                (
+                    i
+                    for i, f in enumerate(self._found)
+                    if i != position and _compatible(self._found[position], f, **self._tests)
+                ),
+                None,
+            )
             if partner is None:
                 unchecked.discard(key)
                 continue
@@ -448,11 +495,15 @@ class CrackFusion:
             unchecked.discard(gone_key)
             changed.add(self._found[kept].members[0])
             unchecked.add(self._found[kept].members[0])
-        return FusionUpdate(changed={f.members[0]: f for f in self._found if f.members[0] in changed},
-                            removed=removed)
+        return FusionUpdate(changed={f.members[0]: f for f in self._found if f.members[0] in changed}, removed=removed)
 
     def batch(self) -> list[FusedCrack]:
         """fuse_cracks over every observation so far: what an ingest of the same frames finds."""
         tests = self._tests
-        return fuse_cracks(self.observations, gate_m=tests["gate_m"], shape_gate_m=tests["shape_gate_m"],
-                           depth_gate_m=tests["depth_gate_m"], frames=tests["frames"])
+        return fuse_cracks(
+            self.observations,
+            gate_m=tests["gate_m"],
+            shape_gate_m=tests["shape_gate_m"],
+            depth_gate_m=tests["depth_gate_m"],
+            frames=tests["frames"],
+        )

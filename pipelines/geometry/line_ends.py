@@ -16,6 +16,7 @@ Free ends. A dark line blurred by the optics keeps half its contrast exactly at 
 blur), so the tip is where the crack's contrast against the paint on either side of it falls to half its
 typical contrast along the line: looked for from a little inside the end out to a few pixels beyond it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -70,8 +71,7 @@ def rim_contrast(grey: np.ndarray, centres: np.ndarray, *, rim_px: float) -> np.
     return (head - rim) / max(float(np.median(grey)), 1.0)
 
 
-def rivet_at_end(grey: np.ndarray, end_px: np.ndarray, *, radius_px: float,
-                 min_contrast: float) -> RivetEnd | None:
+def rivet_at_end(grey: np.ndarray, end_px: np.ndarray, *, radius_px: float, min_contrast: float) -> RivetEnd | None:
     """The rivet head whose rim best surrounds a point near `end_px` (x, y) in `grey` ((H, W) float32), or
     None when no candidate reaches min_contrast (rim_contrast). radius_px: the rivet's radius there."""
     best = None
@@ -91,8 +91,15 @@ def rivet_at_end(grey: np.ndarray, end_px: np.ndarray, *, radius_px: float,
     return best
 
 
-def refine_ends(line_px: np.ndarray, grey: np.ndarray, *, radius_px: np.ndarray, min_contrast: float,
-                side_px: float, max_cut_fraction: float = 0.4) -> tuple[np.ndarray, list[RivetEnd]]:
+def refine_ends(
+    line_px: np.ndarray,
+    grey: np.ndarray,
+    *,
+    radius_px: np.ndarray,
+    min_contrast: float,
+    side_px: float,
+    max_cut_fraction: float = 0.4,
+) -> tuple[np.ndarray, list[RivetEnd]]:
     """(M, 2) line (N, 2) x, y with each end moved to where the crack ends, and the rivets it was cut at.
 
     An end that runs into a rivet head (rivet_at_end) is cut where it enters the rim, if that is within
@@ -140,8 +147,9 @@ _ACROSS_PX = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
 _TIP_RUN_PX = 1.0
 
 
-def line_contrast(grey: np.ndarray, points: np.ndarray, *, side_px: float,
-                  normals: np.ndarray | None = None) -> np.ndarray:
+def line_contrast(
+    grey: np.ndarray, points: np.ndarray, *, side_px: float, normals: np.ndarray | None = None
+) -> np.ndarray:
     """(K,) how much darker `grey` is at points (K, 2) x, y than the mean of the two points side_px either
     side of it across the line (normals (K, 2), unit; from the points' own sequence when None). The dark
     side is the darkest of _ACROSS_PX offsets across the line: a line a pixel wide is only as good as its
@@ -152,8 +160,13 @@ def line_contrast(grey: np.ndarray, points: np.ndarray, *, side_px: float,
         normals = np.column_stack([-tangents[:, 1], tangents[:, 0]])
     across = np.concatenate([_ACROSS_PX, [side_px, -side_px]])
     samples = points[:, None, :] + across[None, :, None] * normals[:, None, :]
-    values = cv2.remap(grey, samples[..., 0].astype(np.float32), samples[..., 1].astype(np.float32),
-                       cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    values = cv2.remap(
+        grey,
+        samples[..., 0].astype(np.float32),
+        samples[..., 1].astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
     return (values[:, -2] + values[:, -1]) / 2 - values[:, :-2].min(axis=1)
 
 

@@ -1,4 +1,5 @@
 """Rigid transforms and unit quaternions (Hamilton convention, stored x y z w as in TUM files)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -81,8 +82,9 @@ def slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
     return (np.sin((1.0 - t) * angle) * a + np.sin(t * angle) * b) / np.sin(angle)
 
 
-def interpolate_pose(timestamps: np.ndarray, poses: np.ndarray, timestamp: float, *,
-                     tolerance_s: float) -> np.ndarray | None:
+def interpolate_pose(
+    timestamps: np.ndarray, poses: np.ndarray, timestamp: float, *, tolerance_s: float
+) -> np.ndarray | None:
     """The (4, 4) pose at `timestamp`: translation linear and rotation SLERP between the two samples around it.
 
     timestamps: (N,) seconds, increasing; poses: (N, 4, 4). None when no sample lies within tolerance_s of

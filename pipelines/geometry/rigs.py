@@ -3,13 +3,14 @@
 A chain lists rigid transforms from the camera outwards (camera -> mount -> ... -> body); composing it gives
 the camera_to_body of CameraModel. The body's pose in the world (body_to_world) closes the chain.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
 
 import numpy as np
 
-from pipelines.errors import ParameterError
+from iiw.pipelines.errors import ParameterError
 
 # The ACIS rig (Eq. 2 of the ACIS paper): camera z (forward) -> body x, camera x (right) -> body -y,
 # camera y (down) -> body -z, the camera 0.13 m ahead of the body origin.

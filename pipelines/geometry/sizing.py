@@ -6,6 +6,7 @@ the mask's pixels (fragments a few pixels apart are bridged), lightly smoothed s
 does not count as length. Back-projected point by point (pipelines.geometry.backproject) it gives the length
 along the crack in metres on any surface. Widths come from the mask's distance transform along that path.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,7 +15,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
-from pipelines.frames import CameraModel
+from iiw.pipelines.frames import CameraModel
 
 # Pixels whose centres are this close are neighbours (8-connectivity).
 _NEIGHBOUR_PX = 1.5
@@ -80,8 +81,9 @@ def centre_line_px(mask: np.ndarray, *, bridge_px: float = 6.0) -> np.ndarray:
     return centres
 
 
-def trim_end_hooks(line_px: np.ndarray, *, max_turn_deg: float = 45.0, reference_px: float = 10.0,
-                   max_fraction: float = 0.25) -> np.ndarray:
+def trim_end_hooks(
+    line_px: np.ndarray, *, max_turn_deg: float = 45.0, reference_px: float = 10.0, max_fraction: float = 0.25
+) -> np.ndarray:
     """(M, 2) centre line (N, 2) x, y with any hook at either end cut off.
 
     A hook is an end stretch whose every step turns more than max_turn_deg away from the crack's heading just
@@ -92,8 +94,9 @@ def trim_end_hooks(line_px: np.ndarray, *, max_turn_deg: float = 45.0, reference
     """
     line = np.asarray(line_px, dtype=np.float64)
     for _ in range(2):  # the last end, then (reversed) the first
-        line = _trim_last_hook(line, max_turn_deg=max_turn_deg, reference_px=reference_px,
-                               max_fraction=max_fraction)[::-1]
+        line = _trim_last_hook(line, max_turn_deg=max_turn_deg, reference_px=reference_px, max_fraction=max_fraction)[
+            ::-1
+        ]
     return line
 
 

@@ -2,6 +2,7 @@
 (SGBM) or block matcher (BM), and depth z = f B / d mapped back onto the left (colour) camera's own pixels, so
 that a stereo-only recording is located exactly as an RGB-D one (depth registered to colour, 0 where missing).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -11,9 +12,9 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from pipelines.errors import ParameterError
-from pipelines.frames import CameraModel, StereoCalibration
-from pipelines.params import slider
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.frames import CameraModel, StereoCalibration
+from iiw.pipelines.params import slider
 
 
 class StereoParams(BaseModel):
@@ -29,7 +30,11 @@ class StereoParams(BaseModel):
     )
     min_disparity_px: int = slider(0, ge=0, le=256, step=1, unit="px", help="Smallest disparity searched")
     disparities_px: int = slider(
-        128, ge=16, le=512, step=16, unit="px",
+        128,
+        ge=16,
+        le=512,
+        step=16,
+        unit="px",
         help="Disparity search range (a multiple of 16); the nearest depth seen is f B / (min + range)",
     )
     block_size_px: int = slider(15, ge=5, le=31, step=2, unit="px", help="Matching window (odd)")
@@ -92,8 +97,21 @@ def rectify(camera: CameraModel) -> Rectification:
 
 
 def _calibration_key(camera: CameraModel, right: StereoCalibration) -> tuple:
-    return (camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height, tuple(camera.distortion),
-            right.fx, right.fy, right.cx, right.cy, tuple(right.distortion), tuple(right.extrinsics().ravel()))
+    return (
+        camera.fx,
+        camera.fy,
+        camera.cx,
+        camera.cy,
+        camera.width,
+        camera.height,
+        tuple(camera.distortion),
+        right.fx,
+        right.fy,
+        right.cx,
+        right.cy,
+        tuple(right.distortion),
+        tuple(right.extrinsics().ravel()),
+    )
 
 
 def _rectify(camera: CameraModel, right: StereoCalibration) -> Rectification:
@@ -102,9 +120,15 @@ def _rectify(camera: CameraModel, right: StereoCalibration) -> Rectification:
     left_k, left_d = camera.matrix, _coefficients(camera.distortion)
     right_k, right_d = right.matrix, _coefficients(right.distortion)
     r1, r2, p1, p2, _, _, _ = cv2.stereoRectify(
-        left_k, left_d, right_k, right_d, size, np.ascontiguousarray(extrinsics[:3, :3]),
+        left_k,
+        left_d,
+        right_k,
+        right_d,
+        size,
+        np.ascontiguousarray(extrinsics[:3, :3]),
         extrinsics[:3, 3].reshape(3, 1).copy(),
-        flags=cv2.CALIB_ZERO_DISPARITY, alpha=0,
+        flags=cv2.CALIB_ZERO_DISPARITY,
+        alpha=0,
     )
     left_maps = cv2.initUndistortRectifyMap(left_k, left_d, r1, p1, size, cv2.CV_32FC1)
     right_maps = cv2.initUndistortRectifyMap(right_k, right_d, r2, p2, size, cv2.CV_32FC1)
@@ -112,8 +136,13 @@ def _rectify(camera: CameraModel, right: StereoCalibration) -> Rectification:
     pixels = np.stack([u.ravel(), v.ravel()], axis=-1).reshape(-1, 1, 2)
     rectified = cv2.undistortPoints(pixels, left_k, left_d, R=r1, P=p1).reshape(camera.height, camera.width, 2)
     return Rectification(
-        left_maps=left_maps, right_maps=right_maps, rectified_from_left=r1, focal_px=float(p1[0, 0]),
-        cx=float(p1[0, 2]), cy=float(p1[1, 2]), baseline_m=float(-p2[0, 3] / p2[0, 0]),
+        left_maps=left_maps,
+        right_maps=right_maps,
+        rectified_from_left=r1,
+        focal_px=float(p1[0, 0]),
+        cx=float(p1[0, 2]),
+        cy=float(p1[1, 2]),
+        baseline_m=float(-p2[0, 3] / p2[0, 0]),
         left_to_rectified=rectified.astype(np.float32),
     )
 
@@ -143,10 +172,16 @@ def disparity(left: np.ndarray, right: np.ndarray, *, params: StereoParams | Non
     block = params.block_size_px
     if params.matcher == "sgbm":
         matcher = cv2.StereoSGBM.create(
-            minDisparity=params.min_disparity_px, numDisparities=params.disparities_px, blockSize=block,
-            P1=8 * block * block, P2=32 * block * block, disp12MaxDiff=params.left_right_max_diff_px,
-            uniquenessRatio=params.uniqueness_percent, speckleWindowSize=params.speckle_window_px,
-            speckleRange=params.speckle_range_px, mode=cv2.StereoSGBM_MODE_SGBM_3WAY,
+            minDisparity=params.min_disparity_px,
+            numDisparities=params.disparities_px,
+            blockSize=block,
+            P1=8 * block * block,
+            P2=32 * block * block,
+            disp12MaxDiff=params.left_right_max_diff_px,
+            uniquenessRatio=params.uniqueness_percent,
+            speckleWindowSize=params.speckle_window_px,
+            speckleRange=params.speckle_range_px,
+            mode=cv2.StereoSGBM_MODE_SGBM_3WAY,
         )
     else:
         matcher = cv2.StereoBM.create(numDisparities=params.disparities_px, blockSize=block)
@@ -170,8 +205,9 @@ def depth_from_disparity(disparity_px: np.ndarray, *, focal_px: float, baseline_
     return depth
 
 
-def stereo_depth(left: np.ndarray, *, right: np.ndarray, camera: CameraModel,
-                 params: StereoParams | None = None) -> np.ndarray:
+def stereo_depth(
+    left: np.ndarray, *, right: np.ndarray, camera: CameraModel, params: StereoParams | None = None
+) -> np.ndarray:
     """(H, W) float32 depth in metres registered to the left image's own pixels, 0 where there is no match.
 
     left, right: (H, W, 3) uint8 RGB images of camera (the left) and camera.right, as recorded (not rectified).
@@ -185,8 +221,14 @@ def stereo_depth(left: np.ndarray, *, right: np.ndarray, camera: CameraModel,
     right_rect = cv2.remap(right, *rect.right_maps, cv2.INTER_LINEAR)
     d = disparity(left_rect, right_rect, params=params)
     # Back to the original left pixels; nearest, so that no depth is blended across an edge.
-    d_left = cv2.remap(d, rect.left_to_rectified[..., 0], rect.left_to_rectified[..., 1], cv2.INTER_NEAREST,
-                       borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    d_left = cv2.remap(
+        d,
+        rect.left_to_rectified[..., 0],
+        rect.left_to_rectified[..., 1],
+        cv2.INTER_NEAREST,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=np.nan,
+    )
     z_rect = depth_from_disparity(d_left, focal_px=rect.focal_px, baseline_m=rect.baseline_m)
     # A rectified point (x, y, z) in the left camera's own frame is R1^T (x, y, z); its depth is the last row.
     x = (rect.left_to_rectified[..., 0] - rect.cx) / rect.focal_px

@@ -1,13 +1,14 @@
 """The inspected structure fused from posed depth frames: a TSDF volume of bounded memory, shown as a coloured
 point cloud."""
+
 from __future__ import annotations
 
 import numpy as np
 
-from pipelines.errors import ParameterError
-from pipelines.frames import CameraModel
-from pipelines.geometry.backproject import pixel_to_camera
-from pipelines.geometry.poses import transform_points
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.geometry.backproject import pixel_to_camera
+from iiw.pipelines.geometry.poses import transform_points
 
 
 def _sum_by(groups: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
@@ -44,8 +45,14 @@ class TsdfVolume:
     colour of its samples, the mean of the measured surface points that fell in it, and when it was updated.
     """
 
-    def __init__(self, voxel_m: float = 0.01, truncation_m: float | None = None, stride: int = 6,
-                 max_voxels: int = 2_000_000, max_weight: float = 64.0):
+    def __init__(
+        self,
+        voxel_m: float = 0.01,
+        truncation_m: float | None = None,
+        stride: int = 6,
+        max_voxels: int = 2_000_000,
+        max_weight: float = 64.0,
+    ):
         if not voxel_m > 0:
             raise ParameterError(f"voxel_m must be a positive size in metres, not {voxel_m!r}")
         if not (isinstance(stride, int) and stride >= 1):
@@ -100,20 +107,39 @@ class TsdfVolume:
         n = len(unique)
         counts = np.bincount(inverse, minlength=n).astype(np.float32)
         frame_distance = (np.bincount(inverse, weights=distance, minlength=n) / counts).astype(np.float32)
-        frame_colour = np.column_stack([np.bincount(inverse, weights=sample_colour[:, k], minlength=n)
-                                        for k in range(3)]) / counts[:, None]
-        surface_sum = np.column_stack([np.bincount(inverse, weights=world[:, k] * on_surface, minlength=n)
-                                       for k in range(3)])
+        frame_colour = (
+            np.column_stack([np.bincount(inverse, weights=sample_colour[:, k], minlength=n) for k in range(3)])
+            / counts[:, None]
+        )
+        surface_sum = np.column_stack(
+            [np.bincount(inverse, weights=world[:, k] * on_surface, minlength=n) for k in range(3)]
+        )
         surface_count = np.bincount(inverse, weights=on_surface, minlength=n)
-        self._merge(unique, frame_distance, np.ones(n, np.float32), frame_colour.astype(np.float32),
-                    surface_sum.astype(np.float32), surface_count.astype(np.float32))
+        self._merge(
+            unique,
+            frame_distance,
+            np.ones(n, np.float32),
+            frame_colour.astype(np.float32),
+            surface_sum.astype(np.float32),
+            surface_count.astype(np.float32),
+        )
 
-    def _merge(self, keys: np.ndarray, distance: np.ndarray, weight: np.ndarray, colour: np.ndarray,
-               surface_sum: np.ndarray, surface_count: np.ndarray) -> None:
+    def _merge(
+        self,
+        keys: np.ndarray,
+        distance: np.ndarray,
+        weight: np.ndarray,
+        colour: np.ndarray,
+        surface_sum: np.ndarray,
+        surface_count: np.ndarray,
+    ) -> None:
         where = np.searchsorted(self._keys, keys)
         where_clipped = np.minimum(where, max(len(self._keys) - 1, 0))
-        known = (len(self._keys) > 0) & (self._keys[where_clipped] == keys) if len(self._keys) else np.zeros(
-            len(keys), dtype=bool)
+        known = (
+            (len(self._keys) > 0) & (self._keys[where_clipped] == keys)
+            if len(self._keys)
+            else np.zeros(len(keys), dtype=bool)
+        )
         at = where_clipped[known]
         w_old, w_new = self._weight[at], weight[known]
         total = w_old + w_new

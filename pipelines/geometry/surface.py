@@ -6,6 +6,7 @@ sigma_z = k z^2, which makes the noise of 1 / z the constant k: an ordinary leas
 depth is the right weighting, and an iteratively re-weighted one (Tukey's biweight) shrugs off outliers
 and the pixels that see into a crack or past an edge.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -3,6 +3,7 @@
 This package is the only part of the pipelines that opens files. `open_recording` validates a folder
 completely without decoding its images; `Recording.frames()` then decodes them one at a time.
 """
+
 from __future__ import annotations
 
 import json
@@ -14,9 +15,9 @@ from typing import Literal
 
 import numpy as np
 
-from pipelines.errors import RecordingError
-from pipelines.frames import CameraModel, Frame
-from pipelines.recordings.images import load_colour, load_depth
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.recordings.images import load_colour, load_depth
 
 Intrinsics = tuple[float, float, float, float]
 DEFECT_KINDS = ("crack", "scratch", "paint-chip")
@@ -116,9 +117,9 @@ def open_recording(
     """
     # The readers build Recording and FrameSource, so they import this package; importing them here,
     # once it is initialised, avoids a cycle.
-    from pipelines.recordings.dispatch import STREAMED_FORMATS, detect_streamed_format, open_streamed
-    from pipelines.recordings.native import read_native
-    from pipelines.recordings.tum import read_tum
+    from iiw.pipelines.recordings.dispatch import STREAMED_FORMATS, detect_streamed_format, open_streamed
+    from iiw.pipelines.recordings.native import read_native
+    from iiw.pipelines.recordings.tum import read_tum
 
     folder = Path(path)
     if not folder.exists():

@@ -4,6 +4,7 @@ rosbags reads ROS 1 bags and ROS 2 bag folders (those with metadata.yaml). A Rea
 librealsense is a lone SQLite file without metadata.yaml; it is read here straight from its `topics` and
 `messages` tables. Messages are always streamed in log-time order, never loaded together.
 """
+
 from __future__ import annotations
 
 import sqlite3
@@ -13,7 +14,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipelines.errors import RecordingError
+from iiw.pipelines.errors import RecordingError
 
 # What rosbags and SQLite raise for a file that is not a bag, truncated or corrupt; all become one RecordingError.
 _FORMAT_ERRORS = (ValueError, KeyError, IndexError, EOFError, OSError, UnicodeDecodeError, struct.error, sqlite3.Error)
@@ -107,11 +108,15 @@ def open_bag(path: Path) -> Iterator[BagSource]:
     """The bag at `path` opened for reading; RecordingError saying what is wrong if it cannot be read."""
     kind = bag_kind(path)
     if kind is None:
-        raise RecordingError(path, "is not a ROS bag: expected a .bag file, a ROS 2 bag folder with metadata.yaml, "
-                                   "or a .db3 file")
+        raise RecordingError(
+            path, "is not a ROS bag: expected a .bag file, a ROS 2 bag folder with metadata.yaml, or a .db3 file"
+        )
     if kind == "mcap":
-        raise RecordingError(path, "is an MCAP file without its metadata.yaml; rosbags reads MCAP inside a ROS 2 "
-                                   "bag folder, so ingest the folder that holds it and its metadata.yaml")
+        raise RecordingError(
+            path,
+            "is an MCAP file without its metadata.yaml; rosbags reads MCAP inside a ROS 2 "
+            "bag folder, so ingest the folder that holds it and its metadata.yaml",
+        )
     try:
         if kind == "db3":
             connection = sqlite3.connect(f"file:{path}?mode=ro", uri=True)

@@ -1,11 +1,12 @@
 """Which reader opens a recording that is not a native or TUM folder: ROS bags, RealSense, stereo, video."""
+
 from __future__ import annotations
 
 from pathlib import Path
 
-from pipelines.errors import RecordingError
-from pipelines.recordings import Intrinsics
-from pipelines.recordings.streamed import RecordingOptions, StreamedRecording
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.recordings import Intrinsics
+from iiw.pipelines.recordings.streamed import RecordingOptions, StreamedRecording
 
 STREAMED_FORMATS = ("rosbag", "realsense", "stereo", "video")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mpg", ".mpeg")
@@ -13,8 +14,8 @@ VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mpg", ".mpe
 
 def detect_streamed_format(path: Path) -> str | None:
     """The streamed format `path` looks like, or None (then it may be a native or TUM folder)."""
-    from pipelines.recordings.bagfile import bag_kind
-    from pipelines.recordings.stereo import is_stereo_folder
+    from iiw.pipelines.recordings.bagfile import bag_kind
+    from iiw.pipelines.recordings.stereo import is_stereo_folder
 
     if path.is_file() and path.suffix.lower() in VIDEO_SUFFIXES:
         return "video"
@@ -29,15 +30,16 @@ def detect_streamed_format(path: Path) -> str | None:
 
 
 def _has_realsense_topics(path: Path) -> bool:
-    from pipelines.recordings.bagfile import open_bag
-    from pipelines.recordings.realsense import is_realsense
+    from iiw.pipelines.recordings.bagfile import open_bag
+    from iiw.pipelines.recordings.realsense import is_realsense
 
     with open_bag(path) as source:
         return is_realsense(source.topics)
 
 
-def open_streamed(path: Path, *, format: str, intrinsics: Intrinsics | None,
-                  options: RecordingOptions | None) -> StreamedRecording:
+def open_streamed(
+    path: Path, *, format: str, intrinsics: Intrinsics | None, options: RecordingOptions | None
+) -> StreamedRecording:
     """Open `path` with the reader for `format` ('auto' guesses it); RecordingError if it is none of them."""
     options = options or RecordingOptions()
     if format == "auto":
@@ -45,19 +47,19 @@ def open_streamed(path: Path, *, format: str, intrinsics: Intrinsics | None,
         if format is None:
             raise RecordingError(path, "is not a recognisable recording")
     if format == "rosbag":
-        from pipelines.recordings.rosbag import read_rosbag
+        from iiw.pipelines.recordings.rosbag import read_rosbag
 
         return read_rosbag(path, intrinsics=intrinsics, options=options)
     if format == "realsense":
-        from pipelines.recordings.realsense import read_realsense
+        from iiw.pipelines.recordings.realsense import read_realsense
 
         return read_realsense(path, intrinsics=intrinsics, options=options)
     if format == "video":
-        from pipelines.recordings.video import read_video
+        from iiw.pipelines.recordings.video import read_video
 
         return read_video(path, intrinsics=intrinsics)
     if format == "stereo":
-        from pipelines.recordings.stereo import read_stereo
+        from iiw.pipelines.recordings.stereo import read_stereo
 
         return read_stereo(path, intrinsics=intrinsics, options=options)
     raise RecordingError(path, f"unknown format {format!r}")

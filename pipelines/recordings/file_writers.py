@@ -4,6 +4,7 @@
 Each writer builds its output under a hidden temporary name beside the target and renames it into place at the
 end, so a failed write never leaves a half-written recording under the requested name.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,10 +18,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipelines.errors import RecordingError
-from pipelines.frames import CameraModel, Frame, StereoCalibration
-from pipelines.geometry.poses import matrix_to_quaternion
-from pipelines.recordings.writers import Progress
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.frames import CameraModel, Frame, StereoCalibration
+from iiw.pipelines.geometry.poses import matrix_to_quaternion
+from iiw.pipelines.recordings.writers import Progress
 
 BAG_TIME_ORIGIN_S = 1_700_000_000.0
 ACIS_TOPICS = {
@@ -69,8 +70,9 @@ class _BagWriter:
             from rosbags.typesys import get_types_from_msg
 
             # rosbags' Noetic store lacks tf2_msgs; ROS 1 bags embed the definition, so readers need nothing.
-            self.store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
-                                                   "tf2_msgs/msg/TFMessage"))
+            self.store.register(
+                get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage")
+            )
         if self.ros2:
             from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -110,7 +112,11 @@ class _BagWriter:
         array = np.ascontiguousarray(array)
         height, width = array.shape[:2]
         return self.t("sensor_msgs/msg/Image")(
-            header=self.header(seconds, frame_id), height=height, width=width, encoding=encoding, is_bigendian=0,
+            header=self.header(seconds, frame_id),
+            height=height,
+            width=width,
+            encoding=encoding,
+            is_bigendian=0,
             step=width * (array.shape[2] if array.ndim == 3 else 1) * array.dtype.itemsize,
             data=np.frombuffer(array.tobytes(), dtype=np.uint8),
         )
@@ -118,8 +124,9 @@ class _BagWriter:
     def compressed(self, seconds: float, frame_id: str, rgb: np.ndarray, fmt: str):
         ok, encoded = cv2.imencode(f".{fmt}", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
         assert ok
-        return self.t("sensor_msgs/msg/CompressedImage")(header=self.header(seconds, frame_id), format=fmt,
-                                                         data=encoded.reshape(-1))
+        return self.t("sensor_msgs/msg/CompressedImage")(
+            header=self.header(seconds, frame_id), format=fmt, data=encoded.reshape(-1)
+        )
 
     def camera_info(self, seconds: float, frame_id: str, camera: CameraModel, *, right: bool = False):
         """CameraInfo of `camera`, or of its rectified right camera, whose P carries Tx = -fx B (REP 104)."""
@@ -128,8 +135,15 @@ class _BagWriter:
         k = np.array([lens.fx, 0, lens.cx, 0, lens.fy, lens.cy, 0, 0, 1], dtype=np.float64)
         p = np.array([lens.fx, 0, lens.cx, tx, 0, lens.fy, lens.cy, 0, 0, 0, 1, 0], dtype=np.float64)
         roi = self.t("sensor_msgs/msg/RegionOfInterest")(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
-        fields = dict(header=self.header(seconds, frame_id), height=camera.height, width=camera.width,
-                      distortion_model="plumb_bob", binning_x=0, binning_y=0, roi=roi)
+        fields = dict(
+            header=self.header(seconds, frame_id),
+            height=camera.height,
+            width=camera.width,
+            distortion_model="plumb_bob",
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+        )
         if self.ros2:
             return self.t("sensor_msgs/msg/CameraInfo")(d=np.zeros(5), k=k, r=np.eye(3).reshape(-1), p=p, **fields)
         return self.t("sensor_msgs/msg/CameraInfo")(D=np.zeros(5), K=k, R=np.eye(3).reshape(-1), P=p, **fields)
@@ -153,7 +167,8 @@ class _BagWriter:
 
     def tf(self, seconds: float, parent: str, child: str, matrix: np.ndarray):
         stamped = self.t("geometry_msgs/msg/TransformStamped")(
-            header=self.header(seconds, parent), child_frame_id=child, transform=self.transform(matrix))
+            header=self.header(seconds, parent), child_frame_id=child, transform=self.transform(matrix)
+        )
         return self.t("tf2_msgs/msg/TFMessage")(transforms=[stamped])
 
 
@@ -179,15 +194,19 @@ def write_ros_bag(
     Stamps are BAG_TIME_ORIGIN_S + frame.timestamp."""
     out = Path(out)
     with _staged_path(out) as staging, _BagWriter(staging, version=version, storage=storage) as bag:
-        bag.write("/tf_static", bag.tf(BAG_TIME_ORIGIN_S, BODY_FRAME, CAMERA_FRAME, camera.camera_to_body),
-                  BAG_TIME_ORIGIN_S)
+        bag.write(
+            "/tf_static", bag.tf(BAG_TIME_ORIGIN_S, BODY_FRAME, CAMERA_FRAME, camera.camera_to_body), BAG_TIME_ORIGIN_S
+        )
         count = 0
         for count, frame in enumerate(frames, start=1):
             t = BAG_TIME_ORIGIN_S + float(frame.timestamp)
             bag.write(ACIS_TOPICS["pose"], bag.pose_stamped(t, WORLD_FRAME, frame.body_to_world), t)
             bag.write(ACIS_TOPICS["camera_info"], bag.camera_info(t, CAMERA_FRAME, camera), t)
-            colour = (bag.image(t, CAMERA_FRAME, frame.colour, "rgb8") if colour_format == "raw"
-                      else bag.compressed(t, CAMERA_FRAME, frame.colour, colour_format))
+            colour = (
+                bag.image(t, CAMERA_FRAME, frame.colour, "rgb8")
+                if colour_format == "raw"
+                else bag.compressed(t, CAMERA_FRAME, frame.colour, colour_format)
+            )
             bag.write(ACIS_TOPICS["colour"] + ("" if colour_format == "raw" else "/compressed"), colour, t)
             if frame.depth is not None:
                 bag.write(ACIS_TOPICS["depth"], bag.image(t, CAMERA_FRAME, _depth_mm(frame), "16UC1"), t)
@@ -278,14 +297,21 @@ def write_video(out: Path, *, frames: Iterable[Frame], fps: float = 10.0, progre
 FILE_LAYOUTS = ("ros1", "ros2", "ros2-mcap", "realsense-bag", "realsense-db3", "video", "stereo")
 
 
-def write_file_recording(out: Path, *, layout: str, camera: CameraModel, frames: Iterable[Frame],
-                         progress: Progress | None = None) -> Path:
+def write_file_recording(
+    out: Path, *, layout: str, camera: CameraModel, frames: Iterable[Frame], progress: Progress | None = None
+) -> Path:
     """Write `frames` in one of FILE_LAYOUTS (see the writers above); `out` is the file or bag folder made."""
     if layout == "ros1":
         return write_ros_bag(out, camera=camera, frames=frames, version=1, progress=progress)
     if layout in ("ros2", "ros2-mcap"):
-        return write_ros_bag(out, camera=camera, frames=frames, version=2, progress=progress,
-                             storage="mcap" if layout == "ros2-mcap" else "sqlite3")
+        return write_ros_bag(
+            out,
+            camera=camera,
+            frames=frames,
+            version=2,
+            progress=progress,
+            storage="mcap" if layout == "ros2-mcap" else "sqlite3",
+        )
     if layout in ("realsense-bag", "realsense-db3"):
         return write_realsense(out, camera=camera, frames=frames, layout=layout.split("-")[1], progress=progress)
     if layout == "video":
@@ -295,11 +321,17 @@ def write_file_recording(out: Path, *, layout: str, camera: CameraModel, frames:
     raise RecordingError(out, f"unknown layout {layout!r}; expected one of {', '.join(FILE_LAYOUTS)}")
 
 
-def write_stereo(out: Path, *, camera: CameraModel, frames: Iterable[Frame], calibration: str = "kitti",
-                 progress: Progress | None = None) -> Path:
+def write_stereo(
+    out: Path,
+    *,
+    camera: CameraModel,
+    frames: Iterable[Frame],
+    calibration: str = "kitti",
+    progress: Progress | None = None,
+) -> Path:
     """Write a stereo folder: left/ and right/ PNGs, times.txt, poses.txt (body-to-world TUM lines) and the
     calibration of camera.right as KITTI calib.txt ('kitti') or OpenCV calibration.yaml ('opencv')."""
-    from pipelines.recordings.writers import _pose_line
+    from iiw.pipelines.recordings.writers import _pose_line
 
     out = Path(out)
     if camera.right is None:
@@ -324,11 +356,15 @@ def write_stereo(out: Path, *, camera: CameraModel, frames: Iterable[Frame], cal
         (staging / "poses.txt").write_text("".join(poses), encoding="utf-8")
         right = camera.right
         if calibration == "kitti":
+
             def row(fx, fy, cx, cy, tx):
                 return " ".join(f"{v:.12e}" for v in (fx, 0, cx, tx, 0, fy, cy, 0, 0, 0, 1, 0))
+
             (staging / "calib.txt").write_text(
                 f"P0: {row(camera.fx, camera.fy, camera.cx, camera.cy, 0.0)}\n"
-                f"P1: {row(right.fx, right.fy, right.cx, right.cy, -right.fx * right.baseline_m)}\n", encoding="utf-8")
+                f"P1: {row(right.fx, right.fy, right.cx, right.cy, -right.fx * right.baseline_m)}\n",
+                encoding="utf-8",
+            )
         else:
             storage = cv2.FileStorage(str(staging / "calibration.yaml"), cv2.FILE_STORAGE_WRITE)
             storage.write("K1", camera.matrix)

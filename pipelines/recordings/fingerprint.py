@@ -1,10 +1,11 @@
 """A recording's content fingerprint, so that ingesting the same recording twice is noticed."""
+
 from __future__ import annotations
 
 import hashlib
 from pathlib import Path
 
-from pipelines.errors import RecordingError
+from iiw.pipelines.errors import RecordingError
 
 _BLOCK = 1 << 20
 
@@ -21,8 +22,11 @@ def recording_fingerprint(path: str | Path) -> str:
         if root.is_file():
             files = [root]
         else:
-            files = sorted(p for p in root.rglob("*") if p.is_file()
-                           and not any(part.startswith(".") for part in p.relative_to(root).parts))
+            files = sorted(
+                p
+                for p in root.rglob("*")
+                if p.is_file() and not any(part.startswith(".") for part in p.relative_to(root).parts)
+            )
         for file in files:
             if file is not root:
                 name = file.relative_to(root).as_posix().encode()

@@ -1,4 +1,5 @@
 """Decoding the colour and depth images of a recording, with one clear error per bad file."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipelines.errors import RecordingError
+from iiw.pipelines.errors import RecordingError
 
 
 def _decode(path: Path) -> np.ndarray:
@@ -31,9 +32,7 @@ def image_size(path: Path) -> tuple[int, int]:
 
 def _check_size(path: Path, image: np.ndarray, *, width: int, height: int) -> None:
     if image.shape[:2] != (height, width):
-        raise RecordingError(
-            path, f"is {image.shape[1]}x{image.shape[0]} pixels, but the camera is {width}x{height}"
-        )
+        raise RecordingError(path, f"is {image.shape[1]}x{image.shape[0]} pixels, but the camera is {width}x{height}")
 
 
 def load_colour(path: Path, *, width: int, height: int) -> np.ndarray:

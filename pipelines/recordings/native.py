@@ -1,15 +1,16 @@
 """IIW's native flight format: manifest.json, colour/ and depth/ images, poses.txt (docs/flight-format.md)."""
+
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
-from pipelines.errors import ParameterError, RecordingError
-from pipelines.frames import CameraModel, StereoCalibration
-from pipelines.geometry.rigs import RIG_PRESETS, compose_chain
-from pipelines.recordings import FrameSource, Intrinsics, Recording, is_number, read_ground_truth, read_json_object
-from pipelines.recordings.tum import POSE_TOLERANCE_S, read_distortion, read_pose_file
+from iiw.pipelines.errors import ParameterError, RecordingError
+from iiw.pipelines.frames import CameraModel, StereoCalibration
+from iiw.pipelines.geometry.rigs import RIG_PRESETS, compose_chain
+from iiw.pipelines.recordings import FrameSource, Intrinsics, Recording, is_number, read_ground_truth, read_json_object
+from iiw.pipelines.recordings.tum import POSE_TOLERANCE_S, read_distortion, read_pose_file
 
 MANIFEST_FORMAT = "iiw-flight"
 MANIFEST_VERSION = 1
@@ -67,11 +68,15 @@ def _stereo(path: Path, right: dict) -> StereoCalibration:
         raise RecordingError(path, f"camera 'right' 'baseline_m' must be positive, not {baseline!r}")
     extrinsics = right.get("right_from_left")
     return StereoCalibration(
-        fx=float(right["fx"]), fy=float(right["fy"]), cx=float(right["cx"]), cy=float(right["cy"]),
+        fx=float(right["fx"]),
+        fy=float(right["fy"]),
+        cx=float(right["cx"]),
+        cy=float(right["cy"]),
         baseline_m=float(baseline),
         distortion=read_distortion(path, right.get("distortion"), "camera 'right' 'distortion'"),
-        right_from_left=None if extrinsics is None else _rigid_transform(
-            path, extrinsics, "camera 'right' 'right_from_left'"),
+        right_from_left=None
+        if extrinsics is None
+        else _rigid_transform(path, extrinsics, "camera 'right' 'right_from_left'"),
     )
 
 
@@ -165,8 +170,9 @@ def read_native(folder: Path, *, intrinsics: Intrinsics | None = None, pose_time
             raise RecordingError(
                 track.path, f"has no pose within {POSE_TOLERANCE_S} s of frame {number} (t = {timestamp})"
             )
-        sources.append(FrameSource(timestamp=float(timestamp), colour=colour, depth=depth, body_to_world=pose,
-                                   right=right))
+        sources.append(
+            FrameSource(timestamp=float(timestamp), colour=colour, depth=depth, body_to_world=pose, right=right)
+        )
 
     return Recording(
         path=folder,

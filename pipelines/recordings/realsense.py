@@ -10,6 +10,7 @@ Layout (both the ROS 1 .bag and the lone SQLite .db3 of newer librealsense):
 Timestamps are the bag's log times (the pose stream has no header). Depth is registered to the colour camera with
 the two streams' intrinsics and extrinsics, so frames carry depth in colour pixels as every reader's do.
 """
+
 from __future__ import annotations
 
 import re
@@ -17,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from pipelines.errors import RecordingError
-from pipelines.frames import CameraModel
-from pipelines.recordings import Intrinsics
-from pipelines.recordings.bagfile import BagSource, open_bag
-from pipelines.recordings.ros_messages import MessageError, camera_info, transform_matrix
-from pipelines.recordings.rosbag import (
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.recordings import Intrinsics
+from iiw.pipelines.recordings.bagfile import BagSource, open_bag
+from iiw.pipelines.recordings.ros_messages import MessageError, camera_info, transform_matrix
+from iiw.pipelines.recordings.rosbag import (
     DEFAULT_METRES_PER_UNIT,
     Streams,
     check_encodings,
@@ -31,7 +32,7 @@ from pipelines.recordings.rosbag import (
     stream_frames,
     track_from,
 )
-from pipelines.recordings.streamed import RecordingOptions, StreamedRecording
+from iiw.pipelines.recordings.streamed import RecordingOptions, StreamedRecording
 
 _STREAM = re.compile(r"^/device_0/sensor_(\d+)/(Color|Depth|Infrared)_(\d+)/image/data$")
 _POSE = re.compile(r"^/device_0/sensor_\d+/Pose_\d+/pose/transform/data$")
@@ -51,12 +52,14 @@ def _stream(source: BagSource, kind: str, wanted: str | None, flag: str) -> str 
     found = [name for name in source.topics if (m := _STREAM.match(name)) and m.group(2) == kind]
     if wanted is not None:
         if wanted not in source.topics:
-            raise RecordingError(source.path, f"has no topic {wanted} ({flag}); RealSense streams: "
-                                              f"{', '.join(sorted(found)) or 'none'}")
+            raise RecordingError(
+                source.path, f"has no topic {wanted} ({flag}); RealSense streams: {', '.join(sorted(found)) or 'none'}"
+            )
         return wanted
     if len(found) > 1:
-        raise RecordingError(source.path,
-                             f"has several {kind} streams ({', '.join(sorted(found))}); choose with {flag}")
+        raise RecordingError(
+            source.path, f"has several {kind} streams ({', '.join(sorted(found))}); choose with {flag}"
+        )
     return found[0] if found else None
 
 
@@ -64,8 +67,9 @@ def _root(image_topic: str) -> str:
     return image_topic.removesuffix("/image/data")
 
 
-def read_realsense(path: Path, *, intrinsics: Intrinsics | None = None,
-                   options: RecordingOptions = RecordingOptions()) -> StreamedRecording:
+def read_realsense(
+    path: Path, *, intrinsics: Intrinsics | None = None, options: RecordingOptions = RecordingOptions()
+) -> StreamedRecording:
     """Validate and index a RealSense .bag or .db3; frames() decodes it message by message."""
     with open_bag(path) as source:
         if not is_realsense(source.topics):
@@ -73,41 +77,62 @@ def read_realsense(path: Path, *, intrinsics: Intrinsics | None = None,
         colour = _stream(source, "Color", options.colour_topic, "--colour-topic")
         depth = _stream(source, "Depth", options.depth_topic, "--depth-topic")
         if colour is None:
-            raise RecordingError(path, "has no Color stream; IIW needs colour images (a depth-only recording "
-                                       "has nothing to detect cracks on)")
+            raise RecordingError(
+                path,
+                "has no Color stream; IIW needs colour images (a depth-only recording has nothing to detect cracks on)",
+            )
         poses = [n for n in source.topics if _POSE.match(n)]
         if options.pose_topic is not None and options.pose_topic not in source.topics:
-            raise RecordingError(path, f"has no topic {options.pose_topic} (--pose-topic); pose streams: "
-                                       f"{', '.join(poses) or 'none'}")
+            raise RecordingError(
+                path, f"has no topic {options.pose_topic} (--pose-topic); pose streams: {', '.join(poses) or 'none'}"
+            )
         pose_topic = options.pose_topic or (poses[0] if len(poses) == 1 else None)
         units = [n for n in source.topics if _UNITS.match(n)]
-        extra = tuple(n for n in source.topics if n.startswith((_root(colour) + "/", *(
-            [_root(depth) + "/"] if depth else []))) and "/image/" not in n) + tuple(units)
+        extra = tuple(
+            n
+            for n in source.topics
+            if n.startswith((_root(colour) + "/", *([_root(depth) + "/"] if depth else []))) and "/image/" not in n
+        ) + tuple(units)
         streams = Streams(colour, depth, None, log_stamp, DEFAULT_METRES_PER_UNIT)
-        index = index_bag(source, streams, info_topic=None, pose_topic=pose_topic, body_frame=None,
-                          extra_topics=extra)
+        index = index_bag(source, streams, info_topic=None, pose_topic=pose_topic, body_frame=None, extra_topics=extra)
         types = {name: t.msgtype for name, t in source.topics.items()}
     metres_per_unit = _depth_units(path, index.extra, units, options)
     streams = Streams(colour, depth, None, log_stamp, metres_per_unit)
     check_encodings(path, streams, index, types)
-    colour_camera = _stream_camera(path, index.extra, colour, intrinsics=intrinsics, options=options,
-                                   depth_scale=1.0 / metres_per_unit)
+    colour_camera = _stream_camera(
+        path, index.extra, colour, intrinsics=intrinsics, options=options, depth_scale=1.0 / metres_per_unit
+    )
     align = None
     if depth is not None:
-        depth_camera = _stream_camera(path, index.extra, depth, intrinsics=None, options=options,
-                                      depth_scale=1.0 / metres_per_unit)
+        depth_camera = _stream_camera(
+            path, index.extra, depth, intrinsics=None, options=options, depth_scale=1.0 / metres_per_unit
+        )
         depth_to_colour = _extrinsic(path, index.extra, depth, colour)
         if not _same_view(depth_camera, colour_camera, depth_to_colour):
+
             def align(metres, _d=depth_camera, _c=colour_camera, _x=depth_to_colour):
                 return register_depth(metres, depth_camera=_d, colour_camera=_c, depth_to_colour=_x)
+
     track, warnings = track_from(index, path=path, topic=pose_topic)
     planned, skipped, plan_warnings = plan_frames(index, streams, track=track, path=path)
     return StreamedRecording(
-        path=path, format="realsense", name=path.stem, structure={"kind": "scene", "identifier": path.stem},
-        camera=colour_camera, skipped=skipped, ground_truth=None, sources=(), planned=len(planned),
+        path=path,
+        format="realsense",
+        name=path.stem,
+        structure={"kind": "scene", "identifier": path.stem},
+        camera=colour_camera,
+        skipped=skipped,
+        ground_truth=None,
+        sources=(),
+        planned=len(planned),
         warnings=tuple(warnings + plan_warnings),
-        topics={"colour": colour, "depth": depth, "right": None, "camera_info": f"{_root(colour)}/info/camera_info",
-                "pose": pose_topic},
+        topics={
+            "colour": colour,
+            "depth": depth,
+            "right": None,
+            "camera_info": f"{_root(colour)}/info/camera_info",
+            "pose": pose_topic,
+        },
         reader=lambda: stream_frames(path, streams, planned, camera=colour_camera, depth_to_colour=align),
     )
 
@@ -125,8 +150,9 @@ def _depth_units(path: Path, extra: dict, units: list[str], options: RecordingOp
     return DEFAULT_METRES_PER_UNIT
 
 
-def _stream_camera(path: Path, extra: dict, image_topic: str, *, intrinsics, options: RecordingOptions,
-                   depth_scale: float) -> CameraModel:
+def _stream_camera(
+    path: Path, extra: dict, image_topic: str, *, intrinsics, options: RecordingOptions, depth_scale: float
+) -> CameraModel:
     topic = f"{_root(image_topic)}/info/camera_info"
     messages = extra.get(topic, [])
     if not messages and intrinsics is None:
@@ -139,13 +165,22 @@ def _stream_camera(path: Path, extra: dict, image_topic: str, *, intrinsics, opt
         raise RecordingError(path, f"has no {topic}, which IIW needs for the image size")
     fx, fy, cx, cy = intrinsics or (info["fx"], info["fy"], info["cx"], info["cy"])
     rig = np.eye(4) if options.camera_to_body is None else np.asarray(options.camera_to_body, dtype=np.float64)
-    return CameraModel(fx=float(fx), fy=float(fy), cx=float(cx), cy=float(cy), width=info["width"],
-                       height=info["height"], depth_scale=depth_scale, camera_to_body=rig,
-                       distortion=info["distortion"])
+    return CameraModel(
+        fx=float(fx),
+        fy=float(fy),
+        cx=float(cx),
+        cy=float(cy),
+        width=info["width"],
+        height=info["height"],
+        depth_scale=depth_scale,
+        camera_to_body=rig,
+        distortion=info["distortion"],
+    )
 
 
 def _extrinsic(path: Path, extra: dict, depth: str, colour: str) -> np.ndarray:
     """(4, 4) depth-camera -> colour-camera transform from the streams' tf/<ref> topics (both to one reference)."""
+
     def to_reference(image_topic: str) -> dict[str, np.ndarray]:
         found = {}
         for topic, messages in extra.items():
@@ -167,13 +202,16 @@ def _extrinsic(path: Path, extra: dict, depth: str, colour: str) -> np.ndarray:
 
 
 def _same_view(depth: CameraModel, colour: CameraModel, depth_to_colour: np.ndarray) -> bool:
-    same_intrinsics = np.allclose([depth.fx, depth.fy, depth.cx, depth.cy, depth.width, depth.height],
-                                  [colour.fx, colour.fy, colour.cx, colour.cy, colour.width, colour.height])
+    same_intrinsics = np.allclose(
+        [depth.fx, depth.fy, depth.cx, depth.cy, depth.width, depth.height],
+        [colour.fx, colour.fy, colour.cx, colour.cy, colour.width, colour.height],
+    )
     return same_intrinsics and np.allclose(depth_to_colour, np.eye(4), atol=1e-9)
 
 
-def register_depth(depth: np.ndarray, *, depth_camera: CameraModel, colour_camera: CameraModel,
-                   depth_to_colour: np.ndarray) -> np.ndarray:
+def register_depth(
+    depth: np.ndarray, *, depth_camera: CameraModel, colour_camera: CameraModel, depth_to_colour: np.ndarray
+) -> np.ndarray:
     """Depth (H_d, W_d) float32 metres seen by `depth_camera`, re-projected into `colour_camera`'s pixels.
 
     Each valid depth pixel is lifted to 3D, moved by depth_to_colour (4, 4) and projected to the nearest colour
@@ -181,8 +219,9 @@ def register_depth(depth: np.ndarray, *, depth_camera: CameraModel, colour_camer
     """
     rows, cols = np.nonzero(depth > 0)
     z = depth[rows, cols].astype(np.float64)
-    points = np.stack([(cols - depth_camera.cx) / depth_camera.fx * z, (rows - depth_camera.cy) / depth_camera.fy * z,
-                       z], axis=1)
+    points = np.stack(
+        [(cols - depth_camera.cx) / depth_camera.fx * z, (rows - depth_camera.cy) / depth_camera.fy * z, z], axis=1
+    )
     moved = points @ depth_to_colour[:3, :3].T + depth_to_colour[:3, 3]
     ahead = moved[:, 2] > 0
     moved = moved[ahead]

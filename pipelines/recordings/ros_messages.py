@@ -4,6 +4,7 @@ Images: sensor_msgs/Image (rgb8, bgr8, rgba8, bgra8, mono8, mono16, 8UC1, 8UC3, 
 sensor_msgs/CompressedImage (JPEG or PNG; image_transport's compressedDepth). Poses: geometry_msgs/PoseStamped,
 PoseWithCovarianceStamped, TransformStamped, Transform, nav_msgs/Odometry and tf2_msgs/TFMessage.
 """
+
 from __future__ import annotations
 
 import struct
@@ -11,7 +12,7 @@ import struct
 import cv2
 import numpy as np
 
-from pipelines.geometry.poses import pose_matrix
+from iiw.pipelines.geometry.poses import pose_matrix
 
 IMAGE = "sensor_msgs/msg/Image"
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -26,8 +27,19 @@ POSE_TYPES = (
 TF = "tf2_msgs/msg/TFMessage"
 IMAGE_TYPES = (IMAGE, COMPRESSED)
 
-_CHANNELS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1, "8UC3": 3, "8UC4": 4,
-             "mono16": 1, "16UC1": 1, "32FC1": 1}
+_CHANNELS = {
+    "rgb8": 3,
+    "bgr8": 3,
+    "rgba8": 4,
+    "bgra8": 4,
+    "mono8": 1,
+    "8UC1": 1,
+    "8UC3": 3,
+    "8UC4": 4,
+    "mono16": 1,
+    "16UC1": 1,
+    "32FC1": 1,
+}
 _SAMPLE = {"mono16": np.uint16, "16UC1": np.uint16, "32FC1": np.float32}
 COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8", "8UC1", "8UC3", "8UC4", "mono16")
 DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
@@ -82,7 +94,8 @@ def decode_colour(message, msgtype: str) -> np.ndarray:
     else:
         if message.encoding not in COLOUR_ENCODINGS:
             raise MessageError(
-                f"has encoding {message.encoding!r}, not a colour encoding ({', '.join(COLOUR_ENCODINGS)})")
+                f"has encoding {message.encoding!r}, not a colour encoding ({', '.join(COLOUR_ENCODINGS)})"
+            )
         image = _raw_image(message)
         order = "bgr" if message.encoding.startswith("bgr") else "rgb"
     if image.dtype == np.uint16:
@@ -104,7 +117,8 @@ def decode_depth(message, msgtype: str, *, metres_per_unit: float) -> np.ndarray
     else:
         if message.encoding not in DEPTH_ENCODINGS:
             raise MessageError(
-                f"has encoding {message.encoding!r}, not a depth encoding ({', '.join(DEPTH_ENCODINGS)})")
+                f"has encoding {message.encoding!r}, not a depth encoding ({', '.join(DEPTH_ENCODINGS)})"
+            )
         image = _raw_image(message)
     if image.ndim != 2:
         raise MessageError("is a depth image with more than one channel")
@@ -153,8 +167,16 @@ def camera_info(message) -> dict:
         raise MessageError("is a CameraInfo with non-finite distortion coefficients")
     # plumb_bob and rational_polynomial are OpenCV's own coefficient order; all-zero means an ideal pinhole.
     distortion = tuple(float(v) for v in d) if np.any(d) else ()
-    return {"fx": float(k[0]), "fy": float(k[4]), "cx": float(k[2]), "cy": float(k[5]), "width": width,
-            "height": height, "frame_id": message.header.frame_id, "distortion": distortion}
+    return {
+        "fx": float(k[0]),
+        "fy": float(k[4]),
+        "cx": float(k[2]),
+        "cy": float(k[5]),
+        "width": width,
+        "height": height,
+        "frame_id": message.header.frame_id,
+        "distortion": distortion,
+    }
 
 
 def transform_matrix(transform) -> np.ndarray:
@@ -178,8 +200,12 @@ def pose_of(message, msgtype: str) -> tuple[float | None, np.ndarray, str | None
         child = getattr(message, "child_frame_id", None) or None
         return stamp_seconds(message.header.stamp), transform_matrix(message.pose.pose), message.header.frame_id, child
     if msgtype == "geometry_msgs/msg/TransformStamped":
-        return (stamp_seconds(message.header.stamp), transform_matrix(message.transform), message.header.frame_id,
-                message.child_frame_id)
+        return (
+            stamp_seconds(message.header.stamp),
+            transform_matrix(message.transform),
+            message.header.frame_id,
+            message.child_frame_id,
+        )
     if msgtype == "geometry_msgs/msg/Transform":
         return None, transform_matrix(message), None, None
     raise MessageError(f"is a {msgtype}, not a pose message")

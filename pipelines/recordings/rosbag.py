@@ -6,6 +6,7 @@ the camera_info, the poses and tf, and plans the frames: each colour image with 
 nearest in time and the pose interpolated to its stamp. The second (frames()) decodes the images and yields the
 planned frames in order, holding only the few messages between a colour image and its partners.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
@@ -14,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from pipelines.errors import RecordingError
-from pipelines.frames import CameraModel, Frame, StereoCalibration
-from pipelines.geometry.poses import interpolate_pose
-from pipelines.recordings import Intrinsics
-from pipelines.recordings.bagfile import BagSource, open_bag
-from pipelines.recordings.ros_messages import (
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.frames import CameraModel, Frame, StereoCalibration
+from iiw.pipelines.geometry.poses import interpolate_pose
+from iiw.pipelines.recordings import Intrinsics
+from iiw.pipelines.recordings.bagfile import BagSource, open_bag
+from iiw.pipelines.recordings.ros_messages import (
     CAMERA_INFO,
     COLOUR_ENCODINGS,
     COMPRESSED,
@@ -37,7 +38,7 @@ from pipelines.recordings.ros_messages import (
     stamp_seconds,
     transform_matrix,
 )
-from pipelines.recordings.streamed import RecordingOptions, StreamedRecording, clock_warnings
+from iiw.pipelines.recordings.streamed import RecordingOptions, StreamedRecording, clock_warnings
 
 DEPTH_TOLERANCE_S = 0.02
 POSE_TOLERANCE_S = 0.05
@@ -82,8 +83,17 @@ def message_error(path: Path, topic: str, number: int, error: MessageError) -> R
 # ---- choosing topics ---------------------------------------------------------------------------------------
 
 
-def _choose(source: BagSource, wanted: str | None, *, role: str, flag: str, types: tuple[str, ...],
-            candidates: list[str], preferred: tuple[str, ...], required: bool) -> str | None:
+def _choose(
+    source: BagSource,
+    wanted: str | None,
+    *,
+    role: str,
+    flag: str,
+    types: tuple[str, ...],
+    candidates: list[str],
+    preferred: tuple[str, ...],
+    required: bool,
+) -> str | None:
     """The topic for `role`: the flag's, else the only candidate, else a preferred (ACIS) name among them."""
     if wanted is not None:
         topic = source.topics.get(wanted)
@@ -99,8 +109,9 @@ def _choose(source: BagSource, wanted: str | None, *, role: str, flag: str, type
             return name
     if not candidates:
         if required:
-            raise RecordingError(source.path, f"has no {role} topic ({' or '.join(types)}); its topics are "
-                                              f"{_listing(source)}")
+            raise RecordingError(
+                source.path, f"has no {role} topic ({' or '.join(types)}); its topics are {_listing(source)}"
+            )
         return None
     raise RecordingError(source.path, f"has several {role} topics ({', '.join(candidates)}); choose one with {flag}")
 
@@ -131,14 +142,46 @@ def choose_topics(source: BagSource, options: RecordingOptions) -> tuple[str, st
     colour, depth, right = _image_roles(source)
     poses = [t.name for t in source.topics.values() if t.msgtype in POSE_TYPES and t.count]
     tf_topics = [t.name for t in source.topics.values() if t.msgtype == TF and t.name != "/tf_static" and t.count]
-    chosen_colour = _choose(source, options.colour_topic, role="colour image", flag="--colour-topic",
-                            types=IMAGE_TYPES, candidates=colour, preferred=ACIS_COLOUR, required=True)
-    chosen_depth = _choose(source, options.depth_topic, role="depth image", flag="--depth-topic", types=IMAGE_TYPES,
-                           candidates=depth, preferred=ACIS_DEPTH, required=False)
-    chosen_right = _choose(source, options.right_topic, role="right image", flag="--right-topic", types=IMAGE_TYPES,
-                           candidates=right, preferred=(), required=False)
-    chosen_pose = _choose(source, options.pose_topic, role="pose", flag="--pose-topic", types=(*POSE_TYPES, TF),
-                          candidates=poses or tf_topics, preferred=ACIS_POSE, required=False)
+    chosen_colour = _choose(
+        source,
+        options.colour_topic,
+        role="colour image",
+        flag="--colour-topic",
+        types=IMAGE_TYPES,
+        candidates=colour,
+        preferred=ACIS_COLOUR,
+        required=True,
+    )
+    chosen_depth = _choose(
+        source,
+        options.depth_topic,
+        role="depth image",
+        flag="--depth-topic",
+        types=IMAGE_TYPES,
+        candidates=depth,
+        preferred=ACIS_DEPTH,
+        required=False,
+    )
+    chosen_right = _choose(
+        source,
+        options.right_topic,
+        role="right image",
+        flag="--right-topic",
+        types=IMAGE_TYPES,
+        candidates=right,
+        preferred=(),
+        required=False,
+    )
+    chosen_pose = _choose(
+        source,
+        options.pose_topic,
+        role="pose",
+        flag="--pose-topic",
+        types=(*POSE_TYPES, TF),
+        candidates=poses or tf_topics,
+        preferred=ACIS_POSE,
+        required=False,
+    )
     return chosen_colour, chosen_depth, chosen_right, chosen_pose
 
 
@@ -146,8 +189,16 @@ def _camera_info_topic(source: BagSource, colour: str, wanted: str | None) -> st
     """The colour topic's camera_info: the flag's, else the image topic's sibling 'camera_info', else the only one."""
     infos = [t.name for t in source.topics.values() if t.msgtype == CAMERA_INFO and t.count]
     if wanted is not None:
-        return _choose(source, wanted, role="camera_info", flag="--camera-info-topic", types=(CAMERA_INFO,),
-                       candidates=infos, preferred=(), required=True)
+        return _choose(
+            source,
+            wanted,
+            role="camera_info",
+            flag="--camera-info-topic",
+            types=(CAMERA_INFO,),
+            candidates=infos,
+            preferred=(),
+            required=True,
+        )
     parts = colour.rstrip("/").split("/")
     for keep in range(len(parts) - 1, 0, -1):
         sibling = "/".join(parts[:keep]) + "/camera_info"
@@ -212,8 +263,9 @@ class TransformTree:
         return None
 
 
-def _read_tf(message, tree: TransformTree | None, *, path: Path, topic: str,
-             number: int) -> list[tuple[float, str, str, np.ndarray]]:
+def _read_tf(
+    message, tree: TransformTree | None, *, path: Path, topic: str, number: int
+) -> list[tuple[float, str, str, np.ndarray]]:
     """(stamp, parent, child, child-to-parent) of each transform of a TFMessage, added to `tree` if given."""
     out = []
     for transform in message.transforms:
@@ -221,8 +273,14 @@ def _read_tf(message, tree: TransformTree | None, *, path: Path, topic: str,
             matrix = transform_matrix(transform.transform)
         except MessageError as error:
             raise message_error(path, topic, number, error) from None
-        out.append((stamp_seconds(transform.header.stamp), transform.header.frame_id.strip("/"),
-                    transform.child_frame_id.strip("/"), matrix))
+        out.append(
+            (
+                stamp_seconds(transform.header.stamp),
+                transform.header.frame_id.strip("/"),
+                transform.child_frame_id.strip("/"),
+                matrix,
+            )
+        )
         if tree is not None:
             tree.add(transform.header.frame_id, transform.child_frame_id, matrix)
     return out
@@ -246,14 +304,22 @@ class BagIndex:
     extra: dict[str, list[tuple[int, object]]]
 
 
-def index_bag(source: BagSource, streams: Streams, *, info_topic: str | None, pose_topic: str | None,
-              body_frame: str | None, extra_topics: tuple[str, ...] = ()) -> BagIndex:
+def index_bag(
+    source: BagSource,
+    streams: Streams,
+    *,
+    info_topic: str | None,
+    pose_topic: str | None,
+    body_frame: str | None,
+    extra_topics: tuple[str, ...] = (),
+) -> BagIndex:
     """One pass over the chosen topics (plus tf_static and `extra_topics`, whose messages are kept whole)."""
     images = [t for t in (streams.colour, streams.depth, streams.right) if t]
     static = [name for name, t in source.topics.items() if t.msgtype == TF and name.endswith("tf_static")]
     wanted = {*images, *static, *extra_topics, *(t for t in (info_topic, pose_topic) if t)}
-    index = BagIndex({t: [] for t in images}, {}, None, [], [], None, TransformTree(), None,
-                     {t: [] for t in extra_topics})
+    index = BagIndex(
+        {t: [] for t in images}, {}, None, [], [], None, TransformTree(), None, {t: [] for t in extra_topics}
+    )
     pose_type = source.topics[pose_topic].msgtype if pose_topic else None
     tf_poses: list[tuple[float, str, str, np.ndarray]] = []
     numbers = dict.fromkeys(wanted, 0)
@@ -294,15 +360,19 @@ def _tf_track(index: BagIndex, samples, *, body_frame: str | None, path: Path, t
     mine = [(stamp, matrix) for stamp, _parent, frame, matrix in samples if frame == child]
     if not mine:
         children = sorted({frame for _s, _p, frame, _m in samples}) or ["none"]
-        raise RecordingError(path, f"tf topic {topic} has no transform to body frame {child!r} (children: "
-                                   f"{', '.join(children)}); name it with --body-frame")
+        raise RecordingError(
+            path,
+            f"tf topic {topic} has no transform to body frame {child!r} (children: "
+            f"{', '.join(children)}); name it with --body-frame",
+        )
     index.pose_stamps = [s for s, _ in mine]
     index.pose_values = [m for _, m in mine]
     index.pose_child = child
 
 
-def plan_frames(index: BagIndex, streams: Streams, *, track: PoseTrack | None, path: Path
-                ) -> tuple[list[PlannedFrame], int, list[str]]:
+def plan_frames(
+    index: BagIndex, streams: Streams, *, track: PoseTrack | None, path: Path
+) -> tuple[list[PlannedFrame], int, list[str]]:
     """Pair each colour message with depth, right image and pose; (frames, skipped count, warnings)."""
     colour_stamps = index.stamps[streams.colour]
     kept, warnings = clock_warnings(colour_stamps, what=f"colour topic {streams.colour}")
@@ -331,11 +401,16 @@ def plan_frames(index: BagIndex, streams: Streams, *, track: PoseTrack | None, p
         skipped += no_right
         warnings.append(f"skipped {no_right} colour frame(s) with no right image within {DEPTH_TOLERANCE_S} s")
     if no_depth:
-        warnings.append(f"{no_depth} frame(s) have no depth image within {DEPTH_TOLERANCE_S} s "
-                        "(their detections are stored but not located)")
+        warnings.append(
+            f"{no_depth} frame(s) have no depth image within {DEPTH_TOLERANCE_S} s "
+            "(their detections are stored but not located)"
+        )
     if not planned:
-        raise RecordingError(path, f"has {len(colour_stamps)} colour image(s) on {streams.colour} but none with a pose"
-                                   f" within {POSE_TOLERANCE_S} s" + (" and a right image" if streams.right else ""))
+        raise RecordingError(
+            path,
+            f"has {len(colour_stamps)} colour image(s) on {streams.colour} but none with a pose"
+            f" within {POSE_TOLERANCE_S} s" + (" and a right image" if streams.right else ""),
+        )
     return planned, skipped, warnings
 
 
@@ -349,13 +424,22 @@ def _nearest(times: np.ndarray, stamp: float) -> int | None:
 # ---- the second pass ---------------------------------------------------------------------------------------
 
 
-def stream_frames(path: Path, streams: Streams, planned: list[PlannedFrame], *, camera: CameraModel,
-                  depth_to_colour: Callable[[np.ndarray], np.ndarray] | None = None) -> Iterator[Frame]:
+def stream_frames(
+    path: Path,
+    streams: Streams,
+    planned: list[PlannedFrame],
+    *,
+    camera: CameraModel,
+    depth_to_colour: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> Iterator[Frame]:
     """Decode the planned frames in order, keeping only messages a later frame still needs."""
     last_use: dict[tuple[str, int], int] = {}
     for position, frame in enumerate(planned):
-        for topic, number in ((streams.colour, frame.colour), (streams.depth, frame.depth),
-                              (streams.right, frame.right)):
+        for topic, number in (
+            (streams.colour, frame.colour),
+            (streams.depth, frame.depth),
+            (streams.right, frame.right),
+        ):
             if topic and number is not None:
                 last_use[(topic, number)] = position
     held: dict[tuple[str, int], object] = {}
@@ -391,8 +475,11 @@ def _decode_frame(path, position, frame, streams, held, camera, depth_to_colour)
             raise message_error(path, topic, number, error) from None
         expected = (camera.height, camera.width)
         if image.shape[:2] != expected and not (decode is _depth and depth_to_colour is not None):
-            raise RecordingError(path, f"topic {topic} message {number} is {image.shape[1]}x{image.shape[0]} pixels, "
-                                       f"but the camera is {camera.width}x{camera.height}")
+            raise RecordingError(
+                path,
+                f"topic {topic} message {number} is {image.shape[1]}x{image.shape[0]} pixels, "
+                f"but the camera is {camera.width}x{camera.height}",
+            )
         return image
 
     def _depth(message, msgtype):
@@ -403,31 +490,48 @@ def _decode_frame(path, position, frame, streams, held, camera, depth_to_colour)
     if depth is not None and depth_to_colour is not None:
         depth = depth_to_colour(depth)
     right = None if frame.right is None else part(streams.right, frame.right, decode_colour)
-    return Frame(index=position, timestamp=frame.timestamp, colour=colour, depth=depth,
-                 body_to_world=frame.body_to_world.copy(), right=right)
+    return Frame(
+        index=position,
+        timestamp=frame.timestamp,
+        colour=colour,
+        depth=depth,
+        body_to_world=frame.body_to_world.copy(),
+        right=right,
+    )
 
 
 def check_encodings(path: Path, streams: Streams, index: BagIndex, types: dict[str, str]) -> None:
     """Refuse, at open, image topics whose encoding IIW cannot decode (rather than failing half-way)."""
-    for topic, allowed in ((streams.colour, COLOUR_ENCODINGS), (streams.depth, DEPTH_ENCODINGS),
-                           (streams.right, COLOUR_ENCODINGS)):
+    for topic, allowed in (
+        (streams.colour, COLOUR_ENCODINGS),
+        (streams.depth, DEPTH_ENCODINGS),
+        (streams.right, COLOUR_ENCODINGS),
+    ):
         if not topic or topic not in index.first:
             continue
         message, msgtype = index.first[topic], types[topic]
         if msgtype == IMAGE and message.encoding not in allowed:
-            raise RecordingError(path, f"topic {topic} has image encoding {message.encoding!r}; IIW reads "
-                                       f"{', '.join(allowed)} there")
-        if msgtype == COMPRESSED and topic == streams.depth and not (
-                "png" in message.format.lower() or "compresseddepth" in message.format.lower()):
-            raise RecordingError(path, f"topic {topic} is compressed as {image_encoding(message, msgtype)!r}; "
-                                       "depth must be PNG or compressedDepth (JPEG loses depth)")
+            raise RecordingError(
+                path, f"topic {topic} has image encoding {message.encoding!r}; IIW reads {', '.join(allowed)} there"
+            )
+        if (
+            msgtype == COMPRESSED
+            and topic == streams.depth
+            and not ("png" in message.format.lower() or "compresseddepth" in message.format.lower())
+        ):
+            raise RecordingError(
+                path,
+                f"topic {topic} is compressed as {image_encoding(message, msgtype)!r}; "
+                "depth must be PNG or compressedDepth (JPEG loses depth)",
+            )
 
 
 # ---- the reader --------------------------------------------------------------------------------------------
 
 
-def read_rosbag(path: Path, *, intrinsics: Intrinsics | None = None,
-                options: RecordingOptions = RecordingOptions()) -> StreamedRecording:
+def read_rosbag(
+    path: Path, *, intrinsics: Intrinsics | None = None, options: RecordingOptions = RecordingOptions()
+) -> StreamedRecording:
     """Validate and index a ROS 1 or ROS 2 bag; frames() then decodes it message by message."""
     with open_bag(path) as source:
         colour, depth, right, pose_topic = choose_topics(source, options)
@@ -436,13 +540,26 @@ def read_rosbag(path: Path, *, intrinsics: Intrinsics | None = None,
         streams = Streams(colour, depth, right, header_stamp, metres_per_unit)
         right_info = _camera_info_topic(source, right, None) if right else None
         right_info = None if right_info == info_topic else right_info
-        index = index_bag(source, streams, info_topic=info_topic, pose_topic=pose_topic, body_frame=options.body_frame,
-                          extra_topics=(right_info,) if right_info else ())
+        index = index_bag(
+            source,
+            streams,
+            info_topic=info_topic,
+            pose_topic=pose_topic,
+            body_frame=options.body_frame,
+            extra_topics=(right_info,) if right_info else (),
+        )
         types = {name: t.msgtype for name, t in source.topics.items()}
     check_encodings(path, streams, index, types)
     track, warnings = track_from(index, path=path, topic=pose_topic)
-    camera = _camera(path, index, intrinsics=intrinsics, options=options, colour=colour,
-                     metres_per_unit=metres_per_unit, pose_topic=pose_topic)
+    camera = _camera(
+        path,
+        index,
+        intrinsics=intrinsics,
+        options=options,
+        colour=colour,
+        metres_per_unit=metres_per_unit,
+        pose_topic=pose_topic,
+    )
     if right:
         camera = replace(camera, right=_right_camera(path, right, index.extra.get(right_info or "", [])))
     planned, skipped, plan_warnings = plan_frames(index, streams, track=track, path=path)
@@ -462,37 +579,59 @@ def read_rosbag(path: Path, *, intrinsics: Intrinsics | None = None,
     )
 
 
-def _camera(path: Path, index: BagIndex, *, intrinsics, options: RecordingOptions, colour: str,
-            metres_per_unit: float, pose_topic: str | None) -> CameraModel:
+def _camera(
+    path: Path,
+    index: BagIndex,
+    *,
+    intrinsics,
+    options: RecordingOptions,
+    colour: str,
+    metres_per_unit: float,
+    pose_topic: str | None,
+) -> CameraModel:
     first = index.first.get(colour)
     if index.info is None and intrinsics is None:
-        raise RecordingError(path, f"has no camera_info for {colour}; give --intrinsics fx,fy,cx,cy or "
-                                   "--camera-info-topic")
+        raise RecordingError(
+            path, f"has no camera_info for {colour}; give --intrinsics fx,fy,cx,cy or --camera-info-topic"
+        )
     size = (int(first.width), int(first.height)) if hasattr(first, "width") else None
     if size is None:
         image = decode_colour(first, COMPRESSED)
         size = (image.shape[1], image.shape[0])
     info = index.info or {}
     if info and (info["width"], info["height"]) != size:
-        raise RecordingError(path, f"camera_info is for {info['width']}x{info['height']} images but {colour} is "
-                                   f"{size[0]}x{size[1]}")
+        raise RecordingError(
+            path, f"camera_info is for {info['width']}x{info['height']} images but {colour} is {size[0]}x{size[1]}"
+        )
     fx, fy, cx, cy = intrinsics or (info["fx"], info["fy"], info["cx"], info["cy"])
-    return CameraModel(fx=float(fx), fy=float(fy), cx=float(cx), cy=float(cy), width=size[0], height=size[1],
-                       depth_scale=1.0 / metres_per_unit, distortion=info.get("distortion", ()),
-                       camera_to_body=_camera_to_body(index, options, pose_topic=pose_topic, info=info))
+    return CameraModel(
+        fx=float(fx),
+        fy=float(fy),
+        cx=float(cx),
+        cy=float(cy),
+        width=size[0],
+        height=size[1],
+        depth_scale=1.0 / metres_per_unit,
+        distortion=info.get("distortion", ()),
+        camera_to_body=_camera_to_body(index, options, pose_topic=pose_topic, info=info),
+    )
 
 
 def _right_camera(path: Path, topic: str, infos: list) -> StereoCalibration:
     """The right camera of a rectified pair from its camera_info: baseline B from P's Tx = -fx B (REP 104)."""
     if not infos:
-        raise RecordingError(path, f"has no camera_info for the right images {topic}; IIW needs its projection "
-                                   "matrix P for the stereo baseline")
+        raise RecordingError(
+            path,
+            f"has no camera_info for the right images {topic}; IIW needs its projection "
+            "matrix P for the stereo baseline",
+        )
     message = infos[0][1]
     p = np.asarray(message.p if hasattr(message, "p") else message.P, dtype=np.float64)
     if p.size != 12 or not np.all(np.isfinite(p)) or p[0] <= 0 or p[5] <= 0 or not -p[3] / p[0] > 0:
         raise RecordingError(path, f"the right camera_info of {topic} has no usable projection matrix P (Tx = -fx B)")
-    return StereoCalibration(fx=float(p[0]), fy=float(p[5]), cx=float(p[2]), cy=float(p[6]),
-                             baseline_m=float(-p[3] / p[0]))
+    return StereoCalibration(
+        fx=float(p[0]), fy=float(p[5]), cx=float(p[2]), cy=float(p[6]), baseline_m=float(-p[3] / p[0])
+    )
 
 
 def _camera_to_body(index: BagIndex, options: RecordingOptions, *, pose_topic: str | None, info: dict) -> np.ndarray:

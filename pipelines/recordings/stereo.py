@@ -13,6 +13,7 @@ Optional beside them: times.txt (one timestamp per frame, seconds; default 10 Hz
 `timestamp tx ty tz qx qy qz qw`, body-to-world; without it every frame is at the origin) and camera_to_body.json
 (the 4x4 rig; default the identity, so the poses are the left camera's).
 """
+
 from __future__ import annotations
 
 import json
@@ -23,11 +24,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipelines.errors import RecordingError
-from pipelines.frames import CameraModel, Frame, StereoCalibration
-from pipelines.recordings import Intrinsics, is_number
-from pipelines.recordings.images import image_size, load_colour
-from pipelines.recordings.streamed import RecordingOptions, StreamedRecording, clock_warnings
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.frames import CameraModel, Frame, StereoCalibration
+from iiw.pipelines.recordings import Intrinsics, is_number
+from iiw.pipelines.recordings.images import image_size, load_colour
+from iiw.pipelines.recordings.streamed import RecordingOptions, StreamedRecording, clock_warnings
 
 CALIBRATION_NAMES = ("calib.txt", "calibration.yaml", "calibration.yml", "calibration.json")
 DEFAULT_RATE_HZ = 10.0
@@ -64,9 +65,11 @@ def read_calibration(path: Path, *, width: int, height: int) -> CameraModel:
     if not opened:
         raise RecordingError(path, "is not an OpenCV YAML calibration file")
     try:
+
         def node(key):
             found = storage.getNode(key)
             return None if found.empty() else found.mat()
+
         return _opencv(path, node, width=width, height=height)
     except (cv2.error, SystemError):
         raise RecordingError(path, "is not an OpenCV YAML calibration file with K1, D1, K2, D2, R and T") from None
@@ -89,8 +92,16 @@ def _camera(path: Path, k: np.ndarray, distortion, right: StereoCalibration, *, 
         raise RecordingError(path, "focal lengths must be positive")
     if not right.baseline_m > 0:
         raise RecordingError(path, f"gives a stereo baseline of {right.baseline_m} m; it must be positive")
-    return CameraModel(fx=float(k[0, 0]), fy=float(k[1, 1]), cx=float(k[0, 2]), cy=float(k[1, 2]), width=width,
-                       height=height, distortion=tuple(float(v) for v in distortion), right=right)
+    return CameraModel(
+        fx=float(k[0, 0]),
+        fy=float(k[1, 1]),
+        cx=float(k[0, 2]),
+        cy=float(k[1, 2]),
+        width=width,
+        height=height,
+        distortion=tuple(float(v) for v in distortion),
+        right=right,
+    )
 
 
 def _kitti(path: Path, *, width: int, height: int) -> CameraModel:
@@ -113,9 +124,20 @@ def _kitti(path: Path, *, width: int, height: int) -> CameraModel:
     fx = p_left[0, 0]
     baseline = (p_left[0, 3] - p_right[0, 3]) / fx if fx else 0.0
     k = p_left[:, :3]
-    return _camera(path, k, (), StereoCalibration(fx=float(p_right[0, 0]), fy=float(p_right[1, 1]),
-                                                  cx=float(p_right[0, 2]), cy=float(p_right[1, 2]),
-                                                  baseline_m=float(baseline)), width=width, height=height)
+    return _camera(
+        path,
+        k,
+        (),
+        StereoCalibration(
+            fx=float(p_right[0, 0]),
+            fy=float(p_right[1, 1]),
+            cx=float(p_right[0, 2]),
+            cy=float(p_right[1, 2]),
+            baseline_m=float(baseline),
+        ),
+        width=width,
+        height=height,
+    )
 
 
 def _ideal(path: Path, data: dict, *, width: int, height: int) -> CameraModel:
@@ -123,8 +145,13 @@ def _ideal(path: Path, data: dict, *, width: int, height: int) -> CameraModel:
         if not is_number(data.get(key)):
             raise RecordingError(path, f"{key!r} must be a number, not {data.get(key)!r}")
     k = np.array([[data["fx"], 0, data["cx"]], [0, data["fy"], data["cy"]], [0, 0, 1]], dtype=np.float64)
-    right = StereoCalibration(fx=float(data["fx"]), fy=float(data["fy"]), cx=float(data["cx"]), cy=float(data["cy"]),
-                              baseline_m=float(data["baseline_m"]))
+    right = StereoCalibration(
+        fx=float(data["fx"]),
+        fy=float(data["fy"]),
+        cx=float(data["cx"]),
+        cy=float(data["cy"]),
+        baseline_m=float(data["baseline_m"]),
+    )
     return _camera(path, k, (), right, width=width, height=height)
 
 
@@ -147,8 +174,12 @@ def _opencv(path: Path, get, *, width: int, height: int) -> CameraModel:
     extrinsics = np.eye(4)
     extrinsics[:3, :3], extrinsics[:3, 3] = rotation, translation
     right = StereoCalibration(
-        fx=float(k2[0, 0]), fy=float(k2[1, 1]), cx=float(k2[0, 2]), cy=float(k2[1, 2]),
-        baseline_m=float(np.linalg.norm(translation)), distortion=_coefficients(path, d2, "D2"),
+        fx=float(k2[0, 0]),
+        fy=float(k2[1, 1]),
+        cx=float(k2[0, 2]),
+        cy=float(k2[1, 2]),
+        baseline_m=float(np.linalg.norm(translation)),
+        distortion=_coefficients(path, d2, "D2"),
         right_from_left=extrinsics,
     )
     return _camera(path, k1, _coefficients(path, d1, "D1"), right, width=width, height=height)
@@ -173,8 +204,11 @@ def _times(folder: Path, count: int) -> list[float]:
     if not path.is_file():
         return [round(i / DEFAULT_RATE_HZ, 6) for i in range(count)]
     try:
-        values = [float(line.split()[0]) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()
-                  and not line.startswith("#")]
+        values = [
+            float(line.split()[0])
+            for line in path.read_text(encoding="utf-8").splitlines()
+            if line.strip() and not line.startswith("#")
+        ]
     except (OSError, UnicodeDecodeError, ValueError, IndexError) as error:
         raise RecordingError(path, f"must hold one timestamp per line ({error})") from None
     if len(values) < count or not all(np.isfinite(values)):
@@ -182,14 +216,18 @@ def _times(folder: Path, count: int) -> list[float]:
     return values[:count]
 
 
-def read_stereo(path: Path, *, intrinsics: Intrinsics | None = None,
-                options: RecordingOptions = RecordingOptions()) -> StreamedRecording:
+def read_stereo(
+    path: Path, *, intrinsics: Intrinsics | None = None, options: RecordingOptions = RecordingOptions()
+) -> StreamedRecording:
     """Validate a stereo folder (or a side-by-side video with options.calibration) and index its frames."""
     if path.is_file():
         return _side_by_side(path, options=options)
     if not is_stereo_folder(path):
-        raise RecordingError(path, "is not a stereo recording: expected left/, right/ and a calibration file "
-                                   f"({', '.join(CALIBRATION_NAMES)})")
+        raise RecordingError(
+            path,
+            "is not a stereo recording: expected left/, right/ and a calibration file "
+            f"({', '.join(CALIBRATION_NAMES)})",
+        )
     lefts, rights = _images(path / "left"), _images(path / "right")
     if not lefts:
         raise RecordingError(path / "left", "holds no images")
@@ -197,44 +235,58 @@ def read_stereo(path: Path, *, intrinsics: Intrinsics | None = None,
         missing = sorted({p.stem for p in lefts} ^ {p.stem for p in rights})[:3]
         raise RecordingError(path, f"left/ and right/ must hold the same frames; unmatched: {', '.join(missing)}")
     width, height = image_size(lefts[0])
-    calibration = Path(options.calibration) if options.calibration else next(
-        path / n for n in CALIBRATION_NAMES if (path / n).is_file())
+    calibration = (
+        Path(options.calibration)
+        if options.calibration
+        else next(path / n for n in CALIBRATION_NAMES if (path / n).is_file())
+    )
     camera = read_calibration(calibration, width=width, height=height)
     if intrinsics is not None:
         fx, fy, cx, cy = intrinsics
         camera = replace(camera, fx=fx, fy=fy, cx=cx, cy=cy)
     rig = options.camera_to_body
     if rig is None and (path / "camera_to_body.json").is_file():
-        from pipelines.recordings.native import _rigid_transform
+        from iiw.pipelines.recordings.native import _rigid_transform
 
-        rig = _rigid_transform(path / "camera_to_body.json", json.loads(
-            (path / "camera_to_body.json").read_text(encoding="utf-8")), "the camera-to-body rig")
+        rig = _rigid_transform(
+            path / "camera_to_body.json",
+            json.loads((path / "camera_to_body.json").read_text(encoding="utf-8")),
+            "the camera-to-body rig",
+        )
     if rig is not None:
         camera = replace(camera, camera_to_body=np.asarray(rig, dtype=np.float64))
     stamps = _times(path, len(lefts))
     kept, warnings = clock_warnings(stamps, what=f"{path.name}/times.txt")
     poses, pose_warnings = _poses(path, [stamps[i] for i in kept])
-    plan = [(lefts[i], rights[i], stamps[i], pose) for i, pose in zip(kept, poses) if pose is not None]
+    plan = [(lefts[i], rights[i], stamps[i], pose) for i, pose in zip(kept, poses, strict=False) if pose is not None]
     if not plan:
         raise RecordingError(path / "poses.txt", f"has no pose within {POSE_TOLERANCE_S} s of any frame")
     return StreamedRecording(
-        path=path, format="stereo", name=path.name, structure={"kind": "scene", "identifier": path.name},
-        camera=camera, skipped=len(lefts) - len(plan), ground_truth=None, sources=(), planned=len(plan),
+        path=path,
+        format="stereo",
+        name=path.name,
+        structure={"kind": "scene", "identifier": path.name},
+        camera=camera,
+        skipped=len(lefts) - len(plan),
+        ground_truth=None,
+        sources=(),
+        planned=len(plan),
         warnings=tuple(warnings + pose_warnings),
         reader=lambda: _folder_frames(plan, camera),
     )
 
 
 def _poses(folder: Path, stamps: list[float]) -> tuple[list[np.ndarray | None], list[str]]:
-    from pipelines.geometry.poses import interpolate_pose
-    from pipelines.recordings.tum import read_pose_file
+    from iiw.pipelines.geometry.poses import interpolate_pose
+    from iiw.pipelines.recordings.tum import read_pose_file
 
     if not (folder / "poses.txt").is_file():
         return [np.eye(4)] * len(stamps), ["no poses.txt: every frame is placed at the origin"]
     track = read_pose_file(folder / "poses.txt")
     order = np.argsort(track.timestamps)
-    poses = [interpolate_pose(track.timestamps[order], track.poses[order], t, tolerance_s=POSE_TOLERANCE_S)
-             for t in stamps]
+    poses = [
+        interpolate_pose(track.timestamps[order], track.poses[order], t, tolerance_s=POSE_TOLERANCE_S) for t in stamps
+    ]
     missing = sum(p is None for p in poses)
     warnings = [f"skipped {missing} frame(s) with no pose within {POSE_TOLERANCE_S} s"] if missing else []
     return poses, warnings
@@ -242,14 +294,19 @@ def _poses(folder: Path, stamps: list[float]) -> tuple[list[np.ndarray | None], 
 
 def _folder_frames(plan, camera: CameraModel) -> Iterator[Frame]:
     for index, (left, right, stamp, pose) in enumerate(plan):
-        yield Frame(index=index, timestamp=stamp, colour=load_colour(left, width=camera.width, height=camera.height),
-                    depth=None, body_to_world=pose.copy(),
-                    right=load_colour(right, width=camera.width, height=camera.height))
+        yield Frame(
+            index=index,
+            timestamp=stamp,
+            colour=load_colour(left, width=camera.width, height=camera.height),
+            depth=None,
+            body_to_world=pose.copy(),
+            right=load_colour(right, width=camera.width, height=camera.height),
+        )
 
 
 def _side_by_side(path: Path, *, options: RecordingOptions) -> StreamedRecording:
     """A video whose frames hold the left image in their left half and the right image in their right half."""
-    from pipelines.recordings.video import read_video
+    from iiw.pipelines.recordings.video import read_video
 
     if not options.calibration:
         raise RecordingError(path, "is a side-by-side stereo video; give its calibration with --calibration")
@@ -261,13 +318,25 @@ def _side_by_side(path: Path, *, options: RecordingOptions) -> StreamedRecording
 
     def frames() -> Iterator[Frame]:
         for frame in video.frames():
-            yield Frame(index=frame.index, timestamp=frame.timestamp,
-                        colour=np.ascontiguousarray(frame.colour[:, :half]), depth=None,
-                        body_to_world=frame.body_to_world,
-                        right=np.ascontiguousarray(frame.colour[:, half:]))
+            yield Frame(
+                index=frame.index,
+                timestamp=frame.timestamp,
+                colour=np.ascontiguousarray(frame.colour[:, :half]),
+                depth=None,
+                body_to_world=frame.body_to_world,
+                right=np.ascontiguousarray(frame.colour[:, half:]),
+            )
 
     return StreamedRecording(
-        path=path, format="stereo", name=path.stem, structure={"kind": "scene", "identifier": path.stem},
-        camera=camera, skipped=0, ground_truth=None, sources=(), planned=video.frame_count,
-        warnings=("side-by-side video: no pose, every frame is placed at the origin",), reader=frames,
+        path=path,
+        format="stereo",
+        name=path.stem,
+        structure={"kind": "scene", "identifier": path.stem},
+        camera=camera,
+        skipped=0,
+        ground_truth=None,
+        sources=(),
+        planned=video.frame_count,
+        warnings=("side-by-side video: no pose, every frame is placed at the origin",),
+        reader=frames,
     )

@@ -4,6 +4,7 @@ A folder recording lists image files; a streamed one is indexed by a first pass 
 calibration, never the image payloads kept) and decoded in a second pass, one frame at a time, so memory stays
 flat however long the recording is.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
@@ -11,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipelines.frames import Frame
-from pipelines.recordings import Recording
+from iiw.pipelines.frames import Frame
+from iiw.pipelines.recordings import Recording
 
 # Frames further apart than this in a recording's own clock are reported as a clock jump (warning, not an error).
 CLOCK_JUMP_S = 2.0

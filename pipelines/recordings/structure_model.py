@@ -4,6 +4,7 @@ The model is shown in the 3D scene instead of (or beside) the structure fused fr
 scaled from the file's units to metres and moved by model_to_world, the rigid transform that places the model
 in the world frame of the flight's poses (for a hangar survey: the aircraft's datum to the tracker's origin).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -11,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipelines.errors import RecordingError
-from pipelines.geometry.poses import transform_points
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.geometry.poses import transform_points
 
 SUFFIXES = (".obj", ".stl", ".ply", ".gltf", ".glb")
 
@@ -26,8 +27,9 @@ class StructureModel:
     source: str
 
 
-def load_structure_model(path: str | Path, *, model_to_world: np.ndarray | None = None,
-                         metres_per_unit: float = 1.0) -> StructureModel:
+def load_structure_model(
+    path: str | Path, *, model_to_world: np.ndarray | None = None, metres_per_unit: float = 1.0
+) -> StructureModel:
     """Read a triangle mesh (every mesh of a scene file, in its scene placement) and put it in the world.
 
     model_to_world: (4, 4) rigid transform applied after scaling (identity when None). metres_per_unit: 0.001

@@ -5,6 +5,7 @@ Standard layout: rgb.txt and depth.txt index files (`timestamp filename`) and gr
 groundtruth*.txt of `index timestamp tx ty tz qx qy qz qw` lines. TUM poses are the camera's, so the
 camera-to-body transform is the identity and body_to_world is the camera pose.
 """
+
 from __future__ import annotations
 
 import re
@@ -13,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pipelines.errors import RecordingError
-from pipelines.frames import CameraModel
-from pipelines.geometry.poses import interpolate_pose, pose_matrix
-from pipelines.recordings import FrameSource, Intrinsics, Recording, is_number, read_ground_truth, read_json_object
-from pipelines.recordings.images import image_size
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.geometry.poses import interpolate_pose, pose_matrix
+from iiw.pipelines.recordings import FrameSource, Intrinsics, Recording, is_number, read_ground_truth, read_json_object
+from iiw.pipelines.recordings.images import image_size
 
 DEPTH_TOLERANCE_S = 0.02
 POSE_TOLERANCE_S = 0.05
@@ -100,7 +101,7 @@ def read_pose_file(path: Path, *, indexed: bool = False) -> PoseTrack:
             if int(index_text) in indices:
                 raise RecordingError(path, f"line {line}: index {int(index_text)} appears twice")
             indices.append(int(index_text))
-        values = [_number(path, line, text, name) for text, name in zip(fields, names[-8:])]
+        values = [_number(path, line, text, name) for text, name in zip(fields, names[-8:], strict=False)]
         quaternion = np.array(values[4:8])
         if np.linalg.norm(quaternion) < 1e-9:
             raise RecordingError(path, f"line {line}: quaternion qx qy qz qw is zero, not a rotation")
@@ -132,8 +133,11 @@ def read_distortion(path: Path, value: object, where: str) -> tuple[float, ...]:
     if value is None:
         return ()
     if not (isinstance(value, list) and len(value) in (4, 5, 8, 12, 14) and all(is_number(v) for v in value)):
-        raise RecordingError(path, f"{where} must be null or a list of 4, 5, 8, 12 or 14 OpenCV coefficients "
-                                   f"(k1 k2 p1 p2 [k3 ...]), not {value!r}")
+        raise RecordingError(
+            path,
+            f"{where} must be null or a list of 4, 5, 8, 12 or 14 OpenCV coefficients "
+            f"(k1 k2 p1 p2 [k3 ...]), not {value!r}",
+        )
     return tuple(float(v) for v in value) if any(value) else ()
 
 
@@ -212,7 +216,8 @@ def _standard_sources(folder: Path, *, pose_time_offset_s: float = 0.0) -> tuple
         sources.append(FrameSource(timestamp=timestamp, colour=colour, depth=depth, body_to_world=pose))
     if not sources:
         raise RecordingError(
-            rgb_index, f"lists {len(listed)} colour frames but none has both its image file and a pose within "
+            rgb_index,
+            f"lists {len(listed)} colour frames but none has both its image file and a pose within "
             f"{POSE_TOLERANCE_S} s in {track.path.name}",
         )
     return sources, skipped

@@ -4,6 +4,7 @@ A video has colour only: frames get no depth and the identity pose, so detection
 frames but not placed in 3D (no findings are fused). Intrinsics, if not given, are a nominal 60 degree lens, only
 used to draw the frames.
 """
+
 from __future__ import annotations
 
 import math
@@ -13,10 +14,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipelines.errors import RecordingError
-from pipelines.frames import CameraModel, Frame
-from pipelines.recordings import Intrinsics
-from pipelines.recordings.streamed import StreamedRecording
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.recordings import Intrinsics
+from iiw.pipelines.recordings.streamed import StreamedRecording
 
 DEFAULT_FPS = 30.0
 NOMINAL_FIELD_OF_VIEW_DEG = 60.0
@@ -50,8 +51,15 @@ def read_video(path: Path, *, intrinsics: Intrinsics | None = None) -> StreamedR
     fx, fy, cx, cy = intrinsics or (focal, focal, (width - 1) / 2.0, (height - 1) / 2.0)
     camera = CameraModel(fx=float(fx), fy=float(fy), cx=float(cx), cy=float(cy), width=width, height=height)
     return StreamedRecording(
-        path=path, format="video", name=path.stem, structure={"kind": "scene", "identifier": path.stem},
-        camera=camera, skipped=0, ground_truth=None, sources=(), planned=count,
+        path=path,
+        format="video",
+        name=path.stem,
+        structure={"kind": "scene", "identifier": path.stem},
+        camera=camera,
+        skipped=0,
+        ground_truth=None,
+        sources=(),
+        planned=count,
         warnings=("video: no depth and no pose, so detections are not placed in 3D",),
         reader=lambda: _frames(path, count=count, fps=fps, size=(width, height)),
     )
@@ -67,7 +75,12 @@ def _frames(path: Path, *, count: int, fps: float, size: tuple[int, int]) -> Ite
             if (image.shape[1], image.shape[0]) != size:
                 found = f"{image.shape[1]}x{image.shape[0]}"
                 raise RecordingError(path, f"frame {index} is {found}, not {size[0]}x{size[1]}")
-            yield Frame(index=index, timestamp=round(index / fps, 6), colour=cv2.cvtColor(image, cv2.COLOR_BGR2RGB),
-                        depth=None, body_to_world=np.eye(4))
+            yield Frame(
+                index=index,
+                timestamp=round(index / fps, 6),
+                colour=cv2.cvtColor(image, cv2.COLOR_BGR2RGB),
+                depth=None,
+                body_to_world=np.eye(4),
+            )
     finally:
         capture.release()

@@ -3,6 +3,7 @@
 Each writer fills a hidden sibling folder and renames it into place only once everything is written, so a
 failed or interrupted write never leaves a half-written recording under the requested name.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,11 +18,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipelines.errors import RecordingError
-from pipelines.frames import CameraModel, Frame
-from pipelines.geometry.poses import matrix_to_quaternion
-from pipelines.recordings.native import MANIFEST_FORMAT, MANIFEST_VERSION
-from pipelines.recordings.tum import TUM_DEPTH_SCALE
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.geometry.poses import matrix_to_quaternion
+from iiw.pipelines.recordings.native import MANIFEST_FORMAT, MANIFEST_VERSION
+from iiw.pipelines.recordings.tum import TUM_DEPTH_SCALE
 
 TUM_TIME_ORIGIN_S = 1_700_000_000.0
 _MAX_DEPTH_RAW = np.iinfo(np.uint16).max
@@ -48,8 +49,10 @@ def write_native(
     out_dir = Path(out_dir)
     if not isinstance(name, str) or not name:
         raise RecordingError(out_dir, f"flight name must be a non-empty string, not {name!r}")
-    if not (isinstance(structure, dict) and all(isinstance(structure.get(k), str) and structure[k]
-                                                for k in ("kind", "identifier"))):
+    if not (
+        isinstance(structure, dict)
+        and all(isinstance(structure.get(k), str) and structure[k] for k in ("kind", "identifier"))
+    ):
         raise RecordingError(out_dir, f"structure must have non-empty 'kind' and 'identifier', not {structure!r}")
     with _staged(out_dir) as staging:
         (staging / "colour").mkdir()
@@ -80,10 +83,13 @@ def write_native(
             "version": MANIFEST_VERSION,
             "name": name,
             "structure": {"kind": structure["kind"], "identifier": structure["identifier"]},
-            "camera": {**_intrinsics(camera), "depth_scale": float(camera.depth_scale),
-                       "camera_to_body": np.asarray(camera.camera_to_body, dtype=float).tolist(),
-                       **({"distortion": list(camera.distortion)} if camera.distortion else {}),
-                       "right": _stereo(camera)},
+            "camera": {
+                **_intrinsics(camera),
+                "depth_scale": float(camera.depth_scale),
+                "camera_to_body": np.asarray(camera.camera_to_body, dtype=float).tolist(),
+                **({"distortion": list(camera.distortion)} if camera.distortion else {}),
+                "right": _stereo(camera),
+            },
             "frames": listed,
         }
         _write_json(staging / "manifest.json", manifest)
@@ -219,8 +225,13 @@ def _stereo(camera: CameraModel) -> dict | None:
     right = camera.right
     if right is None:
         return None
-    entry = {"fx": float(right.fx), "fy": float(right.fy), "cx": float(right.cx), "cy": float(right.cy),
-             "baseline_m": float(right.baseline_m)}
+    entry = {
+        "fx": float(right.fx),
+        "fy": float(right.fy),
+        "cx": float(right.cx),
+        "cy": float(right.cy),
+        "baseline_m": float(right.baseline_m),
+    }
     if right.distortion:
         entry["distortion"] = list(right.distortion)
     if right.right_from_left is not None:
@@ -229,8 +240,14 @@ def _stereo(camera: CameraModel) -> dict | None:
 
 
 def _intrinsics(camera: CameraModel) -> dict:
-    return {"fx": float(camera.fx), "fy": float(camera.fy), "cx": float(camera.cx), "cy": float(camera.cy),
-            "width": int(camera.width), "height": int(camera.height)}
+    return {
+        "fx": float(camera.fx),
+        "fy": float(camera.fy),
+        "cx": float(camera.cx),
+        "cy": float(camera.cy),
+        "width": int(camera.width),
+        "height": int(camera.height),
+    }
 
 
 def _write_index(path: Path, header: list[str], lines: list[str]) -> None:

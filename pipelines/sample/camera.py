@@ -1,10 +1,11 @@
 """The RGB-D camera of the sample flights and its mounting on the vehicle."""
+
 from __future__ import annotations
 
 from dataclasses import replace
 
-from pipelines.frames import CameraModel, StereoCalibration
-from pipelines.geometry.rigs import ACIS_CAMERA_TO_BODY
+from iiw.pipelines.frames import CameraModel, StereoCalibration
+from iiw.pipelines.geometry.rigs import ACIS_CAMERA_TO_BODY
 
 SAMPLE_CAMERA = CameraModel(
     fx=600.0,

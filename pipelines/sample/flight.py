@@ -1,4 +1,5 @@
 """The deterministic synthetic sample flight: a riveted, cracked aircraft skin panel seen by an RGB-D camera."""
+
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -6,15 +7,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipelines.errors import ParameterError
-from pipelines.frames import CameraModel, Frame
-from pipelines.sample.camera import SAMPLE_CAMERA, stereo_camera
-from pipelines.sample.layout import ground_truth, layout_panel
-from pipelines.sample.noise import expose, illumination_gain, sense_depth
-from pipelines.sample.options import RenderOptions
-from pipelines.sample.render import render_colour, render_depth
-from pipelines.sample.texture import paint_panel
-from pipelines.sample.trajectory import FRAME_INTERVAL_S, Trajectory, body_poses
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.sample.camera import SAMPLE_CAMERA, stereo_camera
+from iiw.pipelines.sample.layout import ground_truth, layout_panel
+from iiw.pipelines.sample.noise import expose, illumination_gain, sense_depth
+from iiw.pipelines.sample.options import RenderOptions
+from iiw.pipelines.sample.render import render_colour, render_depth
+from iiw.pipelines.sample.texture import paint_panel
+from iiw.pipelines.sample.trajectory import FRAME_INTERVAL_S, Trajectory, body_poses
 
 DEFAULT_FRAMES = 40
 SAMPLE_STRUCTURE = {"kind": "aircraft", "identifier": "N-SAMPLE"}
@@ -48,13 +49,15 @@ class SampleFlight:
             rng = np.random.default_rng([self.seed, _FRAME_STREAM, index])
             camera_to_world = body_to_world @ self.camera.camera_to_body
             colour = expose(render_colour(self.texture, self.camera, camera_to_world), gain=self.illumination, rng=rng)
-            depth = sense_depth(render_depth(self.camera, camera_to_world), rng=rng,
-                                noise_per_m2=self.options.depth_noise_per_m2)
+            depth = sense_depth(
+                render_depth(self.camera, camera_to_world), rng=rng, noise_per_m2=self.options.depth_noise_per_m2
+            )
             right = None
             if self.camera.right is not None:
                 right_to_world = camera_to_world @ np.linalg.inv(self.camera.right.extrinsics())
-                right = expose(render_colour(self.texture, self.camera, right_to_world), gain=self.illumination,
-                               rng=rng)
+                right = expose(
+                    render_colour(self.texture, self.camera, right_to_world), gain=self.illumination, rng=rng
+                )
             yield Frame(
                 index=index,
                 timestamp=round(index * FRAME_INTERVAL_S, 6),

@@ -3,6 +3,7 @@
 Everything is drawn from one numpy Generator, so a seed fixes the panel. Defects are kept apart from each
 other, and cracks from rivets and seams, so each defect's midpoint sits on the defect's own paint.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -10,7 +11,7 @@ from typing import Literal
 
 import numpy as np
 
-from pipelines.sample.panel import TEXTURE_HEIGHT, TEXTURE_WIDTH, panel_to_world, world_to_panel
+from iiw.pipelines.sample.panel import TEXTURE_HEIGHT, TEXTURE_WIDTH, panel_to_world, world_to_panel
 
 RIVET_RADIUS_MM = 2.75
 
@@ -162,7 +163,7 @@ def _densify(polyline: np.ndarray, spacing: float = 0.5) -> np.ndarray:
     lengths = np.linalg.norm(np.diff(polyline, axis=0), axis=1)
     pieces = [
         a + (b - a) * np.linspace(0.0, 1.0, max(int(np.ceil(n / spacing)), 1), endpoint=False)[:, None]
-        for a, b, n in zip(polyline[:-1], polyline[1:], lengths)
+        for a, b, n in zip(polyline[:-1], polyline[1:], lengths, strict=False)
     ]
     return np.concatenate(pieces + [polyline[-1:]])
 
@@ -196,8 +197,9 @@ class _Placer:
                 self.footprints.append(footprint)
                 return
 
-    def _clear(self, footprint: np.ndarray, *, rivet_gap: float | None, seam_gap: float | None,
-               own_rivet: int | None = None) -> bool:
+    def _clear(
+        self, footprint: np.ndarray, *, rivet_gap: float | None, seam_gap: float | None, own_rivet: int | None = None
+    ) -> bool:
         points = _densify(footprint)
         if np.any(points < self.region_low) or np.any(points > self.region_high):
             return False
@@ -213,8 +215,16 @@ class _Placer:
                 return False
         return True
 
-    def _walk(self, start: np.ndarray, heading: float, length: float, *, step: tuple[float, float],
-              drift_deg: float, zig_deg: tuple[float, float]) -> np.ndarray:
+    def _walk(
+        self,
+        start: np.ndarray,
+        heading: float,
+        length: float,
+        *,
+        step: tuple[float, float],
+        drift_deg: float,
+        zig_deg: tuple[float, float],
+    ) -> np.ndarray:
         """A crack path: segments alternating either side of a slowly drifting heading, exactly `length` long."""
         points, travelled, side = [start], 0.0, 1.0
         while travelled < length:
@@ -235,21 +245,33 @@ class _Placer:
         # Away from the row, so the crack does not run straight into the neighbouring rivet.
         heading = self.rng.choice([-1.0, 1.0]) * np.pi / 2 + np.radians(self.rng.uniform(-55.0, 55.0))
         start = centre + (RIVET_RADIUS_MM + 0.6) * _direction(heading)
-        path = self._walk(start, heading, self.rng.uniform(15.0, 60.0), step=(2.5, 4.5), drift_deg=6.0,
-                          zig_deg=(8.0, 30.0))
+        path = self._walk(
+            start, heading, self.rng.uniform(15.0, 60.0), step=(2.5, 4.5), drift_deg=6.0, zig_deg=(8.0, 30.0)
+        )
         width = self._crack_width()
-        if not self._clear(path, rivet_gap=RIVET_RADIUS_MM + _CLEARANCE_FROM_RIVETS_MM,
-                           seam_gap=_CLEARANCE_FROM_SEAMS_MM, own_rivet=index):
+        if not self._clear(
+            path,
+            rivet_gap=RIVET_RADIUS_MM + _CLEARANCE_FROM_RIVETS_MM,
+            seam_gap=_CLEARANCE_FROM_SEAMS_MM,
+            own_rivet=index,
+        ):
             return None
         return Defect("crack", path, width, True, CRACK_COLOUR), path
 
     def free_crack(self):
         start = self.rng.uniform(self.region_low, self.region_high)
-        path = self._walk(start, self.rng.uniform(0.0, 2 * np.pi), self.rng.uniform(30.0, 120.0),
-                          step=(3.0, 6.0), drift_deg=14.0, zig_deg=(5.0, 25.0))
+        path = self._walk(
+            start,
+            self.rng.uniform(0.0, 2 * np.pi),
+            self.rng.uniform(30.0, 120.0),
+            step=(3.0, 6.0),
+            drift_deg=14.0,
+            zig_deg=(5.0, 25.0),
+        )
         width = self._crack_width()
-        if not self._clear(path, rivet_gap=RIVET_RADIUS_MM + _CLEARANCE_FROM_RIVETS_MM,
-                           seam_gap=_CLEARANCE_FROM_SEAMS_MM):
+        if not self._clear(
+            path, rivet_gap=RIVET_RADIUS_MM + _CLEARANCE_FROM_RIVETS_MM, seam_gap=_CLEARANCE_FROM_SEAMS_MM
+        ):
             return None
         return Defect("crack", path, width, False, CRACK_COLOUR), path
 

@@ -1,4 +1,5 @@
 """What an RGB-D sensor like the RealSense D455 does to a perfect view: shading, noise, quantisation, holes."""
+
 from __future__ import annotations
 
 import cv2

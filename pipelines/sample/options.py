@@ -1,11 +1,12 @@
 """Rendering options of the sample flights: the standoff, the depth sensor's noise and an optional stereo right
 camera. The defaults give the documented sample flight, byte for byte."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pipelines.errors import ParameterError
-from pipelines.sample.noise import DEPTH_NOISE_PER_M2
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.sample.noise import DEPTH_NOISE_PER_M2
 
 DEFAULT_STANDOFF_M = 1.0
 

@@ -5,6 +5,7 @@ texel per millimetre: column u grows toward -y and row v toward -z, so a camera 
 x axis along -y (the ACIS rig on a level body) sees the texture the right way round. Panel coordinates
 (u, v) are millimetres in that texture, texel centres at integers.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -4,13 +4,14 @@ Beyond the panel's edges lies a far, featureless background: one flat colour and
 a wide view (long standoffs) shows no texture that is not on the panel. (Replicating the texture's border
 pixels instead smeared every crack and rivet cut by the edge into long streaks that detectors rightly read
 as cracks.)"""
+
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-from pipelines.frames import CameraModel
-from pipelines.sample.panel import PANEL_X, Y_MAX, Y_MIN, Z_MAX, Z_MIN, texel_to_world_matrix
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.sample.panel import PANEL_X, Y_MAX, Y_MIN, Z_MAX, Z_MIN, texel_to_world_matrix
 
 # RGB of the background beyond the panel.
 BACKGROUND_RGB = (118, 122, 128)
@@ -43,8 +44,11 @@ def render_depth(camera: CameraModel, camera_to_world: np.ndarray) -> np.ndarray
     advance = to_world_x[0] * x_over_z[None, :] + to_world_x[1] * y_over_z[:, None] + to_world_x[2]
     depth = (PANEL_X - camera_to_world[0, 3]) / advance
     to_world_yz = camera_to_world[1:3, :3] @ np.stack(
-        [np.broadcast_to(x_over_z[None, :], depth.shape), np.broadcast_to(y_over_z[:, None], depth.shape),
-         np.ones_like(depth)]
+        [
+            np.broadcast_to(x_over_z[None, :], depth.shape),
+            np.broadcast_to(y_over_z[:, None], depth.shape),
+            np.ones_like(depth),
+        ]
     ).reshape(3, -1)
     y, z = (camera_to_world[1:3, 3:4] + to_world_yz * depth.reshape(1, -1)).reshape(2, *depth.shape)
     on_panel = (y >= Y_MIN) & (y <= Y_MAX) & (z >= Z_MIN) & (z <= Z_MAX) & (depth > 0)

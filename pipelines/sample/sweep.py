@@ -9,6 +9,7 @@ each thing is rendered here:
   for a crack) except when the light comes from across the scratch, where the walls mirror it back as a glint.
 The spot is seen straight on at 2 px per millimetre; the ground truth is in the images' pixels.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pipelines.errors import ParameterError
+from iiw.pipelines.errors import ParameterError
 
 PIXELS_PER_MM = 2.0
 SWEEP_WIDTH, SWEEP_HEIGHT = 320, 240
@@ -145,7 +146,12 @@ def generate_sweep(*, seed: int = 0, lights: int = 8) -> SampleSweep:
     for cover, _ in scratch_covers:
         scratch_cover = np.maximum(scratch_cover, cover)
     return SampleSweep(
-        images=np.stack(images), azimuths_deg=azimuths, rivets=rivets, rivet_radius_px=radius,
-        cracks=cracks, scratches=[(points, width) for points, width, _ in scratches],
-        crack_mask=crack_cover >= 0.5, scratch_mask=(scratch_cover >= 0.5) & (crack_cover < 0.5),
+        images=np.stack(images),
+        azimuths_deg=azimuths,
+        rivets=rivets,
+        rivet_radius_px=radius,
+        cracks=cracks,
+        scratches=[(points, width) for points, width, _ in scratches],
+        crack_mask=crack_cover >= 0.5,
+        scratch_mask=(scratch_cover >= 0.5) & (crack_cover < 0.5),
     )

@@ -4,13 +4,14 @@ Strokes and fills are drawn four times oversampled and averaged down, so line wi
 as partial coverage instead of jagged one-texel lines; a final slight blur keeps the warp into the camera
 image (about 1.7 texels per pixel at 1 m) from aliasing.
 """
+
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-from pipelines.sample.layout import RIVET_RADIUS_MM, PanelLayout
-from pipelines.sample.panel import TEXTURE_HEIGHT, TEXTURE_WIDTH
+from iiw.pipelines.sample.layout import RIVET_RADIUS_MM, PanelLayout
+from iiw.pipelines.sample.panel import TEXTURE_HEIGHT, TEXTURE_WIDTH
 
 PAINT_COLOUR = (166, 170, 174)
 SEAM_COLOUR = (112, 115, 119)

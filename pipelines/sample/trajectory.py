@@ -1,13 +1,14 @@
 """Body poses of the sample flights: a level vehicle sweeping across the panel with a little pose jitter."""
+
 from __future__ import annotations
 
 from typing import Literal
 
 import numpy as np
 
-from pipelines.errors import ParameterError
-from pipelines.geometry.poses import rotation_about
-from pipelines.sample.panel import PANEL_X
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.geometry.poses import rotation_about
+from iiw.pipelines.sample.panel import PANEL_X
 
 Trajectory = Literal["line", "zigzag"]
 
@@ -15,9 +16,7 @@ FRAME_INTERVAL_S = 0.1
 # Camera (y, z) waypoints in metres, visited in order; the camera looks along +x, so -y is to its right.
 _WAYPOINTS: dict[str, np.ndarray] = {
     "line": np.array([[0.6, 1.0], [-0.6, 1.0]]),
-    "zigzag": np.array(
-        [[0.45, 1.14], [-0.45, 1.14], [-0.45, 1.0], [0.45, 1.0], [0.45, 0.86], [-0.45, 0.86]]
-    ),
+    "zigzag": np.array([[0.45, 1.14], [-0.45, 1.14], [-0.45, 1.0], [0.45, 1.0], [0.45, 0.86], [-0.45, 0.86]]),
 }
 _STANDOFF_M = 1.0
 _STANDOFF_SWING_M = 0.07
@@ -27,7 +26,11 @@ _ANGLE_JITTER_DEG = 0.25
 
 
 def body_poses(
-    trajectory: Trajectory, *, frames: int, camera_to_body: np.ndarray, rng: np.random.Generator,
+    trajectory: Trajectory,
+    *,
+    frames: int,
+    camera_to_body: np.ndarray,
+    rng: np.random.Generator,
     standoff_m: float = _STANDOFF_M,
 ) -> list[np.ndarray]:
     """`frames` (4, 4) float64 body-to-world poses, evenly spaced along the trajectory's path.

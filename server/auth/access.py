@@ -4,6 +4,7 @@ the role each route needs, and the CSRF token on unsafe methods.
 A route is public with `@public`; it needs more than the default role with `@requires(Role.lead)`. Without either,
 reading needs a viewer and writing (POST, PUT, PATCH, DELETE) an inspector.
 """
+
 from __future__ import annotations
 
 import secrets
@@ -13,7 +14,7 @@ from typing import Annotated, TypeVar
 from fastapi import Depends, WebSocketException
 from starlette.requests import HTTPConnection
 
-from server.auth.service import Forbidden, Principal, Role, Unauthenticated, resolve
+from iiw.server.auth.service import Forbidden, Principal, Role, Unauthenticated, resolve
 
 SESSION_COOKIE = "iiw_session"
 CSRF_COOKIE = "iiw_csrf"

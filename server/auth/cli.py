@@ -1,4 +1,5 @@
 """`iiw user add|list|role` and the demo account of `iiw demo`."""
+
 from __future__ import annotations
 
 import argparse
@@ -9,8 +10,8 @@ from collections.abc import Callable
 
 from sqlalchemy import select
 
-from server.auth.service import Role, add_user, list_users, set_role
-from server.errors import BadInput
+from iiw.server.auth.service import Role, add_user, list_users, set_role
+from iiw.server.errors import BadInput
 
 DEMO_USER = "demo"
 DEMO_ROLE = "lead"
@@ -20,8 +21,9 @@ def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
     user = command("user", lambda _args: user.print_help() or 2, "Accounts: add one, list them, change a role.")
     users = user.add_subparsers(title="user commands", metavar="USER_COMMAND")
     roles = [r.name for r in Role]
-    add = command("add", add_account, "Add an account (prompts for the password unless --password is given).",
-                  group=users)
+    add = command(
+        "add", add_account, "Add an account (prompts for the password unless --password is given).", group=users
+    )
     add.add_argument("name", help="user name")
     add.add_argument("--role", choices=roles, required=True, help="viewer < inspector < lead < admin")
     add.add_argument("--password", help="the password (visible to other users of this machine: prefer the prompt)")
@@ -32,14 +34,14 @@ def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
 
 
 def _factory():
-    from server.cli_commands import _session_factory
-    from server.config import get_settings
+    from iiw.server.cli_commands import _session_factory
+    from iiw.server.config import get_settings
 
     return _session_factory(get_settings())
 
 
 def add_account(args: argparse.Namespace) -> int:
-    from server.db import transaction
+    from iiw.server.db import transaction
 
     password = args.password
     if password is None:
@@ -63,7 +65,7 @@ def list_accounts(_args: argparse.Namespace) -> int:
 
 
 def change_role(args: argparse.Namespace) -> int:
-    from server.db import transaction
+    from iiw.server.db import transaction
 
     with transaction(_factory()) as session:
         user = set_role(session, name=args.name, role=args.role)
@@ -75,8 +77,8 @@ def ensure_demo_account(factory) -> tuple[str, str]:
     """Give the demo account (a lead) a fresh random password, creating it if needed; returns (name, password)."""
     from argon2 import PasswordHasher
 
-    from server.db import transaction
-    from server.models import User
+    from iiw.server.db import transaction
+    from iiw.server.models import User
 
     password = secrets.token_urlsafe(9)
     with transaction(factory) as session:

@@ -1,14 +1,15 @@
 """Sign in and out, who am I, and (admins) the user list."""
+
 from __future__ import annotations
 
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 
-from server.api import SettingsDep
-from server.auth.access import CSRF_COOKIE, SESSION_COOKIE, PrincipalDep, public, requires
-from server.auth.schemas import LoginIn, MeOut, UserIn, UserOut
-from server.auth.service import Role, TooManyAttempts, Unauthenticated, add_user, list_users, sign_in, sign_out
-from server.db import transaction
+from iiw.server.api import SettingsDep
+from iiw.server.auth.access import CSRF_COOKIE, SESSION_COOKIE, PrincipalDep, public, requires
+from iiw.server.auth.schemas import LoginIn, MeOut, UserIn, UserOut
+from iiw.server.auth.service import Role, TooManyAttempts, Unauthenticated, add_user, list_users, sign_in, sign_out
+from iiw.server.db import transaction
 
 router = APIRouter(prefix="/api", tags=["accounts"])
 UNAUTHORISED = {401: {"description": "Wrong user name or password"}, 429: {"description": "Too many failed tries"}}
@@ -29,10 +30,12 @@ def login(body: LoginIn, request: Request, response: Response, settings: Setting
     if failure is not None:
         raise failure
     # Browser-session cookies: the session row carries the expiry, so a stolen old cookie is worth nothing.
-    response.set_cookie(SESSION_COOKIE, opened.token, httponly=True, samesite="strict", secure=settings.secure_cookies,
-                        path="/")
-    response.set_cookie(CSRF_COOKIE, opened.csrf_token, httponly=False, samesite="strict",
-                        secure=settings.secure_cookies, path="/")
+    response.set_cookie(
+        SESSION_COOKIE, opened.token, httponly=True, samesite="strict", secure=settings.secure_cookies, path="/"
+    )
+    response.set_cookie(
+        CSRF_COOKIE, opened.csrf_token, httponly=False, samesite="strict", secure=settings.secure_cookies, path="/"
+    )
     principal = opened.principal
     return MeOut(name=principal.name, role=principal.role.name, csrf_token=principal.csrf_token)
 

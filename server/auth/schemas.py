@@ -1,4 +1,5 @@
 """What the API says about accounts and sessions. Passwords come in as secrets and never go out."""
+
 from __future__ import annotations
 
 from datetime import datetime

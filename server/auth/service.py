@@ -2,12 +2,13 @@
 
 Roles are ordered: viewer (read) < inspector (review) < lead (sign off, manage flights) < admin (users).
 """
+
 from __future__ import annotations
 
 import hashlib
 import secrets
 from dataclasses import dataclass
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from enum import IntEnum
 
 from argon2 import PasswordHasher
@@ -15,8 +16,8 @@ from argon2.exceptions import InvalidHashError, VerificationError
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
-from server.errors import BadInput, Conflict, DomainError, NotFound
-from server.models import AuthSession, LoginAttempt, User
+from iiw.server.errors import BadInput, Conflict, DomainError, NotFound
+from iiw.server.models import AuthSession, LoginAttempt, User
 
 SESSION_LIFETIME = timedelta(hours=12)
 # A name (or a client address) that fails this many times within the window must wait until the window passes.
@@ -79,12 +80,12 @@ class NewSession:
 
 
 def _now() -> datetime:
-    return datetime.now(timezone.utc)
+    return datetime.now(UTC)
 
 
 def _aware(moment: datetime) -> datetime:
     # SQLite hands datetimes back without their zone; they were written in UTC.
-    return moment if moment.tzinfo else moment.replace(tzinfo=timezone.utc)
+    return moment if moment.tzinfo else moment.replace(tzinfo=UTC)
 
 
 def hash_token(token: str) -> str:
@@ -121,17 +122,24 @@ def set_role(session: Session, *, name: str, role: str) -> User:
 
 def _check_rate(session: Session, *, name: str, client: str, now: datetime) -> None:
     since = now - RATE_WINDOW
-    for column, value, limit in ((LoginAttempt.name, name, FAILURES_PER_NAME),
-                                 (LoginAttempt.client, client, FAILURES_PER_CLIENT)):
+    for column, value, limit in (
+        (LoginAttempt.name, name, FAILURES_PER_NAME),
+        (LoginAttempt.client, client, FAILURES_PER_CLIENT),
+    ):
         last_success = session.scalar(select(func.max(LoginAttempt.at)).where(column == value, LoginAttempt.succeeded))
         start = max(since, _aware(last_success)) if last_success else since
-        failures = list(session.scalars(
-            select(LoginAttempt.at).where(column == value, ~LoginAttempt.succeeded, LoginAttempt.at > start)
-            .order_by(LoginAttempt.at)
-        ))
+        failures = list(
+            session.scalars(
+                select(LoginAttempt.at)
+                .where(column == value, ~LoginAttempt.succeeded, LoginAttempt.at > start)
+                .order_by(LoginAttempt.at)
+            )
+        )
         if len(failures) >= limit:
             wait = int((_aware(failures[-limit]) + RATE_WINDOW - now).total_seconds()) + 1
-            raise TooManyAttempts(f"too many failed sign-ins; try again in {max(wait, 1)} s", retry_after_s=max(wait, 1))
+            raise TooManyAttempts(
+                f"too many failed sign-ins; try again in {max(wait, 1)} s", retry_after_s=max(wait, 1)
+            )
 
 
 def sign_in(session: Session, *, name: str, password: str, client: str) -> NewSession:
@@ -155,8 +163,9 @@ def sign_in(session: Session, *, name: str, password: str, client: str) -> NewSe
         user.password_hash = _hasher.hash(password)
     token, csrf = secrets.token_urlsafe(32), secrets.token_urlsafe(32)
     expires = now + SESSION_LIFETIME
-    session.add(AuthSession(token_hash=hash_token(token), user_id=user.id, csrf_token=csrf, created_at=now,
-                            expires_at=expires))
+    session.add(
+        AuthSession(token_hash=hash_token(token), user_id=user.id, csrf_token=csrf, created_at=now, expires_at=expires)
+    )
     session.execute(delete(AuthSession).where(AuthSession.user_id == user.id, AuthSession.expires_at < now))
     session.flush()
     return NewSession(token, csrf, expires, Principal(user.id, user.name, Role[user.role], csrf))

@@ -1,10 +1,11 @@
 """GET /api/pipelines: the filters and detectors a flight can be processed with."""
+
 from __future__ import annotations
 
 from fastapi import APIRouter
 
-from pipelines.registry import entries
-from server.catalogue.schemas import PipelineEntryOut
+from iiw.pipelines.registry import entries
+from iiw.server.catalogue.schemas import PipelineEntryOut
 
 router = APIRouter(prefix="/api/pipelines", tags=["pipelines"])
 

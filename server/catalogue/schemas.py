@@ -1,11 +1,12 @@
 """What the API says about the registered filters and detectors."""
+
 from __future__ import annotations
 
 from typing import Any
 
 from pydantic import BaseModel, Field
 
-from pipelines.registry import Entry
+from iiw.pipelines.registry import Entry
 
 
 class PipelineEntryOut(BaseModel):
@@ -17,5 +18,6 @@ class PipelineEntryOut(BaseModel):
 
     @classmethod
     def of(cls, entry: Entry) -> PipelineEntryOut:
-        return cls(kind=entry.kind, name=entry.name, summary=entry.summary, params=entry.schema(),
-                   inputs=list(entry.inputs))
+        return cls(
+            kind=entry.kind, name=entry.name, summary=entry.summary, params=entry.schema(), inputs=list(entry.inputs)
+        )

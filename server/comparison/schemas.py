@@ -1,9 +1,10 @@
 """What the API says about a flight compared with the structure's earlier flights."""
+
 from __future__ import annotations
 
 from pydantic import BaseModel, Field
 
-from server.comparison.service import Match
+from iiw.server.comparison.service import Match
 
 
 class EarlierFlightOut(BaseModel):
@@ -23,10 +24,16 @@ class MatchOut(BaseModel):
 
     @classmethod
     def of(cls, match: Match) -> MatchOut:
-        return cls(finding_id=match.finding_id, length_mm=match.length_mm, new=match.new,
-                   earlier_flight=match.earlier_flight, earlier_finding_id=match.earlier_finding_id,
-                   earlier_length_mm=match.earlier_length_mm, growth_mm=match.growth_mm,
-                   distance_mm=match.distance_mm)
+        return cls(
+            finding_id=match.finding_id,
+            length_mm=match.length_mm,
+            new=match.new,
+            earlier_flight=match.earlier_flight,
+            earlier_finding_id=match.earlier_finding_id,
+            earlier_length_mm=match.earlier_length_mm,
+            growth_mm=match.growth_mm,
+            distance_mm=match.distance_mm,
+        )
 
 
 class ComparisonOut(BaseModel):

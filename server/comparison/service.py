@@ -1,5 +1,6 @@
 """Across inspections: flights of one structure share its world frame, so a finding is the same crack as an earlier
 flight's finding when their positions agree within a gate; the growth in length is the difference."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -8,8 +9,8 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server.findings.service import list_findings
-from server.models import Flight
+from iiw.server.findings.service import list_findings
+from iiw.server.models import Flight
 
 DEFAULT_GATE_M = 0.03
 
@@ -38,13 +39,22 @@ class Match:
 
 def earlier_flights(session: Session, *, flight: Flight) -> list[Flight]:
     """Complete flights of the same structure recorded before `flight`, latest first."""
-    query = (select(Flight).where(Flight.structure_id == flight.structure_id, Flight.id != flight.id,
-                                  Flight.status == "complete", Flight.created_at <= flight.created_at)
-             .order_by(Flight.created_at.desc(), Flight.id.desc()))
+    query = (
+        select(Flight)
+        .where(
+            Flight.structure_id == flight.structure_id,
+            Flight.id != flight.id,
+            Flight.status == "complete",
+            Flight.created_at <= flight.created_at,
+        )
+        .order_by(Flight.created_at.desc(), Flight.id.desc())
+    )
     return list(session.scalars(query))
 
 
-def compare_with_earlier(session: Session, *, flight: Flight, gate_m: float = DEFAULT_GATE_M) -> tuple[list[Flight], list[Match]]:
+def compare_with_earlier(
+    session: Session, *, flight: Flight, gate_m: float = DEFAULT_GATE_M
+) -> tuple[list[Flight], list[Match]]:
     """Each finding of `flight` matched to the latest earlier flight that has a finding within `gate_m` metres."""
     earlier = earlier_flights(session, flight=flight)
     candidates = [(f, list_findings(session, flight_id=f.id)) for f in earlier]
@@ -59,8 +69,14 @@ def compare_with_earlier(session: Session, *, flight: Flight, gate_m: float = DE
             nearest = int(np.argmin(distances))
             if distances[nearest] <= gate_m:
                 other = others[nearest]
-                match = Match(finding.id, finding.length_mm, other_flight.name, other.id, other.length_mm,
-                              float(distances[nearest] * 1000.0))
+                match = Match(
+                    finding.id,
+                    finding.length_mm,
+                    other_flight.name,
+                    other.id,
+                    other.length_mm,
+                    float(distances[nearest] * 1000.0),
+                )
                 break
         matches.append(match)
     return earlier, matches

@@ -6,6 +6,7 @@ arrays is then faulted in afresh: about 3,500 page faults per preview, which dou
 malloc's mmap and trim thresholds keeps those blocks in the heap (the process holds on to its peak, a few tens of
 megabytes), and a preview costs only its arithmetic.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -29,4 +30,5 @@ def keep_freed_image_buffers() -> bool:
         return False
     mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
     return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and bool(
-        mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
+        mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+    )

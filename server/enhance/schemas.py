@@ -1,11 +1,12 @@
 """What the preview and default-chain endpoints accept and answer."""
+
 from __future__ import annotations
 
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from server.runs.schemas import ChainStep
+from iiw.server.runs.schemas import ChainStep
 
 
 class DetectorChoice(BaseModel):

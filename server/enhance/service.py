@@ -3,6 +3,7 @@
 Decoded frames are cached (decoding a 1280x720 JPEG costs more than most filters), the filters run in OpenCV,
 and the result is encoded as a JPEG of moderate quality.
 """
+
 from __future__ import annotations
 
 import threading
@@ -16,12 +17,12 @@ import cv2
 import numpy as np
 from sqlalchemy.orm import Session
 
-from pipelines import registry
-from pipelines.enhance.chain import FilterChain
-from pipelines.errors import ParameterError
-from server.frames.overlay import OverlayMark, draw_marks
-from server.frames.storage import load_colour
-from server.models import Flight, Frame
+from iiw.pipelines import registry
+from iiw.pipelines.enhance.chain import FilterChain
+from iiw.pipelines.errors import ParameterError
+from iiw.server.frames.overlay import OverlayMark, draw_marks
+from iiw.server.frames.storage import load_colour
+from iiw.server.models import Flight, Frame
 
 PREVIEW_JPEG_QUALITY = 80
 CACHED_FRAMES = 24
@@ -73,7 +74,12 @@ class Preview:
 
 
 def render_preview(
-    *, data_dir: Path, frame: Frame, chain: FilterChain, detector: str | None, detector_params: dict[str, Any],
+    *,
+    data_dir: Path,
+    frame: Frame,
+    chain: FilterChain,
+    detector: str | None,
+    detector_params: dict[str, Any],
     image_format: Literal["jpeg", "png"],
 ) -> Preview:
     """The frame through `chain`, optionally with `detector` run on the result and its detections drawn.
@@ -98,10 +104,18 @@ def render_preview(
     detected = time.perf_counter()
     content = _encode(enhanced, image_format)
     encoded = time.perf_counter()
-    timings = {"load": loaded - started, "filter": filtered - loaded, "detect": detected - filtered,
-               "encode": encoded - detected}
-    return Preview(content=content, media_type=f"image/{image_format}", detection_count=count,
-                   timings_ms={k: v * 1000.0 for k, v in timings.items()})
+    timings = {
+        "load": loaded - started,
+        "filter": filtered - loaded,
+        "detect": detected - filtered,
+        "encode": encoded - detected,
+    }
+    return Preview(
+        content=content,
+        media_type=f"image/{image_format}",
+        detection_count=count,
+        timings_ms={k: v * 1000.0 for k, v in timings.items()},
+    )
 
 
 def save_default_chain(session: Session, *, flight: Flight, chain: FilterChain) -> list[dict[str, Any]]:
@@ -120,8 +134,9 @@ def _rgb(image: np.ndarray) -> np.ndarray:
 def _encode(image: np.ndarray, image_format: str) -> bytes:
     rgb = _rgb(image) if image_format == "jpeg" else image
     bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR) if rgb.ndim == 3 else rgb
-    options = [cv2.IMWRITE_JPEG_QUALITY, PREVIEW_JPEG_QUALITY] if image_format == "jpeg" else [
-        cv2.IMWRITE_PNG_COMPRESSION, 1]
+    options = (
+        [cv2.IMWRITE_JPEG_QUALITY, PREVIEW_JPEG_QUALITY] if image_format == "jpeg" else [cv2.IMWRITE_PNG_COMPRESSION, 1]
+    )
     ok, data = cv2.imencode(f".{'jpg' if image_format == 'jpeg' else 'png'}", bgr, options)
     if not ok:
         raise RuntimeError(f"OpenCV could not encode a {image_format} preview")

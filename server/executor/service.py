@@ -6,25 +6,27 @@ Dask distributed cluster (IIW_EXECUTOR=dask://HOST:8786): each worker reads its 
 coordinator (the console or `iiw process`) gathers the results and writes them to the shared database, so workers
 never touch the database. Both run the same per-frame step on the same stored frames, so they find the same.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from pipelines.frames import CameraModel
-from pipelines.processing import FrameResult
-from server.config import Settings
-from server.errors import BadInput
-from server.executor.storage import FrameStorage, StoredFrame
-from server.runs.pipeline import Pipeline
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.processing import FrameResult
+from iiw.server.config import Settings
+from iiw.server.errors import BadInput
+from iiw.server.executor.storage import FrameStorage, StoredFrame
+from iiw.server.runs.pipeline import Pipeline
 
 DEFAULT_CHUNK_FRAMES = 4
 
 
 class FrameExecutor(Protocol):
-    def process(self, frames: Sequence[StoredFrame], *, pipeline: Pipeline,
-                camera: CameraModel) -> Iterator[FrameResult]:
+    def process(
+        self, frames: Sequence[StoredFrame], *, pipeline: Pipeline, camera: CameraModel
+    ) -> Iterator[FrameResult]:
         """Each frame's result, in the order of `frames`, as soon as it and those before it are done."""
 
 
@@ -32,8 +34,9 @@ class FrameExecutor(Protocol):
 class InProcessExecutor:
     storage: FrameStorage
 
-    def process(self, frames: Sequence[StoredFrame], *, pipeline: Pipeline,
-                camera: CameraModel) -> Iterator[FrameResult]:
+    def process(
+        self, frames: Sequence[StoredFrame], *, pipeline: Pipeline, camera: CameraModel
+    ) -> Iterator[FrameResult]:
         for frame in frames:
             yield pipeline.process(self.storage.load(frame), camera=camera)
 
@@ -48,13 +51,15 @@ class DaskExecutor:
     client: Any = None
     chunk_frames: int = DEFAULT_CHUNK_FRAMES
 
-    def process(self, frames: Sequence[StoredFrame], *, pipeline: Pipeline,
-                camera: CameraModel) -> Iterator[FrameResult]:
+    def process(
+        self, frames: Sequence[StoredFrame], *, pipeline: Pipeline, camera: CameraModel
+    ) -> Iterator[FrameResult]:
         client = self.client or _connect(self.address)
-        chunks = [tuple(frames[i:i + self.chunk_frames]) for i in range(0, len(frames), self.chunk_frames)]
-        futures = [client.submit(process_chunk, chunk, pipeline=pipeline, camera=camera, storage=self.storage,
-                                 pure=False)
-                   for chunk in chunks]
+        chunks = [tuple(frames[i : i + self.chunk_frames]) for i in range(0, len(frames), self.chunk_frames)]
+        futures = [
+            client.submit(process_chunk, chunk, pipeline=pipeline, camera=camera, storage=self.storage, pure=False)
+            for chunk in chunks
+        ]
         try:
             for future in futures:
                 yield from future.result()
@@ -73,8 +78,9 @@ def _connect(address: str | None):
         raise BadInput(f"cannot reach the Dask scheduler at {address}: {error}") from None
 
 
-def process_chunk(frames: Sequence[StoredFrame], *, pipeline: Pipeline, camera: CameraModel,
-                  storage: FrameStorage) -> list[FrameResult]:
+def process_chunk(
+    frames: Sequence[StoredFrame], *, pipeline: Pipeline, camera: CameraModel, storage: FrameStorage
+) -> list[FrameResult]:
     """The task a Dask worker runs: load each frame from shared storage and process it (no database, no writes).
     The pipeline travels pickled (registry entries by name, parameters as validated models)."""
     return [pipeline.process(storage.load(frame), camera=camera) for frame in frames]

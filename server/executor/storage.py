@@ -1,5 +1,6 @@
 """Reading stored frames from shared storage: the data dir itself, another path, or any fsspec URL (s3://, gs://,
 file://, memory://...) that mirrors the data dir's layout, so Dask workers on other machines can read them."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -7,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pipelines.frames import Frame
-from server.errors import NotFound
-from server.frames.storage import decode_colour, decode_depth
+from iiw.pipelines.frames import Frame
+from iiw.server.errors import NotFound
+from iiw.server.frames.storage import decode_colour, decode_depth
 
 
 @dataclass(frozen=True)
@@ -26,8 +27,14 @@ class StoredFrame:
     @classmethod
     def of(cls, row) -> StoredFrame:
         """From a server.models.Frame row."""
-        return cls(index=row.index, timestamp=row.timestamp, body_to_world=tuple(map(tuple, row.body_to_world)),
-                   colour_path=row.colour_path, depth_path=row.depth_path, right_path=getattr(row, "right_path", None))
+        return cls(
+            index=row.index,
+            timestamp=row.timestamp,
+            body_to_world=tuple(map(tuple, row.body_to_world)),
+            colour_path=row.colour_path,
+            depth_path=row.depth_path,
+            right_path=getattr(row, "right_path", None),
+        )
 
 
 @dataclass(frozen=True)
@@ -59,11 +66,14 @@ class FrameStorage:
         """The frame's images decoded, as pipelines.processing takes them."""
         where = self.root.rstrip("/")
         return Frame(
-            index=frame.index, timestamp=frame.timestamp,
+            index=frame.index,
+            timestamp=frame.timestamp,
             colour=decode_colour(self.read(frame.colour_path), name=f"{where}/{frame.colour_path}"),
-            depth=None if frame.depth_path is None
+            depth=None
+            if frame.depth_path is None
             else decode_depth(self.read(frame.depth_path), name=f"{where}/{frame.depth_path}"),
             body_to_world=np.asarray(frame.body_to_world, dtype=np.float64),
-            right=None if frame.right_path is None
+            right=None
+            if frame.right_path is None
             else decode_colour(self.read(frame.right_path), name=f"{where}/{frame.right_path}"),
         )

@@ -1,4 +1,5 @@
 """Findings: a flight's list and exports, and one finding with its observations."""
+
 from __future__ import annotations
 
 from typing import Annotated, Any
@@ -6,18 +7,19 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Response
 from fastapi.responses import JSONResponse
 
-from server.api import SessionDep
-from server.findings.schemas import FindingDetail, FindingOut
-from server.findings.service import FindingFilter, SortKey, export_csv, export_json, get_finding, list_findings
-from server.flights.service import get_flight
+from iiw.server.api import SessionDep
+from iiw.server.findings.schemas import FindingDetail, FindingOut
+from iiw.server.findings.service import FindingFilter, SortKey, export_csv, export_json, get_finding, list_findings
+from iiw.server.flights.service import get_flight
 
 router = APIRouter(tags=["findings"])
 
 
-
 @router.get("/api/flights/{flight_id}/findings", response_model=list[FindingOut], summary="A flight's findings")
 def findings(
-    flight_id: str, session: SessionDep, sort: SortKey = "confidence",
+    flight_id: str,
+    session: SessionDep,
+    sort: SortKey = "confidence",
     min_confidence: Annotated[float | None, Query(ge=0, le=1, description="Only findings at least this sure")] = None,
     kind: Annotated[list[str], Query(description="Only these classes (repeat the parameter)")] = [],  # noqa: B006
     status: Annotated[list[str], Query(description="Only these statuses (repeat the parameter)")] = [],  # noqa: B006
@@ -25,8 +27,13 @@ def findings(
     max_length_mm: Annotated[float | None, Query(ge=0)] = None,
     run: Annotated[int | None, Query(ge=1, description="Processing run number; default: the latest complete")] = None,
 ) -> list[FindingOut]:
-    where = FindingFilter(min_confidence=min_confidence, kinds=tuple(kind), statuses=tuple(status),
-                          min_length_mm=min_length_mm, max_length_mm=max_length_mm)
+    where = FindingFilter(
+        min_confidence=min_confidence,
+        kinds=tuple(kind),
+        statuses=tuple(status),
+        min_length_mm=min_length_mm,
+        max_length_mm=max_length_mm,
+    )
     found = list_findings(session, flight_id=get_flight(session, flight_id).id, sort=sort, where=where, run=run)
     return [FindingOut.of(f) for f in found]
 
@@ -37,12 +44,19 @@ def findings_json(flight_id: str, session: SessionDep) -> Response:
     return _download(export_json(session, flight=flight), filename=f"{flight.name}-findings.json")
 
 
-@router.get("/api/flights/{flight_id}/findings.csv", response_class=Response,
-            responses={200: {"content": {"text/csv": {}}}}, summary="Export a flight's findings as CSV")
+@router.get(
+    "/api/flights/{flight_id}/findings.csv",
+    response_class=Response,
+    responses={200: {"content": {"text/csv": {}}}},
+    summary="Export a flight's findings as CSV",
+)
 def findings_csv(flight_id: str, session: SessionDep) -> Response:
     flight = get_flight(session, flight_id)
-    return Response(export_csv(session, flight=flight), media_type="text/csv; charset=utf-8",
-                    headers=_attachment(f"{flight.name}-findings.csv"))
+    return Response(
+        export_csv(session, flight=flight),
+        media_type="text/csv; charset=utf-8",
+        headers=_attachment(f"{flight.name}-findings.csv"),
+    )
 
 
 @router.get("/api/findings/{finding_id}", response_model=FindingDetail, summary="One finding with its observations")

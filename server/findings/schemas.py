@@ -1,4 +1,5 @@
 """What the API says about findings and the detections (observations) fused into them."""
+
 from __future__ import annotations
 
 from datetime import datetime
@@ -7,8 +8,8 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, Field
 
-from server.findings.service import position_sigma_mm
-from server.models import Detection, Finding
+from iiw.server.findings.service import position_sigma_mm
+from iiw.server.models import Detection, Finding
 
 
 class FindingOut(BaseModel):
@@ -20,13 +21,16 @@ class FindingOut(BaseModel):
     observations: int = Field(description="Number of detections fused into the finding.")
     length_mm: float | None
     covariance: list[list[float]] | None = Field(
-        None, description="3x3 covariance of the position, m^2 (IIW localization; null from the ACIS method).")
+        None, description="3x3 covariance of the position, m^2 (IIW localization; null from the ACIS method)."
+    )
     position_sigma_mm: list[float] | None = Field(
-        None, description="Standard deviation of x, y, z in millimetres: the covariance's diagonal, rooted.")
+        None, description="Standard deviation of x, y, z in millimetres: the covariance's diagonal, rooted."
+    )
     width_max_mm: float | None = Field(None, description="Widest point across the crack, from mask and depth.")
     width_mean_mm: float | None = Field(None, description="Mean width across the crack.")
     polyline: list[list[float]] | None = Field(
-        None, description="The crack's line as [[x, y, z], ...], metres, world frame.")
+        None, description="The crack's line as [[x, y, z], ...], metres, world frame."
+    )
     status: str
     disposition: str | None = Field(description="The inspector's verdict (see /api/review-vocabulary).")
     severity: str | None
@@ -37,12 +41,22 @@ class FindingOut(BaseModel):
     @classmethod
     def of(cls, finding: Finding) -> FindingOut:
         return cls(
-            id=finding.id, flight_id=finding.flight_id, kind=finding.kind,
-            position=[finding.x, finding.y, finding.z], confidence=finding.confidence,
-            observations=finding.observation_count, length_mm=finding.length_mm, covariance=finding.covariance,
+            id=finding.id,
+            flight_id=finding.flight_id,
+            kind=finding.kind,
+            position=[finding.x, finding.y, finding.z],
+            confidence=finding.confidence,
+            observations=finding.observation_count,
+            length_mm=finding.length_mm,
+            covariance=finding.covariance,
             position_sigma_mm=position_sigma_mm(finding),
-            width_max_mm=finding.width_max_mm, width_mean_mm=finding.width_mean_mm, polyline=finding.polyline,
-            status=finding.status, disposition=finding.disposition, severity=finding.severity, notes=finding.notes,
+            width_max_mm=finding.width_max_mm,
+            width_mean_mm=finding.width_mean_mm,
+            polyline=finding.polyline,
+            status=finding.status,
+            disposition=finding.disposition,
+            severity=finding.severity,
+            notes=finding.notes,
             version=finding.version,
             updated_at=finding.updated_at,
         )
@@ -63,10 +77,14 @@ class ObservationOut(BaseModel):
     def of(cls, detection: Detection) -> ObservationOut:
         located = detection.x is not None and detection.y is not None and detection.z is not None
         return cls(
-            detection_id=detection.id, frame_index=detection.frame.index,
-            bbox=(detection.x0, detection.y0, detection.x1, detection.y1), confidence=detection.confidence,
+            detection_id=detection.id,
+            frame_index=detection.frame.index,
+            bbox=(detection.x0, detection.y0, detection.x1, detection.y1),
+            confidence=detection.confidence,
             position=[detection.x, detection.y, detection.z] if located else None,
-            length_mm=detection.length_mm, truncated=detection.truncated, detector=detection.detector,
+            length_mm=detection.length_mm,
+            truncated=detection.truncated,
+            detector=detection.detector,
             params=detection.params,
         )
 
@@ -77,7 +95,8 @@ class FindingDetail(FindingOut):
     best_frame_index: int | None = Field(description="Frame of the most confident observation.")
     frame_indices: list[int] = Field(description="The frames that saw it, in order.")
     position_spread_mm: list[float] | None = Field(
-        description="Per-axis standard deviation (x, y, z, mm) of its observations' positions; None below two.")
+        description="Per-axis standard deviation (x, y, z, mm) of its observations' positions; None below two."
+    )
 
     @classmethod
     def of_finding(cls, finding: Finding) -> FindingDetail:

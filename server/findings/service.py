@@ -1,4 +1,5 @@
 """Reading a flight's findings and exporting them (JSON or CSV) for the CLI and the API alike."""
+
 from __future__ import annotations
 
 import csv
@@ -10,12 +11,26 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server.errors import NotFound
-from server.models import Finding, Flight
-from server.runs.service import get_run, latest_run_id
+from iiw.server.errors import NotFound
+from iiw.server.models import Finding, Flight
+from iiw.server.runs.service import get_run, latest_run_id
 
-EXPORT_COLUMNS = ("id", "kind", "x", "y", "z", "confidence", "observations", "length_mm", "status",
-                  "sigma_x_mm", "sigma_y_mm", "sigma_z_mm", "width_max_mm", "width_mean_mm")
+EXPORT_COLUMNS = (
+    "id",
+    "kind",
+    "x",
+    "y",
+    "z",
+    "confidence",
+    "observations",
+    "length_mm",
+    "status",
+    "sigma_x_mm",
+    "sigma_y_mm",
+    "sigma_z_mm",
+    "width_max_mm",
+    "width_mean_mm",
+)
 
 
 SortKey = Literal["confidence", "length", "id", "kind", "status"]
@@ -55,7 +70,11 @@ class FindingFilter:
 
 
 def list_findings(
-    session: Session, *, flight_id: int, sort: SortKey = "confidence", run: int | None = None,
+    session: Session,
+    *,
+    flight_id: int,
+    sort: SortKey = "confidence",
+    run: int | None = None,
     where: FindingFilter | None = None,
 ) -> list[Finding]:
     """The findings of run number `run` of a flight (default: its latest complete run; none while it has none),
@@ -64,8 +83,11 @@ def list_findings(
         run_id = latest_run_id(session, flight_id=flight_id)
     else:
         run_id = get_run(session, flight_id=flight_id, number=run).id
-    query = select(Finding).where(Finding.flight_id == flight_id, Finding.run_id == run_id,
-                                  *(where.conditions() if where else [])).order_by(*_ORDER[sort])
+    query = (
+        select(Finding)
+        .where(Finding.flight_id == flight_id, Finding.run_id == run_id, *(where.conditions() if where else []))
+        .order_by(*_ORDER[sort])
+    )
     return list(session.scalars(query))
 
 
@@ -119,8 +141,20 @@ def export_csv(session: Session, *, flight: Flight) -> str:
     for record in export_json(session, flight=flight)["findings"]:
         x, y, z = record["position"]
         sigmas = record["position_sigma_mm"] or [None] * 3
-        writer.writerow([record["id"], record["kind"], x, y, z, record["confidence"],
-                         record["observations"], record["length_mm"], record["status"],
-                         *(None if v is None else round(v, 2) for v in sigmas),
-                         record["width_max_mm"], record["width_mean_mm"]])
+        writer.writerow(
+            [
+                record["id"],
+                record["kind"],
+                x,
+                y,
+                z,
+                record["confidence"],
+                record["observations"],
+                record["length_mm"],
+                record["status"],
+                *(None if v is None else round(v, 2) for v in sigmas),
+                record["width_max_mm"],
+                record["width_mean_mm"],
+            ]
+        )
     return out.getvalue()

@@ -4,6 +4,7 @@ The whole flight, with its processing run 1, is written in one transaction and i
 into place just before the commit, so a failed or interrupted ingest leaves no flight behind (at most an
 orphaned temporary folder, which the next ingest sweeps away).
 """
+
 from __future__ import annotations
 
 import shutil
@@ -15,15 +16,15 @@ from pathlib import Path
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from pipelines.frames import CameraModel
-from pipelines.geometry.structure import TsdfVolume
-from pipelines.recordings import Recording
-from pipelines.recordings.structure_model import StructureModel
-from server.db import transaction
-from server.frames.storage import FlightStore
-from server.models import Camera, Flight, Frame, ProcessingRun, Structure, utcnow
-from server.runs.pipeline import PipelineChoice
-from server.runs.results import store_results
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.geometry.structure import TsdfVolume
+from iiw.pipelines.recordings import Recording
+from iiw.pipelines.recordings.structure_model import StructureModel
+from iiw.server.db import transaction
+from iiw.server.frames.storage import FlightStore
+from iiw.server.models import Camera, Flight, Frame, ProcessingRun, Structure, utcnow
+from iiw.server.runs.pipeline import PipelineChoice
+from iiw.server.runs.results import store_results
 
 TEMPORARY_SUFFIX = ".partial"
 STALE_PARTIAL_S = 3600.0
@@ -68,8 +69,13 @@ def ingest_recording(
                 camera=_camera_row(recording.camera),
                 source_fingerprint=fingerprint,
             )
-            run = ProcessingRun(number=1, status="running", pipeline=provenance, frame_count=recording.frame_count,
-                                created_at=flight.created_at)
+            run = ProcessingRun(
+                number=1,
+                status="running",
+                pipeline=provenance,
+                frame_count=recording.frame_count,
+                created_at=flight.created_at,
+            )
             flight.runs.append(run)
             session.add(flight)
             camera = recording.camera
@@ -77,25 +83,29 @@ def ingest_recording(
             processed = []
             for frame in recording.frames():
                 colour_path, depth_path = store.save_frame(frame.index, frame.colour, frame.depth)
-                frame_row = Frame(index=frame.index, timestamp=frame.timestamp,
-                                  body_to_world=frame.body_to_world.tolist(), colour_path=colour_path,
-                                  depth_path=depth_path,
-                                  right_path=None if frame.right is None else store.save_right(frame.index, frame.right))
+                frame_row = Frame(
+                    index=frame.index,
+                    timestamp=frame.timestamp,
+                    body_to_world=frame.body_to_world.tolist(),
+                    colour_path=colour_path,
+                    depth_path=depth_path,
+                    right_path=None if frame.right is None else store.save_right(frame.index, frame.right),
+                )
                 flight.frames.append(frame_row)
                 result = pipeline.process(frame, camera=camera)
                 processed.append((frame_row, result))
                 depth = frame.depth if frame.depth is not None else result.stereo_depth
                 if depth is not None:
-                    structure.add(depth, frame.colour, camera=camera,
-                                  camera_to_world=frame.camera_to_world(camera))
+                    structure.add(depth, frame.colour, camera=camera, camera_to_world=frame.camera_to_world(camera))
                 if progress is not None:
                     progress(frame.index + 1, recording.frame_count)
             store.save_structure(structure.points(), structure.colours())
             if structure_model is not None:
                 store.save_structure_model(structure_model.vertices, structure_model.faces)
             session.flush()
-            store_results(session, run=run, pipeline=pipeline,
-                          results=[(frame_row.id, result) for frame_row, result in processed])
+            store_results(
+                session, run=run, pipeline=pipeline, results=[(frame_row.id, result) for frame_row, result in processed]
+            )
             flight.frame_count = recording.frame_count
             flight.status = run.status = "complete"
             flight.completed_at = run.completed_at = utcnow()
@@ -112,8 +122,14 @@ def ingest_recording(
 
 def _camera_row(camera: CameraModel) -> Camera:
     return Camera(
-        fx=camera.fx, fy=camera.fy, cx=camera.cx, cy=camera.cy, width=camera.width, height=camera.height,
-        depth_scale=camera.depth_scale, camera_to_body=camera.camera_to_body.tolist(),
+        fx=camera.fx,
+        fy=camera.fy,
+        cx=camera.cx,
+        cy=camera.cy,
+        width=camera.width,
+        height=camera.height,
+        depth_scale=camera.depth_scale,
+        camera_to_body=camera.camera_to_body.tolist(),
     )
 
 

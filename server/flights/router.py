@@ -1,12 +1,13 @@
 """GET /api/flights and /api/flights/{flight_id}."""
+
 from __future__ import annotations
 
 from fastapi import APIRouter
 
-from server.api import SessionDep
-from server.flights.schemas import FlightDetail, FlightSummary
-from server.flights.service import get_flight, list_flights
-from server.frames.service import detection_counts
+from iiw.server.api import SessionDep
+from iiw.server.flights.schemas import FlightDetail, FlightSummary
+from iiw.server.flights.service import get_flight, list_flights
+from iiw.server.frames.service import detection_counts
 
 router = APIRouter(prefix="/api/flights", tags=["flights"])
 

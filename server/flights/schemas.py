@@ -1,4 +1,5 @@
 """What the API says about flights."""
+
 from __future__ import annotations
 
 from datetime import datetime
@@ -6,8 +7,8 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from server.models import Flight
-from server.runs.service import latest_complete_run
+from iiw.server.models import Flight
+from iiw.server.runs.service import latest_complete_run
 
 
 def _finding_count(flight: Flight) -> int:
@@ -77,9 +78,17 @@ class FlightDetail(FlightSummary):
         return cls(
             **FlightSummary.of(flight).model_dump(),
             source_format=flight.source_format,
-            camera=None if camera is None else CameraOut(
-                fx=camera.fx, fy=camera.fy, cx=camera.cx, cy=camera.cy, width=camera.width, height=camera.height,
-                depth_scale=camera.depth_scale, camera_to_body=camera.camera_to_body,
+            camera=None
+            if camera is None
+            else CameraOut(
+                fx=camera.fx,
+                fy=camera.fy,
+                cx=camera.cx,
+                cy=camera.cy,
+                width=camera.width,
+                height=camera.height,
+                depth_scale=camera.depth_scale,
+                camera_to_body=camera.camera_to_body,
             ),
             counts=FlightCounts(frames=flight.frame_count, detections=detection_count, findings=_finding_count(flight)),
             pipeline=flight.pipeline,

@@ -1,11 +1,12 @@
 """Looking flights up. Ingest lives in server.flights.ingest."""
+
 from __future__ import annotations
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server.errors import NotFound
-from server.models import Flight
+from iiw.server.errors import NotFound
+from iiw.server.models import Flight
 
 
 def list_flights(session: Session) -> list[Flight]:

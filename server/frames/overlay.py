@@ -1,4 +1,5 @@
 """Drawing detections onto a frame for the inspector: tinted mask, box and a label."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -51,8 +52,15 @@ def draw_marks(rgb: np.ndarray, *, marks: list[OverlayMark]) -> np.ndarray:
     return out
 
 
-def _draw_label(out: np.ndarray, text: str, *, anchor: tuple[int, int, int], colour: tuple[int, int, int],
-                font_scale: float, thickness: int) -> None:
+def _draw_label(
+    out: np.ndarray,
+    text: str,
+    *,
+    anchor: tuple[int, int, int],
+    colour: tuple[int, int, int],
+    font_scale: float,
+    thickness: int,
+) -> None:
     # Above the box when there is room, else just inside its bottom edge, so the label never hides the defect.
     x0, y0, y1 = anchor
     (text_w, text_h), baseline = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, font_scale, thickness)
@@ -61,5 +69,13 @@ def _draw_label(out: np.ndarray, text: str, *, anchor: tuple[int, int, int], col
     top = y0 - box_h if y0 - box_h >= 0 else min(y1, out.shape[0] - box_h)
     left = min(x0, max(0, out.shape[1] - text_w - 2 * pad))
     cv2.rectangle(out, (left, top), (left + text_w + 2 * pad, top + box_h), colour, cv2.FILLED)
-    cv2.putText(out, text, (left + pad, top + pad + text_h), cv2.FONT_HERSHEY_SIMPLEX, font_scale, (15, 15, 15),
-                thickness, cv2.LINE_AA)
+    cv2.putText(
+        out,
+        text,
+        (left + pad, top + pad + text_h),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        font_scale,
+        (15, 15, 15),
+        thickness,
+        cv2.LINE_AA,
+    )

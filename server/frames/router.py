@@ -1,12 +1,13 @@
 """GET /api/flights/{flight_id}/frames..., the frame list, images, overlays and detections."""
+
 from __future__ import annotations
 
 from fastapi import APIRouter, Response
 
-from server.api import SessionDep, SettingsDep
-from server.flights.service import get_flight
-from server.frames.schemas import DetectionOut, FrameOut
-from server.frames.service import (
+from iiw.server.api import SessionDep, SettingsDep
+from iiw.server.flights.service import get_flight
+from iiw.server.frames.schemas import DetectionOut, FrameOut
+from iiw.server.frames.service import (
     camera_position,
     detection_counts,
     frame_detections,
@@ -41,8 +42,12 @@ def image(flight_id: str, index: int, session: SessionDep, settings: SettingsDep
     return Response(frame_jpeg(data_dir=settings.data_dir, frame=frame), media_type="image/jpeg")
 
 
-@router.get("/{index}/overlay", response_class=Response, responses={200: JPEG},
-            summary="The colour frame with its detections drawn")
+@router.get(
+    "/{index}/overlay",
+    response_class=Response,
+    responses={200: JPEG},
+    summary="The colour frame with its detections drawn",
+)
 def overlay(flight_id: str, index: int, session: SessionDep, settings: SettingsDep) -> Response:
     frame = get_frame(session, flight_id=get_flight(session, flight_id).id, index=index)
     return Response(overlay_jpeg(session, data_dir=settings.data_dir, frame=frame), media_type="image/jpeg")

@@ -1,9 +1,10 @@
 """What the API says about frames and their detections."""
+
 from __future__ import annotations
 
 from pydantic import BaseModel, Field
 
-from server.frames.service import FrameDetection
+from iiw.server.frames.service import FrameDetection
 
 
 class FrameOut(BaseModel):
@@ -30,7 +31,14 @@ class DetectionOut(BaseModel):
         d = item.detection
         located = d.x is not None and d.y is not None and d.z is not None
         return cls(
-            id=d.id, finding_id=item.finding_id, detector=d.detector, kind=d.kind, confidence=d.confidence,
-            bbox=(d.x0, d.y0, d.x1, d.y1), position=[d.x, d.y, d.z] if located else None, depth_m=d.depth_m,
-            length_mm=d.length_mm, truncated=d.truncated,
+            id=d.id,
+            finding_id=item.finding_id,
+            detector=d.detector,
+            kind=d.kind,
+            confidence=d.confidence,
+            bbox=(d.x0, d.y0, d.x1, d.y1),
+            position=[d.x, d.y, d.z] if located else None,
+            depth_m=d.depth_m,
+            length_mm=d.length_mm,
+            truncated=d.truncated,
         )

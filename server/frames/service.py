@@ -1,4 +1,5 @@
 """Frames of a flight: listing, their stored images, their detections and the annotated overlay."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -8,11 +9,11 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from server.errors import NotFound
-from server.frames.overlay import OverlayMark, draw_marks
-from server.frames.storage import decode_mask_png, encode_jpeg, load_colour, read_bytes
-from server.models import Camera, Detection, FindingDetection, Frame
-from server.runs.service import latest_run_id
+from iiw.server.errors import NotFound
+from iiw.server.frames.overlay import OverlayMark, draw_marks
+from iiw.server.frames.storage import decode_mask_png, encode_jpeg, load_colour, read_bytes
+from iiw.server.models import Camera, Detection, FindingDetection, Frame
+from iiw.server.runs.service import latest_run_id
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,12 @@ def overlay_jpeg(session: Session, *, data_dir: Path, frame: Frame) -> bytes:
         if item.finding_id is not None:
             label = None if item.finding_id in labelled else f"F{item.finding_id} {d.confidence:.0%}"
             labelled.add(item.finding_id)
-        marks.append(OverlayMark(bbox=(d.x0, d.y0, d.x1, d.y1), mask=decode_mask_png(d.mask_png), label=label,
-                                 fused=item.finding_id is not None))
+        marks.append(
+            OverlayMark(
+                bbox=(d.x0, d.y0, d.x1, d.y1),
+                mask=decode_mask_png(d.mask_png),
+                label=label,
+                fused=item.finding_id is not None,
+            )
+        )
     return encode_jpeg(draw_marks(load_colour(data_dir, frame.colour_path), marks=marks))

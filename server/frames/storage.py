@@ -1,4 +1,5 @@
 """Frame images and per-flight artefacts on disk, under the data dir. Paths in the database are relative to it."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from server.errors import NotFound
+from iiw.server.errors import NotFound
 
 JPEG_QUALITY = 92
 STRUCTURE_FILE = "structure.npz"

@@ -1,4 +1,5 @@
 """`iiw stream RECORDING --url URL`: replay any recording at its real rate as a vehicle's live session."""
+
 from __future__ import annotations
 
 import argparse
@@ -10,8 +11,8 @@ import time
 from dataclasses import dataclass, field
 from urllib.parse import urlsplit, urlunsplit
 
-from server.errors import BadInput
-from server.live.protocol import encode_frame
+from iiw.server.errors import BadInput
+from iiw.server.live.protocol import encode_frame
 
 
 @dataclass
@@ -45,8 +46,9 @@ def _sign_in(url: str, user: str, password: str) -> str:
     import httpx
 
     try:
-        response = httpx.post(url.rstrip("/") + "/api/auth/login", json={"name": user, "password": password},
-                              timeout=10)
+        response = httpx.post(
+            url.rstrip("/") + "/api/auth/login", json={"name": user, "password": password}, timeout=10
+        )
     except httpx.HTTPError as error:
         raise BadInput(f"cannot reach the console at {url}: {error}") from None
     if response.status_code != 200:
@@ -54,9 +56,20 @@ def _sign_in(url: str, user: str, password: str) -> str:
     return response.cookies.get("iiw_session")
 
 
-def stream_recording(recording, *, url: str, user: str, password: str, speed: float = 1.0,
-                     detector: str = "baseline", params: dict | None = None, chain: list | None = None,
-                     gate_mm: float = 150.0, name: str | None = None, timeout_s: float = 60.0) -> StreamReport:
+def stream_recording(
+    recording,
+    *,
+    url: str,
+    user: str,
+    password: str,
+    speed: float = 1.0,
+    detector: str = "baseline",
+    params: dict | None = None,
+    chain: list | None = None,
+    gate_mm: float = 150.0,
+    name: str | None = None,
+    timeout_s: float = 60.0,
+) -> StreamReport:
     """Push `recording`'s frames to the console's live endpoint at `speed` times their recorded rate."""
     from websockets.exceptions import ConnectionClosed, InvalidStatus
     from websockets.sync.client import connect
@@ -65,18 +78,36 @@ def stream_recording(recording, *, url: str, user: str, password: str, speed: fl
         raise BadInput(f"--speed must be positive, not {speed}")
     cookie = _sign_in(url, user, password)
     camera = recording.camera
-    start = {"type": "start", "name": name or recording.name, "structure": recording.structure,
-             "camera": {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy, "width": camera.width,
-                        "height": camera.height, "camera_to_body": camera.camera_to_body.tolist(),
-                        "right": None if camera.right is None else {
-                            "fx": camera.right.fx, "fy": camera.right.fy, "cx": camera.right.cx,
-                            "cy": camera.right.cy, "baseline_m": camera.right.baseline_m}},
-             "pipeline": {"detector": detector, "params": params or {}, "chain": chain or [], "gate_mm": gate_mm}}
+    start = {
+        "type": "start",
+        "name": name or recording.name,
+        "structure": recording.structure,
+        "camera": {
+            "fx": camera.fx,
+            "fy": camera.fy,
+            "cx": camera.cx,
+            "cy": camera.cy,
+            "width": camera.width,
+            "height": camera.height,
+            "camera_to_body": camera.camera_to_body.tolist(),
+            "right": None
+            if camera.right is None
+            else {
+                "fx": camera.right.fx,
+                "fy": camera.right.fy,
+                "cx": camera.right.cx,
+                "cy": camera.right.cy,
+                "baseline_m": camera.right.baseline_m,
+            },
+        },
+        "pipeline": {"detector": detector, "params": params or {}, "chain": chain or [], "gate_mm": gate_mm},
+    }
     report = StreamReport()
     sent_at: dict[int, float] = {}
     try:
-        socket = connect(_websocket_url(url), additional_headers={"Cookie": f"iiw_session={cookie}"},
-                         max_size=None, open_timeout=10)
+        socket = connect(
+            _websocket_url(url), additional_headers={"Cookie": f"iiw_session={cookie}"}, max_size=None, open_timeout=10
+        )
     except (InvalidStatus, OSError) as error:
         raise BadInput(f"cannot open the live session at {url}: {error}") from None
     with socket:
@@ -137,28 +168,39 @@ def stream_recording(recording, *, url: str, user: str, password: str, speed: fl
 
 
 def stream(args: argparse.Namespace) -> int:
-    from pipelines.recordings import open_recording
-    from server.recordings.cli import options_from
+    from iiw.pipelines.recordings import open_recording
+    from iiw.server.recordings.cli import options_from
 
     user = args.user or os.environ.get("IIW_USER")
     password = os.environ.get("IIW_PASSWORD")
     if not user or password is None:
         raise BadInput("give the account to stream as: --user NAME (or IIW_USER) and the IIW_PASSWORD variable")
     recording = open_recording(args.path, format=args.format, intrinsics=args.intrinsics, options=options_from(args))
-    report = stream_recording(recording, url=args.url, user=user, password=password, speed=args.speed,
-                              detector=args.detector, params=args.params, gate_mm=args.gate_mm, name=args.name)
+    report = stream_recording(
+        recording,
+        url=args.url,
+        user=user,
+        password=password,
+        speed=args.speed,
+        detector=args.detector,
+        params=args.params,
+        gate_mm=args.gate_mm,
+        name=args.name,
+    )
     slowest = max(report.latencies_s.values(), default=0.0)
-    print(f"flight {report.flight_id}: sent {report.sent}, processed {report.processed}, dropped {report.dropped}, "
-          f"rejected {report.rejected}; {len(report.findings)} findings; slowest frame {slowest * 1000:.0f} ms",
-          file=sys.stderr)
+    print(
+        f"flight {report.flight_id}: sent {report.sent}, processed {report.processed}, dropped {report.dropped}, "
+        f"rejected {report.rejected}; {len(report.findings)} findings; slowest frame {slowest * 1000:.0f} ms",
+        file=sys.stderr,
+    )
     print(report.flight_id)
     return 0
 
 
 def add_stream_command(command) -> None:
     """Register `iiw stream` with server.cli's `command` helper."""
-    from server.cli_commands import parse_intrinsics, parse_json_object
-    from server.recordings.cli import FORMATS, add_recording_arguments
+    from iiw.server.cli_commands import parse_intrinsics, parse_json_object
+    from iiw.server.recordings.cli import FORMATS, add_recording_arguments
 
     sub = command("stream", stream, "Replay a recording at its real rate as a live session to a running console.")
     sub.add_argument("path", help="any recording iiw ingest reads")

@@ -1,4 +1,5 @@
 """Encoding and decoding one live frame message: [4-byte big-endian header length][JSON header][parts...]."""
+
 from __future__ import annotations
 
 import json
@@ -10,9 +11,9 @@ import cv2
 import numpy as np
 from pydantic import ValidationError
 
-from pipelines.frames import CameraModel, Frame
-from server.errors import BadInput
-from server.live.schemas import FrameHeader
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.server.errors import BadInput
+from iiw.server.live.schemas import FrameHeader
 
 MAX_HEADER_BYTES = 64 * 1024
 
@@ -28,8 +29,12 @@ def encode_frame(frame: Frame, *, colour_format: str = "png", send_time: float |
         parts.append(data.tobytes())
         return {"format": colour_format, "bytes": len(parts[-1])}
 
-    header: dict = {"timestamp": float(frame.timestamp), "body_to_world": np.asarray(frame.body_to_world).tolist(),
-                    "colour": image(frame.colour), "sent_at": time.time() if send_time is None else send_time}
+    header: dict = {
+        "timestamp": float(frame.timestamp),
+        "body_to_world": np.asarray(frame.body_to_world).tolist(),
+        "colour": image(frame.colour),
+        "sent_at": time.time() if send_time is None else send_time,
+    }
     if frame.depth is not None:
         millimetres = np.clip(np.rint(np.nan_to_num(frame.depth) * 1000.0), 0, 65535).astype(np.uint16)
         ok, data = cv2.imencode(".png", millimetres)
@@ -49,7 +54,7 @@ def read_header(message: bytes) -> tuple[FrameHeader, int]:
     if length == 0 or length > MAX_HEADER_BYTES or 4 + length > len(message):
         raise BadInput(f"a frame header of {length} bytes does not fit the {len(message)}-byte message")
     try:
-        header = FrameHeader.model_validate_json(message[4:4 + length])
+        header = FrameHeader.model_validate_json(message[4 : 4 + length])
     except ValidationError as error:
         first = error.errors()[0]
         raise BadInput(f"frame header: {'.'.join(map(str, first['loc'])) or 'header'}: {first['msg']}") from None
@@ -78,14 +83,16 @@ def decode_message(message: bytes, *, camera: CameraModel, index: int) -> tuple[
         nonlocal offset
         data = np.frombuffer(message, dtype=np.uint8, count=part.bytes, offset=offset)
         if (part is header.colour and part.format == "jpeg") or (part is header.depth and part.scale == 1000.0):
-            kept["colour" if part is header.colour else "depth"] = message[offset:offset + part.bytes]
+            kept["colour" if part is header.colour else "depth"] = message[offset : offset + part.bytes]
         offset += part.bytes
         image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
         if image is None:
             raise BadInput(f"frame {index}: an image part does not decode as {part.format}")
         if image.shape[:2] != (camera.height, camera.width):
-            raise BadInput(f"frame {index}: an image is {image.shape[1]}x{image.shape[0]}, the camera is "
-                           f"{camera.width}x{camera.height}")
+            raise BadInput(
+                f"frame {index}: an image is {image.shape[1]}x{image.shape[0]}, the camera is "
+                f"{camera.width}x{camera.height}"
+            )
         return image
 
     colour = take(header.colour)
@@ -100,6 +107,12 @@ def decode_message(message: bytes, *, camera: CameraModel, index: int) -> tuple[
     right = None
     if header.right is not None:
         right = cv2.cvtColor(take(header.right)[:, :, :3], cv2.COLOR_BGR2RGB)
-    frame = Frame(index=index, timestamp=header.timestamp, colour=cv2.cvtColor(colour[:, :, :3], cv2.COLOR_BGR2RGB),
-                  depth=depth, body_to_world=np.asarray(header.body_to_world, dtype=np.float64), right=right)
+    frame = Frame(
+        index=index,
+        timestamp=header.timestamp,
+        colour=cv2.cvtColor(colour[:, :, :3], cv2.COLOR_BGR2RGB),
+        depth=depth,
+        body_to_world=np.asarray(header.body_to_world, dtype=np.float64),
+        right=right,
+    )
     return frame, StorableParts(colour_jpeg=kept.get("colour"), depth_png=kept.get("depth"))

@@ -6,6 +6,7 @@ once ({"type": "dropped"}): what is processed next is always the newest frame, s
 vehicle by about one processing time rather than by a full queue. Frames are never reordered, merged or
 half-stored. The count is kept on the flight (dropped_frames).
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -17,18 +18,18 @@ from fastapi import APIRouter, Query, Response, WebSocket, WebSocketDisconnect
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from pipelines.enhance.chain import FilterChain
-from pipelines.errors import PipelineError
-from server.api import SessionDep, SettingsDep
-from server.auth.access import requires
-from server.auth.service import Role
-from server.errors import BadInput, DomainError
-from server.frames.storage import load_colour
-from server.live.protocol import decode_message
-from server.live.schemas import LiveStatus, StartMessage
-from server.live.service import LiveSession, live_flight, start_session
-from server.models import Flight
-from server.runs.pipeline import PipelineChoice
+from iiw.pipelines.enhance.chain import FilterChain
+from iiw.pipelines.errors import PipelineError
+from iiw.server.api import SessionDep, SettingsDep
+from iiw.server.auth.access import requires
+from iiw.server.auth.service import Role
+from iiw.server.errors import BadInput, DomainError
+from iiw.server.frames.storage import load_colour
+from iiw.server.live.protocol import decode_message
+from iiw.server.live.schemas import LiveStatus, StartMessage
+from iiw.server.live.service import LiveSession, live_flight, start_session
+from iiw.server.models import Flight
+from iiw.server.runs.pipeline import PipelineChoice
 
 router = APIRouter(prefix="/api/live", tags=["live"])
 _END = object()
@@ -62,11 +63,21 @@ async def live_session(websocket: WebSocket) -> None:
     settings = app.state.settings
     try:
         start = StartMessage.model_validate_json(await websocket.receive_text())
-        choice = PipelineChoice(detector=start.pipeline.detector, params=start.pipeline.params,
-                                chain=tuple(start.pipeline.chain), gate_m=start.pipeline.gate_mm / 1000.0)
+        choice = PipelineChoice(
+            detector=start.pipeline.detector,
+            params=start.pipeline.params,
+            chain=tuple(start.pipeline.chain),
+            gate_m=start.pipeline.gate_mm / 1000.0,
+        )
         session = await run_in_threadpool(
-            start_session, app.state.session_factory, data_dir=settings.data_dir, name=start.name,
-            structure=start.structure, camera=start.camera.model(), choice=choice)
+            start_session,
+            app.state.session_factory,
+            data_dir=settings.data_dir,
+            name=start.name,
+            structure=start.structure,
+            camera=start.camera.model(),
+            choice=choice,
+        )
     except ValidationError as error:
         first = error.errors()[0]
         await _refuse(channel, f"start message: {'.'.join(map(str, first['loc']))}: {first['msg']}")
@@ -105,8 +116,9 @@ async def live_session(websocket: WebSocket) -> None:
     reason = failure or reason
     if reason is None:
         await run_in_threadpool(session.finish, dropped=dropped)
-        await channel.send({"type": "complete", "flight_id": session.flight_id, "frames": session.next_index,
-                            "dropped": dropped})
+        await channel.send(
+            {"type": "complete", "flight_id": session.flight_id, "frames": session.next_index, "dropped": dropped}
+        )
     else:
         await run_in_threadpool(session.fail, reason, dropped=dropped)
         await channel.send({"type": "error", "message": reason})
@@ -134,9 +146,16 @@ async def _process(session: LiveSession, queue: asyncio.Queue, channel: _Channel
             continue
         except (DomainError, PipelineError, OSError) as error:
             return f"frame {sequence} could not be processed: {error}"
-        await channel.send({"type": "processed", "sequence": sequence, "index": outcome.index,
-                            "detections": outcome.detections, "findings": outcome.findings,
-                            "server_ms": round((time.monotonic() - received_at) * 1000.0, 1)})
+        await channel.send(
+            {
+                "type": "processed",
+                "sequence": sequence,
+                "index": outcome.index,
+                "detections": outcome.detections,
+                "findings": outcome.findings,
+                "server_ms": round((time.monotonic() - received_at) * 1000.0, 1),
+            }
+        )
         await run_in_threadpool(refresh_scene)
 
 
@@ -163,16 +182,25 @@ async def _refuse(channel: _Channel, message: str) -> None:
 @router.get("/{flight_id}", response_model=LiveStatus, summary="A live session's state")
 def live_status(flight_id: int, session: SessionDep) -> LiveStatus:
     flight = live_flight(session, flight_id)
-    return LiveStatus(flight_id=flight.id, status=flight.status, frame_count=flight.frame_count,
-                      dropped_frames=flight.dropped_frames, status_detail=flight.status_detail,
-                      last_frame_at=flight.last_frame_at.isoformat() if flight.last_frame_at else None)
+    return LiveStatus(
+        flight_id=flight.id,
+        status=flight.status,
+        frame_count=flight.frame_count,
+        dropped_frames=flight.dropped_frames,
+        status_detail=flight.status_detail,
+        last_frame_at=flight.last_frame_at.isoformat() if flight.last_frame_at else None,
+    )
 
 
-@router.get("/{flight_id}/view.jpg", summary="The latest live frame through a filter chain (JPEG)",
-            response_class=Response)
-def live_view(flight_id: int, session: SessionDep, settings: SettingsDep,
-              chain: str = Query("[]", description='filter chain, JSON: [{"name": ..., "params": {...}}]'),
-              ) -> Response:
+@router.get(
+    "/{flight_id}/view.jpg", summary="The latest live frame through a filter chain (JPEG)", response_class=Response
+)
+def live_view(
+    flight_id: int,
+    session: SessionDep,
+    settings: SettingsDep,
+    chain: str = Query("[]", description='filter chain, JSON: [{"name": ..., "params": {...}}]'),
+) -> Response:
     flight = live_flight(session, flight_id)
     if not flight.frames:
         raise BadInput(f"live flight {flight_id} has no frame yet")

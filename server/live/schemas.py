@@ -1,4 +1,5 @@
 """The live protocol's messages (docs/live-protocol.md): what a vehicle sends and what the server answers."""
+
 from __future__ import annotations
 
 from typing import Any, Literal
@@ -6,7 +7,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from pipelines.frames import CameraModel, StereoCalibration
+from iiw.pipelines.frames import CameraModel, StereoCalibration
 
 
 class LiveRightCamera(BaseModel):
@@ -40,16 +41,27 @@ class LiveCamera(BaseModel):
         if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
             raise ValueError("camera_to_body must be a 4x4 matrix of finite numbers")
         rotation = matrix[:3, :3]
-        if not (np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3) and np.linalg.det(rotation) > 0
-                and np.allclose(matrix[3], [0, 0, 0, 1])):
+        if not (
+            np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3)
+            and np.linalg.det(rotation) > 0
+            and np.allclose(matrix[3], [0, 0, 0, 1])
+        ):
             raise ValueError("camera_to_body must be a rotation and a translation")
         return value
 
     def model(self) -> CameraModel:
         right = None if self.right is None else StereoCalibration(**self.right.model_dump())
-        return CameraModel(fx=self.fx, fy=self.fy, cx=self.cx, cy=self.cy, width=self.width, height=self.height,
-                           depth_scale=1000.0, camera_to_body=np.asarray(self.camera_to_body, dtype=np.float64),
-                           right=right)
+        return CameraModel(
+            fx=self.fx,
+            fy=self.fy,
+            cx=self.cx,
+            cy=self.cy,
+            width=self.width,
+            height=self.height,
+            depth_scale=1000.0,
+            camera_to_body=np.asarray(self.camera_to_body, dtype=np.float64),
+            right=right,
+        )
 
 
 class LivePipeline(BaseModel):

@@ -14,6 +14,7 @@ while its observations gather. When the session ends, the whole flight is fused 
 and the findings are brought in line with that (rows reused where their detections overlap), so a completed live
 flight has exactly the findings an ingest of the same frames gives.
 """
+
 from __future__ import annotations
 
 import uuid
@@ -24,18 +25,18 @@ import numpy as np
 from sqlalchemy import delete, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
-from pipelines.frames import CameraModel, Frame
-from pipelines.geometry.fusion import CrackFusion, FusedCrack
-from pipelines.geometry.structure import TsdfVolume
-from server.db import transaction
-from server.errors import Conflict, NotFound
-from server.flights.ingest import _camera_row, _structure, _unique_name
-from server.frames.storage import FlightStore, encode_jpeg, load_colour, load_depth
-from server.live.protocol import StorableParts
-from server.models import Finding, FindingDetection, Flight, ProcessingRun, utcnow
-from server.models import Frame as FrameRow
-from server.runs.pipeline import Pipeline, PipelineChoice
-from server.runs.results import detection_rows, finding_columns
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.geometry.fusion import CrackFusion, FusedCrack
+from iiw.pipelines.geometry.structure import TsdfVolume
+from iiw.server.db import transaction
+from iiw.server.errors import Conflict, NotFound
+from iiw.server.flights.ingest import _camera_row, _structure, _unique_name
+from iiw.server.frames.storage import FlightStore, encode_jpeg, load_colour, load_depth
+from iiw.server.live.protocol import StorableParts
+from iiw.server.models import Finding, FindingDetection, Flight, ProcessingRun, utcnow
+from iiw.server.models import Frame as FrameRow
+from iiw.server.runs.pipeline import Pipeline, PipelineChoice
+from iiw.server.runs.results import detection_rows, finding_columns
 
 LIVE_FORMAT = "live"
 
@@ -71,9 +72,12 @@ class LiveSession:
         if self.pipeline.locator != "iiw":
             raise Conflict("live sessions fuse with IIW's multi-view fusion (locator 'iiw')")
         params = self.pipeline.localization
-        self.fusion = CrackFusion(gate_m=params.gate_m, shape_gate_m=params.shape_gate_m,
-                                  depth_gate_m=params.depth_gate_m,
-                                  keep_same_frame_apart=self.pipeline.keep_same_frame_apart)
+        self.fusion = CrackFusion(
+            gate_m=params.gate_m,
+            shape_gate_m=params.shape_gate_m,
+            depth_gate_m=params.depth_gate_m,
+            keep_same_frame_apart=self.pipeline.keep_same_frame_apart,
+        )
 
     def add_frame(self, frame: Frame, *, parts: StorableParts | None = None) -> FrameOutcome:
         """Process `frame`, store it as the flight's next frame and fuse its observations into the findings, all
@@ -86,14 +90,21 @@ class LiveSession:
             colour_path, depth_path = self.store.save_frame(index, frame.colour, frame.depth)
         else:
             colour_path, depth_path = self.store.save_encoded_frame(
-                index, colour_jpeg=parts.colour_jpeg or encode_jpeg(frame.colour), depth_png=depth_png)
+                index, colour_jpeg=parts.colour_jpeg or encode_jpeg(frame.colour), depth_png=depth_png
+            )
         right_path = None if frame.right is None else self.store.save_right(index, frame.right)
         located = [o for o in result.observations if o is not None]
         fused = self.fusion.add_frame(located, frame=index)
         with transaction(self.factory) as session:
-            row = FrameRow(flight_id=self.flight_id, index=index, timestamp=frame.timestamp,
-                           body_to_world=frame.body_to_world.tolist(), colour_path=colour_path,
-                           depth_path=depth_path, right_path=right_path)
+            row = FrameRow(
+                flight_id=self.flight_id,
+                index=index,
+                timestamp=frame.timestamp,
+                body_to_world=frame.body_to_world.tolist(),
+                colour_path=colour_path,
+                depth_path=depth_path,
+                right_path=right_path,
+            )
             session.add(row)
             session.flush()
             rows = detection_rows(result, pipeline=self.pipeline)
@@ -101,33 +112,44 @@ class LiveSession:
                 detection.frame_id, detection.run_id = row.id, self.run_id
             session.add_all(rows)
             session.flush()
-            self.detection_ids += [d.id for d, o in zip(rows, result.observations) if o is not None]
+            self.detection_ids += [d.id for d, o in zip(rows, result.observations, strict=False) if o is not None]
             written = self._write_findings(
-                session, [(self.finding_ids.get(key), finding) for key, finding in fused.changed.items()],
-                gone=[self.finding_ids.pop(key) for key in fused.removed if key in self.finding_ids])
-            self.finding_ids.update(zip(fused.changed, written))
-            session.execute(update(Flight).where(Flight.id == self.flight_id).values(
-                frame_count=index + 1, last_frame_at=utcnow()))
-            session.execute(update(ProcessingRun).where(ProcessingRun.id == self.run_id).values(
-                frame_count=index + 1, frames_done=index + 1))
+                session,
+                [(self.finding_ids.get(key), finding) for key, finding in fused.changed.items()],
+                gone=[self.finding_ids.pop(key) for key in fused.removed if key in self.finding_ids],
+            )
+            self.finding_ids.update(zip(fused.changed, written, strict=False))
+            session.execute(
+                update(Flight).where(Flight.id == self.flight_id).values(frame_count=index + 1, last_frame_at=utcnow())
+            )
+            session.execute(
+                update(ProcessingRun)
+                .where(ProcessingRun.id == self.run_id)
+                .values(frame_count=index + 1, frames_done=index + 1)
+            )
         self.next_index = index + 1
         return FrameOutcome(index=index, detections=len(rows), findings=[s for _, s in sorted(self.summaries.items())])
 
-    def _write_findings(self, session: Session, changes: list[tuple[int | None, FusedCrack]], *,
-                        gone: list[int]) -> list[int]:
+    def _write_findings(
+        self, session: Session, changes: list[tuple[int | None, FusedCrack]], *, gone: list[int]
+    ) -> list[int]:
         """Create or update one finding row per (row id or None, fused finding) and delete the rows `gone`;
         a kept row keeps its review. Returns the changes' row ids."""
         if gone:
             session.execute(delete(FindingDetection).where(FindingDetection.finding_id.in_(gone)))
-            session.execute(delete(Finding).where(Finding.id.in_(gone)),
-                            execution_options={"synchronize_session": False})
+            session.execute(
+                delete(Finding).where(Finding.id.in_(gone)), execution_options={"synchronize_session": False}
+            )
         # One query for the rows to update and one flush for the new ones, however many findings changed.
         kept = [finding_id for finding_id, _ in changes if finding_id is not None]
         existing = {f.id: f for f in session.scalars(select(Finding).where(Finding.id.in_(kept)))} if kept else {}
         written = []
         for finding_id, fused in changes:
-            finding = existing[finding_id] if finding_id is not None else Finding(
-                flight_id=self.flight_id, run_id=self.run_id, status="new")
+            finding = (
+                existing[finding_id]
+                if finding_id is not None
+                else Finding(flight_id=self.flight_id, run_id=self.run_id, status="new")
+            )
             for name, value in finding_columns(fused).items():
                 setattr(finding, name, value)
             session.add(finding)
@@ -138,8 +160,11 @@ class LiveSession:
             wanted = {self.detection_ids[m] for m in fused.members}
             linked = self.links.get(finding.id, set())
             if linked - wanted:
-                session.execute(delete(FindingDetection).where(
-                    FindingDetection.finding_id == finding.id, FindingDetection.detection_id.in_(linked - wanted)))
+                session.execute(
+                    delete(FindingDetection).where(
+                        FindingDetection.finding_id == finding.id, FindingDetection.detection_id.in_(linked - wanted)
+                    )
+                )
             session.add_all(FindingDetection(finding_id=finding.id, detection_id=d) for d in sorted(wanted - linked))
             self.links[finding.id] = wanted
             self.summaries[finding.id] = finding_summary(finding)
@@ -164,8 +189,9 @@ class LiveSession:
                 del rows[same]
         changes = []
         for finding in unmatched:
-            overlap, row = max(((len(members & set(finding.members)), row) for row, members in rows.items()),
-                               default=(0, None))
+            overlap, row = max(
+                ((len(members & set(finding.members)), row) for row, members in rows.items()), default=(0, None)
+            )
             if not overlap:
                 row = None
             changes.append((row, finding))
@@ -179,8 +205,11 @@ class LiveSession:
         model saved."""
         self._settle_findings()
         self.save_structure()
-        self._close("complete" if self.next_index else "failed", dropped=dropped,
-                    detail=None if self.next_index else "the live session ended before any frame arrived")
+        self._close(
+            "complete" if self.next_index else "failed",
+            dropped=dropped,
+            detail=None if self.next_index else "the live session ended before any frame arrived",
+        )
 
     def fail(self, reason: str, *, dropped: int) -> None:
         """Mark the flight failed, keeping the frames committed so far."""
@@ -192,8 +221,9 @@ class LiveSession:
         frame would cost each live frame time that grows with the flight."""
         structure = TsdfVolume()
         with self.factory() as session:
-            rows = session.scalars(select(FrameRow).where(FrameRow.flight_id == self.flight_id)
-                                   .order_by(FrameRow.index)).all()
+            rows = session.scalars(
+                select(FrameRow).where(FrameRow.flight_id == self.flight_id).order_by(FrameRow.index)
+            ).all()
             for row in rows:
                 if row.depth_path is None:
                     continue
@@ -215,13 +245,25 @@ class LiveSession:
 
 
 def finding_summary(finding: Finding) -> dict:
-    return {"id": finding.id, "kind": finding.kind, "position": [finding.x, finding.y, finding.z],
-            "length_mm": finding.length_mm, "confidence": finding.confidence,
-            "observations": finding.observation_count}
+    return {
+        "id": finding.id,
+        "kind": finding.kind,
+        "position": [finding.x, finding.y, finding.z],
+        "length_mm": finding.length_mm,
+        "confidence": finding.confidence,
+        "observations": finding.observation_count,
+    }
 
 
-def start_session(factory: sessionmaker[Session], *, data_dir: Path, name: str, structure: dict[str, str],
-                  camera: CameraModel, choice: PipelineChoice) -> LiveSession:
+def start_session(
+    factory: sessionmaker[Session],
+    *,
+    data_dir: Path,
+    name: str,
+    structure: dict[str, str],
+    camera: CameraModel,
+    choice: PipelineChoice,
+) -> LiveSession:
     """Create and commit the live flight with its run 1; the vehicle's frames then go to LiveSession.add_frame."""
     pipeline = choice.resolve()
     provenance = pipeline.provenance()
@@ -229,23 +271,38 @@ def start_session(factory: sessionmaker[Session], *, data_dir: Path, name: str, 
     store = FlightStore(data_dir, f"flights/{folder}")
     with transaction(factory) as session:
         flight = Flight(
-            name=_unique_name(session, name), structure=_structure(session, structure), source_path=f"live:{name}",
-            source_format=LIVE_FORMAT, status="live", created_at=utcnow(), artefact_dir=f"flights/{folder}",
-            pipeline=provenance, fusion_gate_m=choice.gate_m, camera=_camera_row(camera), frame_count=0,
+            name=_unique_name(session, name),
+            structure=_structure(session, structure),
+            source_path=f"live:{name}",
+            source_format=LIVE_FORMAT,
+            status="live",
+            created_at=utcnow(),
+            artefact_dir=f"flights/{folder}",
+            pipeline=provenance,
+            fusion_gate_m=choice.gate_m,
+            camera=_camera_row(camera),
+            frame_count=0,
         )
-        run = ProcessingRun(number=1, status="running", pipeline=provenance, frame_count=0,
-                            created_at=flight.created_at)
+        run = ProcessingRun(
+            number=1, status="running", pipeline=provenance, frame_count=0, created_at=flight.created_at
+        )
         flight.runs.append(run)
         session.add(flight)
         session.flush()
         flight_id, run_id = flight.id, run.id
     store.root.mkdir(parents=True, exist_ok=True)
     # One blank frame through the pipeline first, so the first real frame does not also pay for warming it up.
-    blank = Frame(index=0, timestamp=0.0, colour=np.zeros((camera.height, camera.width, 3), np.uint8),
-                  depth=np.zeros((camera.height, camera.width), np.float32), body_to_world=np.eye(4))
+    blank = Frame(
+        index=0,
+        timestamp=0.0,
+        colour=np.zeros((camera.height, camera.width, 3), np.uint8),
+        depth=np.zeros((camera.height, camera.width), np.float32),
+        body_to_world=np.eye(4),
+    )
     pipeline.process(blank, camera=camera)
-    return LiveSession(factory=factory, flight_id=flight_id, run_id=run_id, camera=camera, pipeline=pipeline,
-                       store=store)
+    return LiveSession(
+        factory=factory, flight_id=flight_id, run_id=run_id, camera=camera, pipeline=pipeline, store=store
+    )
 
 
 def fail_orphaned_sessions(factory: sessionmaker[Session]) -> int:
@@ -254,13 +311,17 @@ def fail_orphaned_sessions(factory: sessionmaker[Session]) -> int:
         orphans = session.scalars(select(Flight).where(Flight.status == "live")).all()
         for flight in orphans:
             flight.status = "failed"
-            flight.status_detail = (f"the server stopped during the live session; the {flight.frame_count} frame(s) "
-                                    "committed before are kept")
+            flight.status_detail = (
+                f"the server stopped during the live session; the {flight.frame_count} frame(s) "
+                "committed before are kept"
+            )
             flight.completed_at = utcnow()
         if orphans:
-            session.execute(update(ProcessingRun).where(
-                ProcessingRun.flight_id.in_([f.id for f in orphans]), ProcessingRun.status == "running"
-            ).values(status="failed", error="the server stopped during the live session"))
+            session.execute(
+                update(ProcessingRun)
+                .where(ProcessingRun.flight_id.in_([f.id for f in orphans]), ProcessingRun.status == "running")
+                .values(status="failed", error="the server stopped during the live session")
+            )
         return len(orphans)
 
 

@@ -1,4 +1,5 @@
 """The `iiw ingest` options for file recordings (bag topics, rig, stereo calibration) and what ingest reports."""
+
 from __future__ import annotations
 
 import argparse
@@ -7,7 +8,7 @@ import sys
 
 import numpy as np
 
-from pipelines.recordings.streamed import RecordingOptions
+from iiw.pipelines.recordings.streamed import RecordingOptions
 
 FORMATS = ["auto", "native", "tum", "rosbag", "realsense", "stereo", "video"]
 
@@ -21,8 +22,11 @@ def parse_rigid_transform(text: str) -> np.ndarray:
     if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
         raise argparse.ArgumentTypeError(f"expected a 4x4 JSON list of numbers, got {text!r}")
     rotation = matrix[:3, :3]
-    if not (np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3) and np.linalg.det(rotation) > 0
-            and np.allclose(matrix[3], [0, 0, 0, 1])):
+    if not (
+        np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3)
+        and np.linalg.det(rotation) > 0
+        and np.allclose(matrix[3], [0, 0, 0, 1])
+    ):
         raise argparse.ArgumentTypeError("the camera-to-body transform must be a rotation and a translation")
     return matrix
 
@@ -36,18 +40,32 @@ def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--camera-info-topic", help="ROS camera_info topic (default: the colour topic's sibling)")
     group.add_argument("--pose-topic", help="ROS pose topic: PoseStamped, Odometry or /tf (default: mavros')")
     group.add_argument("--body-frame", help="tf frame of the vehicle body (default: the pose's child frame, base_link)")
-    group.add_argument("--camera-to-body", type=parse_rigid_transform, metavar="JSON",
-                       help="4x4 camera-to-body rig overriding tf (without either, the pose is the camera's)")
+    group.add_argument(
+        "--camera-to-body",
+        type=parse_rigid_transform,
+        metavar="JSON",
+        help="4x4 camera-to-body rig overriding tf (without either, the pose is the camera's)",
+    )
     group.add_argument("--calibration", help="stereo calibration file (OpenCV YAML/JSON or KITTI calib.txt)")
-    group.add_argument("--depth-scale", type=float, metavar="UNITS_PER_M",
-                       help="raw 16-bit depth units per metre where the recording does not say (default 1000)")
+    group.add_argument(
+        "--depth-scale",
+        type=float,
+        metavar="UNITS_PER_M",
+        help="raw 16-bit depth units per metre where the recording does not say (default 1000)",
+    )
 
 
 def options_from(args: argparse.Namespace) -> RecordingOptions:
     return RecordingOptions(
-        colour_topic=args.colour_topic, depth_topic=args.depth_topic, right_topic=args.right_topic,
-        camera_info_topic=args.camera_info_topic, pose_topic=args.pose_topic, body_frame=args.body_frame,
-        camera_to_body=args.camera_to_body, calibration=args.calibration, depth_scale=args.depth_scale,
+        colour_topic=args.colour_topic,
+        depth_topic=args.depth_topic,
+        right_topic=args.right_topic,
+        camera_info_topic=args.camera_info_topic,
+        pose_topic=args.pose_topic,
+        body_frame=args.body_frame,
+        camera_to_body=args.camera_to_body,
+        calibration=args.calibration,
+        depth_scale=args.depth_scale,
     )
 
 

@@ -1,11 +1,12 @@
 """Duplicate-ingest detection: a recording whose content fingerprint matches a stored flight's is reported."""
+
 from __future__ import annotations
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server.errors import Conflict
-from server.models import Flight
+from iiw.server.errors import Conflict
+from iiw.server.models import Flight
 
 
 def check_duplicate(session: Session, fingerprint: str, *, path: str) -> None:

@@ -1,4 +1,5 @@
 """`iiw report FLIGHT --out FILE.pdf|.csv|.json`."""
+
 from __future__ import annotations
 
 import argparse
@@ -7,7 +8,7 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
-from server.errors import BadInput
+from iiw.server.errors import BadInput
 
 FORMATS = (".pdf", ".csv", ".json")
 
@@ -19,10 +20,10 @@ def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
 
 
 def write_report(args: argparse.Namespace) -> int:
-    from server.cli_commands import _session_factory
-    from server.config import get_settings
-    from server.flights.service import get_flight
-    from server.reports.service import report_csv, report_json, report_pdf
+    from iiw.server.cli_commands import _session_factory
+    from iiw.server.config import get_settings
+    from iiw.server.flights.service import get_flight
+    from iiw.server.reports.service import report_csv, report_json, report_pdf
 
     suffix = args.out.suffix.lower()
     if suffix not in FORMATS:

@@ -1,16 +1,17 @@
 """A flight's inspection report as PDF, CSV or JSON, and the lead's sign-off."""
+
 from __future__ import annotations
 
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 
-from server.api import SessionDep, SettingsDep
-from server.auth.access import PrincipalDep, requires
-from server.auth.service import Role
-from server.db import transaction
-from server.flights.service import get_flight
-from server.reports.schemas import SignoffIn, SignoffOut
-from server.reports.service import add_signoff, report_csv, report_json, report_pdf, signoffs
+from iiw.server.api import SessionDep, SettingsDep
+from iiw.server.auth.access import PrincipalDep, requires
+from iiw.server.auth.service import Role
+from iiw.server.db import transaction
+from iiw.server.flights.service import get_flight
+from iiw.server.reports.schemas import SignoffIn, SignoffOut
+from iiw.server.reports.service import add_signoff, report_csv, report_json, report_pdf, signoffs
 
 router = APIRouter(prefix="/api/flights/{flight_id}", tags=["reports"])
 
@@ -19,20 +20,34 @@ def _attachment(filename: str) -> dict[str, str]:
     return {"Content-Disposition": f'attachment; filename="{filename}"'}
 
 
-@router.get("/report.pdf", response_class=Response, responses={200: {"content": {"application/pdf": {}}}},
-            summary="The inspection report as PDF")
+@router.get(
+    "/report.pdf",
+    response_class=Response,
+    responses={200: {"content": {"application/pdf": {}}}},
+    summary="The inspection report as PDF",
+)
 def pdf(flight_id: str, session: SessionDep, settings: SettingsDep) -> Response:
     flight = get_flight(session, flight_id)
-    return Response(report_pdf(session, flight=flight, data_dir=settings.data_dir), media_type="application/pdf",
-                    headers=_attachment(f"{flight.name}-report.pdf"))
+    return Response(
+        report_pdf(session, flight=flight, data_dir=settings.data_dir),
+        media_type="application/pdf",
+        headers=_attachment(f"{flight.name}-report.pdf"),
+    )
 
 
-@router.get("/report.csv", response_class=Response, responses={200: {"content": {"text/csv": {}}}},
-            summary="The inspection report's rows as CSV")
+@router.get(
+    "/report.csv",
+    response_class=Response,
+    responses={200: {"content": {"text/csv": {}}}},
+    summary="The inspection report's rows as CSV",
+)
 def csv(flight_id: str, session: SessionDep) -> Response:
     flight = get_flight(session, flight_id)
-    return Response(report_csv(session, flight=flight), media_type="text/csv; charset=utf-8",
-                    headers=_attachment(f"{flight.name}-report.csv"))
+    return Response(
+        report_csv(session, flight=flight),
+        media_type="text/csv; charset=utf-8",
+        headers=_attachment(f"{flight.name}-report.csv"),
+    )
 
 
 @router.get("/report.json", summary="The inspection report as JSON")
@@ -50,6 +65,7 @@ def list_signoffs(flight_id: str, session: SessionDep) -> list[SignoffOut]:
 @requires(Role.lead)
 def sign_off(flight_id: str, body: SignoffIn, request: Request, principal: PrincipalDep) -> SignoffOut:
     with transaction(request.app.state.session_factory) as session:
-        signoff = add_signoff(session, flight=get_flight(session, flight_id), lead=principal.name,
-                              statement=body.statement)
+        signoff = add_signoff(
+            session, flight=get_flight(session, flight_id), lead=principal.name, statement=body.statement
+        )
         return SignoffOut.of(signoff)

@@ -1,11 +1,12 @@
 """What the API takes and says about sign-offs (the reports themselves are files)."""
+
 from __future__ import annotations
 
 from datetime import datetime
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from server.models import Signoff
+from iiw.server.models import Signoff
 
 
 class SignoffIn(BaseModel):

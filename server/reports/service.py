@@ -4,6 +4,7 @@ The PDF is rendered by WeasyPrint from template.html: structure and flight, insp
 status and severity, a location diagram with numbered markers, and a page per confirmed finding with its crops,
 position, size, disposition, notes and second opinions.
 """
+
 from __future__ import annotations
 
 import base64
@@ -19,15 +20,31 @@ from jinja2 import Environment, FileSystemLoader, select_autoescape
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server.errors import NotFound
-from server.findings.service import list_findings
-from server.frames.storage import FlightStore, encode_jpeg
-from server.models import Finding, Flight, ReviewEvent, SecondOpinion, Signoff
-from server.reviews.crops import detection_crop
-from server.reviews.service import DISPOSITIONS, SEVERITIES, STATUSES, reviewers
+from iiw.server.errors import NotFound
+from iiw.server.findings.service import list_findings
+from iiw.server.frames.storage import FlightStore, encode_jpeg
+from iiw.server.models import Finding, Flight, ReviewEvent, SecondOpinion, Signoff
+from iiw.server.reviews.crops import detection_crop
+from iiw.server.reviews.service import DISPOSITIONS, SEVERITIES, STATUSES, reviewers
 
-CSV_COLUMNS = ("number", "id", "kind", "x_m", "y_m", "z_m", "length_mm", "confidence", "observations", "status",
-               "disposition", "severity", "notes", "reviewed_by", "reviewed_at", "second_opinion")
+CSV_COLUMNS = (
+    "number",
+    "id",
+    "kind",
+    "x_m",
+    "y_m",
+    "z_m",
+    "length_mm",
+    "confidence",
+    "observations",
+    "status",
+    "disposition",
+    "severity",
+    "notes",
+    "reviewed_by",
+    "reviewed_at",
+    "second_opinion",
+)
 CROPS_PER_FINDING = 4
 DIAGRAM_POINTS = 4000
 _templates = Environment(loader=FileSystemLoader(Path(__file__).parent), autoescape=select_autoescape(["html"]))
@@ -48,20 +65,35 @@ def report_rows(session: Session, *, flight: Flight) -> list[dict[str, Any]]:
     """One row per finding of the flight (by id), numbered as in the location diagram."""
     rows = []
     for number, finding in enumerate(list_findings(session, flight_id=flight.id, sort="id"), start=1):
-        last = session.scalars(select(ReviewEvent).where(ReviewEvent.finding_id == finding.id)
-                               .order_by(ReviewEvent.id.desc()).limit(1)).first()
-        opinion = session.scalars(select(SecondOpinion).where(SecondOpinion.finding_id == finding.id)
-                                  .order_by(SecondOpinion.id.desc()).limit(1)).first()
-        rows.append({
-            "number": number, "id": finding.id, "kind": finding.kind,
-            "x_m": round(finding.x, 5), "y_m": round(finding.y, 5), "z_m": round(finding.z, 5),
-            "length_mm": None if finding.length_mm is None else round(finding.length_mm, 1),
-            "confidence": round(finding.confidence, 4), "observations": finding.observation_count,
-            "status": finding.status, "disposition": finding.disposition, "severity": finding.severity,
-            "notes": finding.notes, "reviewed_by": last.actor if last else None,
-            "reviewed_at": last.at.isoformat() if last else None,
-            "second_opinion": opinion.summary if opinion else None,
-        })
+        last = session.scalars(
+            select(ReviewEvent).where(ReviewEvent.finding_id == finding.id).order_by(ReviewEvent.id.desc()).limit(1)
+        ).first()
+        opinion = session.scalars(
+            select(SecondOpinion)
+            .where(SecondOpinion.finding_id == finding.id)
+            .order_by(SecondOpinion.id.desc())
+            .limit(1)
+        ).first()
+        rows.append(
+            {
+                "number": number,
+                "id": finding.id,
+                "kind": finding.kind,
+                "x_m": round(finding.x, 5),
+                "y_m": round(finding.y, 5),
+                "z_m": round(finding.z, 5),
+                "length_mm": None if finding.length_mm is None else round(finding.length_mm, 1),
+                "confidence": round(finding.confidence, 4),
+                "observations": finding.observation_count,
+                "status": finding.status,
+                "disposition": finding.disposition,
+                "severity": finding.severity,
+                "notes": finding.notes,
+                "reviewed_by": last.actor if last else None,
+                "reviewed_at": last.at.isoformat() if last else None,
+                "second_opinion": opinion.summary if opinion else None,
+            }
+        )
     return rows
 
 
@@ -70,11 +102,19 @@ def report_json(session: Session, *, flight: Flight) -> dict[str, Any]:
     signed = signoffs(session, flight_id=flight.id)
     return {
         "structure": {"kind": flight.structure.kind, "identifier": flight.structure.identifier},
-        "flight": {"id": flight.id, "name": flight.name, "status": flight.status,
-                   "recorded": flight.created_at.isoformat(), "frames": flight.frame_count},
+        "flight": {
+            "id": flight.id,
+            "name": flight.name,
+            "status": flight.status,
+            "recorded": flight.created_at.isoformat(),
+            "frames": flight.frame_count,
+        },
         "inspectors": reviewers(session, flight_id=flight.id),
-        "signoff": ({"by": signed[-1].signed_by, "at": signed[-1].at.isoformat(), "statement": signed[-1].statement}
-                    if signed else None),
+        "signoff": (
+            {"by": signed[-1].signed_by, "at": signed[-1].at.isoformat(), "statement": signed[-1].statement}
+            if signed
+            else None
+        ),
         "summary": _summary(rows),
         "findings": rows,
     }
@@ -96,8 +136,11 @@ def report_pdf(session: Session, *, flight: Flight, data_dir: Path) -> bytes:
     confirmed = [row for row in data["findings"] if row["disposition"] == "confirmed_crack"]
     pages = [_finding_page(session, row, data_dir=data_dir) for row in confirmed]
     html = _templates.get_template("template.html").render(
-        report=data, pages=pages, diagram=_location_diagram(data_dir, flight, data["findings"]),
-        dispositions={name: label for name, (label, _) in DISPOSITIONS.items()}, generated=datetime.now().astimezone(),
+        report=data,
+        pages=pages,
+        diagram=_location_diagram(data_dir, flight, data["findings"]),
+        dispositions={name: label for name, (label, _) in DISPOSITIONS.items()},
+        generated=datetime.now().astimezone(),
     )
     return HTML(string=html).write_pdf()
 
@@ -115,13 +158,17 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def _finding_page(session: Session, row: dict[str, Any], *, data_dir: Path) -> dict[str, Any]:
     finding = session.get(Finding, row["id"])
     best = sorted(finding.detections, key=lambda d: -d.confidence)[:CROPS_PER_FINDING]
-    crops = [{
-        "frame": d.frame.index + 1,
-        "raw": _data_uri(encode_jpeg(detection_crop(data_dir, d, view="raw"))),
-        "enhanced": _data_uri(encode_jpeg(detection_crop(data_dir, d, view="enhanced"))),
-    } for d in sorted(best, key=lambda d: d.frame.index)]
-    opinions = list(session.scalars(select(SecondOpinion).where(SecondOpinion.finding_id == finding.id)
-                                    .order_by(SecondOpinion.id)))
+    crops = [
+        {
+            "frame": d.frame.index + 1,
+            "raw": _data_uri(encode_jpeg(detection_crop(data_dir, d, view="raw"))),
+            "enhanced": _data_uri(encode_jpeg(detection_crop(data_dir, d, view="enhanced"))),
+        }
+        for d in sorted(best, key=lambda d: d.frame.index)
+    ]
+    opinions = list(
+        session.scalars(select(SecondOpinion).where(SecondOpinion.finding_id == finding.id).order_by(SecondOpinion.id))
+    )
     return {"row": row, "crops": crops, "opinions": opinions}
 
 
@@ -153,6 +200,8 @@ def _location_diagram(data_dir: Path, flight: Flight, rows: list[dict[str, Any]]
     def to_svg(uv: np.ndarray) -> list[tuple[float, float]]:
         return [(pad + (u - low[0]) * scale, height - pad - (v - low[1]) * scale) for u, v in uv]
 
-    markers = [{"number": r["number"], "status": r["status"], "xy": xy} for r, xy in zip(rows, to_svg(flat_findings))]
-    return {"width": width, "height": height, "cloud": to_svg(flat_cloud), "markers": markers,
-            "span_m": span}
+    markers = [
+        {"number": r["number"], "status": r["status"], "xy": xy}
+        for r, xy in zip(rows, to_svg(flat_findings), strict=False)
+    ]
+    return {"width": width, "height": height, "cloud": to_svg(flat_cloud), "markers": markers, "span_m": span}

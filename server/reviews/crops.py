@@ -1,5 +1,6 @@
 """Crops of a detection from its stored frame: raw, and enhanced by the filter chain of the run that found it
 (or the flight's saved chain), with the detection's mask outlined. Used by the triage panel and the report."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,9 +9,9 @@ from typing import Any, Literal
 import cv2
 import numpy as np
 
-from pipelines.enhance.chain import FilterChain
-from server.frames.storage import decode_mask_png, encode_jpeg, load_colour
-from server.models import Detection
+from iiw.pipelines.enhance.chain import FilterChain
+from iiw.server.frames.storage import decode_mask_png, encode_jpeg, load_colour
+from iiw.server.models import Detection
 
 CropView = Literal["raw", "enhanced"]
 MARGIN_PX = 32
@@ -31,8 +32,12 @@ def enhancement_chain(detection: Detection) -> FilterChain:
 
 def crop_box(detection: Detection, *, width: int, height: int, margin: int = MARGIN_PX) -> tuple[int, int, int, int]:
     """The detection's box grown by `margin` pixels on each side, clipped to the image: x0, y0, x1, y1."""
-    return (max(0, detection.x0 - margin), max(0, detection.y0 - margin),
-            min(width, detection.x1 + margin), min(height, detection.y1 + margin))
+    return (
+        max(0, detection.x0 - margin),
+        max(0, detection.y0 - margin),
+        min(width, detection.x1 + margin),
+        min(height, detection.y1 + margin),
+    )
 
 
 def detection_crop(data_dir: Path, detection: Detection, *, view: CropView = "raw") -> np.ndarray:
@@ -46,7 +51,7 @@ def detection_crop(data_dir: Path, detection: Detection, *, view: CropView = "ra
     mask = np.zeros(crop.shape[:2], np.uint8)
     box_mask = decode_mask_png(detection.mask_png).astype(np.uint8)
     oy, ox = detection.y0 - y0, detection.x0 - x0
-    mask[oy:oy + box_mask.shape[0], ox:ox + box_mask.shape[1]] = box_mask
+    mask[oy : oy + box_mask.shape[0], ox : ox + box_mask.shape[1]] = box_mask
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     cv2.drawContours(crop, contours, -1, OUTLINE_RGB, 1)
     return crop
@@ -62,7 +67,9 @@ def _as_rgb(image: np.ndarray) -> np.ndarray:
     if image.dtype != np.uint8:
         finite = np.nan_to_num(image.astype(np.float64))
         low, high = float(finite.min()), float(finite.max())
-        image = np.zeros(finite.shape, np.uint8) if high <= low else ((finite - low) / (high - low) * 255).astype(np.uint8)
+        image = (
+            np.zeros(finite.shape, np.uint8) if high <= low else ((finite - low) / (high - low) * 255).astype(np.uint8)
+        )
     if image.ndim == 2:
         image = np.repeat(image[:, :, None], 3, axis=2)
     return image

@@ -1,4 +1,5 @@
 """What the API takes and says about reviews."""
+
 from __future__ import annotations
 
 from datetime import datetime
@@ -6,10 +7,11 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from server.models import ReviewEvent
+from iiw.server.models import ReviewEvent
 
-Disposition = Literal["confirmed_crack", "scratch", "paint_crack_or_chip", "dent", "corrosion", "false_alarm",
-                      "needs_ndi"]
+Disposition = Literal[
+    "confirmed_crack", "scratch", "paint_crack_or_chip", "dent", "corrosion", "false_alarm", "needs_ndi"
+]
 Severity = Literal["minor", "major", "critical"]
 
 
@@ -24,7 +26,9 @@ class ReviewIn(BaseModel):
     notes: str | None = Field(None, max_length=4000)
 
     def changes(self) -> dict[str, str | None]:
-        return {name: getattr(self, name) for name in ("disposition", "severity", "notes") if name in self.model_fields_set}
+        return {
+            name: getattr(self, name) for name in ("disposition", "severity", "notes") if name in self.model_fields_set
+        }
 
 
 class ReviewEventOut(BaseModel):
@@ -37,8 +41,9 @@ class ReviewEventOut(BaseModel):
 
     @classmethod
     def of(cls, event: ReviewEvent) -> ReviewEventOut:
-        return cls(id=event.id, actor=event.actor, field=event.field, before=event.before, after=event.after,
-                   at=event.at)
+        return cls(
+            id=event.id, actor=event.actor, field=event.field, before=event.before, after=event.after, at=event.at
+        )
 
 
 class DispositionOut(BaseModel):

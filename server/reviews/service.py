@@ -2,6 +2,7 @@
 
 `update_review` is the one way a review changes; the API, the browser and the concurrency tests all go through it.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -10,8 +11,8 @@ from sqlalchemy import event, select
 from sqlalchemy.orm import Session
 from sqlalchemy.orm.exc import StaleDataError
 
-from server.errors import BadInput, Conflict, NotFound
-from server.models import Finding, ReviewEvent, utcnow
+from iiw.server.errors import BadInput, Conflict, NotFound
+from iiw.server.models import Finding, ReviewEvent, utcnow
 
 # disposition -> (label, the finding status it implies). Status drives the marker colours and the report.
 DISPOSITIONS: dict[str, tuple[str, str]] = {
@@ -53,8 +54,9 @@ def _validated(changes: Mapping[str, str | None]) -> dict[str, str | None]:
     return clean
 
 
-def update_review(session: Session, *, finding_id: int, expected_version: int, actor: str,
-                  changes: Mapping[str, str | None]) -> Finding:
+def update_review(
+    session: Session, *, finding_id: int, expected_version: int, actor: str, changes: Mapping[str, str | None]
+) -> Finding:
     """Apply `changes` (any of disposition, severity, notes; None clears one) to the finding as `actor`, who last
     saw it at `expected_version`.
 
@@ -75,24 +77,37 @@ def update_review(session: Session, *, finding_id: int, expected_version: int, a
     now = utcnow()
     changed = [name for name in (*REVIEW_FIELDS, "status") if getattr(finding, name) != before[name]]
     for name in changed:
-        session.add(ReviewEvent(finding_id=finding.id, actor=actor, field=name, before=before[name],
-                                after=getattr(finding, name), at=now))
+        session.add(
+            ReviewEvent(
+                finding_id=finding.id,
+                actor=actor,
+                field=name,
+                before=before[name],
+                after=getattr(finding, name),
+                at=now,
+            )
+        )
     if changed:
         finding.updated_at = now
     try:
         session.flush()
     except StaleDataError:
-        raise Conflict(f"finding F{finding_id} was changed by someone else while you saved version "
-                       f"{expected_version}; reload it and apply your change again (nothing was saved)") from None
+        raise Conflict(
+            f"finding F{finding_id} was changed by someone else while you saved version "
+            f"{expected_version}; reload it and apply your change again (nothing was saved)"
+        ) from None
     return finding
 
 
 def _stale_message(session: Session, finding: Finding, expected_version: int) -> str:
-    last = session.scalars(select(ReviewEvent).where(ReviewEvent.finding_id == finding.id)
-                           .order_by(ReviewEvent.id.desc()).limit(1)).first()
+    last = session.scalars(
+        select(ReviewEvent).where(ReviewEvent.finding_id == finding.id).order_by(ReviewEvent.id.desc()).limit(1)
+    ).first()
     by = f" (last by {last.actor} at {last.at:%Y-%m-%d %H:%M:%S} UTC: {last.field} -> {last.after})" if last else ""
-    return (f"finding F{finding.id} changed since you loaded it: it is at version {finding.version}{by}, "
-            f"you edited version {expected_version}; reload it and apply your change again (nothing was saved)")
+    return (
+        f"finding F{finding.id} changed since you loaded it: it is at version {finding.version}{by}, "
+        f"you edited version {expected_version}; reload it and apply your change again (nothing was saved)"
+    )
 
 
 def review_history(session: Session, *, finding_id: int) -> list[ReviewEvent]:
@@ -105,8 +120,12 @@ def review_history(session: Session, *, finding_id: int) -> list[ReviewEvent]:
 
 def reviewers(session: Session, *, flight_id: int) -> list[str]:
     """Who reviewed a flight's findings, in the order they first did."""
-    query = (select(ReviewEvent.actor, ReviewEvent.id).join(Finding, Finding.id == ReviewEvent.finding_id)
-             .where(Finding.flight_id == flight_id).order_by(ReviewEvent.id))
+    query = (
+        select(ReviewEvent.actor, ReviewEvent.id)
+        .join(Finding, Finding.id == ReviewEvent.finding_id)
+        .where(Finding.flight_id == flight_id)
+        .order_by(ReviewEvent.id)
+    )
     return list(dict.fromkeys(actor for actor, _ in session.execute(query)))
 
 

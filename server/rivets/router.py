@@ -1,21 +1,23 @@
 """Rivets: a flight's list (per processing run) and one rivet with its sightings."""
+
 from __future__ import annotations
 
 from typing import Annotated
 
 from fastapi import APIRouter, Query
 
-from server.api import SessionDep
-from server.flights.service import get_flight
-from server.rivets.schemas import RivetOut
-from server.rivets.service import get_rivet, list_rivets
+from iiw.server.api import SessionDep
+from iiw.server.flights.service import get_flight
+from iiw.server.rivets.schemas import RivetOut
+from iiw.server.rivets.service import get_rivet, list_rivets
 
 router = APIRouter(tags=["rivets"])
 
 
 @router.get("/api/flights/{flight_id}/rivets", response_model=list[RivetOut], summary="A flight's rivets")
 def rivets(
-    flight_id: str, session: SessionDep,
+    flight_id: str,
+    session: SessionDep,
     run: Annotated[int | None, Query(ge=1, description="Processing run number; default: the latest complete")] = None,
 ) -> list[RivetOut]:
     return [RivetOut.of(r) for r in list_rivets(session, flight_id=get_flight(session, flight_id).id, run=run)]

@@ -1,9 +1,10 @@
 """API shapes of rivets: world positions in metres (None where no frame had depth), image positions in pixels."""
+
 from __future__ import annotations
 
 from pydantic import BaseModel
 
-from server.models import Rivet, RivetSighting
+from iiw.server.models import Rivet, RivetSighting
 
 
 class RivetSightingOut(BaseModel):
@@ -17,8 +18,15 @@ class RivetSightingOut(BaseModel):
 
     @classmethod
     def of(cls, sighting: RivetSighting) -> RivetSightingOut:
-        return cls(frame_id=sighting.frame_id, u=sighting.u, v=sighting.v, radius_px=sighting.radius_px,
-                   x=sighting.x, y=sighting.y, z=sighting.z)
+        return cls(
+            frame_id=sighting.frame_id,
+            u=sighting.u,
+            v=sighting.v,
+            radius_px=sighting.radius_px,
+            x=sighting.x,
+            y=sighting.y,
+            z=sighting.z,
+        )
 
 
 class RivetOut(BaseModel):
@@ -33,6 +41,13 @@ class RivetOut(BaseModel):
 
     @classmethod
     def of(cls, rivet: Rivet) -> RivetOut:
-        return cls(id=rivet.id, flight_id=rivet.flight_id, run_id=rivet.run_id, x=rivet.x, y=rivet.y, z=rivet.z,
-                   observation_count=rivet.observation_count,
-                   sightings=[RivetSightingOut.of(s) for s in rivet.sightings])
+        return cls(
+            id=rivet.id,
+            flight_id=rivet.flight_id,
+            run_id=rivet.run_id,
+            x=rivet.x,
+            y=rivet.y,
+            z=rivet.z,
+            observation_count=rivet.observation_count,
+            sightings=[RivetSightingOut.of(s) for s in rivet.sightings],
+        )

@@ -1,14 +1,15 @@
 """Storing a run's rivets (inside the caller's transaction) and reading them back."""
+
 from __future__ import annotations
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
-from pipelines.geometry.fusion import fuse_observations
-from pipelines.processing import FrameResult
-from server.errors import NotFound
-from server.models import ProcessingRun, Rivet, RivetSighting
-from server.runs.service import get_run
+from iiw.pipelines.geometry.fusion import fuse_observations
+from iiw.pipelines.processing import FrameResult
+from iiw.server.errors import NotFound
+from iiw.server.models import ProcessingRun, Rivet, RivetSighting
+from iiw.server.runs.service import get_run
 
 # Rivets sit 25-30 mm apart along a row: sightings closer than this in the world are one rivet.
 RIVET_GATE_M = 0.008
@@ -25,8 +26,9 @@ def store_rivets(session: Session, *, run: ProcessingRun, results: list[tuple[in
     for frame_id, result in results:
         for sighting in result.rivets:
             (located if sighting.observation is not None else unlocated).append((frame_id, result.index, sighting))
-    clusters = fuse_observations([s.observation for _, _, s in located], gate_m=RIVET_GATE_M,
-                                 frames=[index for _, index, _ in located])
+    clusters = fuse_observations(
+        [s.observation for _, _, s in located], gate_m=RIVET_GATE_M, frames=[index for _, index, _ in located]
+    )
     groups = [([located[i] for i in cluster.members], cluster.position) for cluster in clusters]
     groups += [([item], None) for item in unlocated]
     for members, position in groups:
@@ -34,11 +36,17 @@ def store_rivets(session: Session, *, run: ProcessingRun, results: list[tuple[in
         rivet = Rivet(flight_id=run.flight_id, run_id=run.id, x=x, y=y, z=z, observation_count=len(members))
         for frame_id, _, sighting in members:
             where = sighting.observation.position if sighting.observation is not None else (None, None, None)
-            rivet.sightings.append(RivetSighting(
-                frame_id=frame_id, u=float(sighting.x), v=float(sighting.y), radius_px=float(sighting.radius_px),
-                x=None if where[0] is None else float(where[0]), y=None if where[1] is None else float(where[1]),
-                z=None if where[2] is None else float(where[2]),
-            ))
+            rivet.sightings.append(
+                RivetSighting(
+                    frame_id=frame_id,
+                    u=float(sighting.x),
+                    v=float(sighting.y),
+                    radius_px=float(sighting.radius_px),
+                    x=None if where[0] is None else float(where[0]),
+                    y=None if where[1] is None else float(where[1]),
+                    z=None if where[2] is None else float(where[2]),
+                )
+            )
         session.add(rivet)
     session.flush()
 
@@ -46,8 +54,12 @@ def store_rivets(session: Session, *, run: ProcessingRun, results: list[tuple[in
 def list_rivets(session: Session, *, flight_id: int, run: int | None = None) -> list[Rivet]:
     """The rivets of run number `run` of a flight (default: its latest complete run), most often seen first."""
     run_id = get_run(session, flight_id=flight_id, number=run).id
-    query = (select(Rivet).where(Rivet.flight_id == flight_id, Rivet.run_id == run_id)
-             .options(selectinload(Rivet.sightings)).order_by(Rivet.observation_count.desc(), Rivet.id))
+    query = (
+        select(Rivet)
+        .where(Rivet.flight_id == flight_id, Rivet.run_id == run_id)
+        .options(selectinload(Rivet.sightings))
+        .order_by(Rivet.observation_count.desc(), Rivet.id)
+    )
     return list(session.scalars(query))
 
 

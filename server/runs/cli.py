@@ -1,4 +1,5 @@
 """`iiw process`, `iiw runs` and `iiw compare`: re-process a flight's stored frames and compare its runs."""
+
 from __future__ import annotations
 
 import argparse
@@ -7,8 +8,8 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from server.config import get_settings
-from server.errors import BadInput
+from iiw.server.config import get_settings
+from iiw.server.errors import BadInput
 
 
 class _PipelineStep(argparse.Action):
@@ -38,16 +39,28 @@ def _parse_value(raw: str) -> Any:
 
 def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
     """Register the subcommands through server.cli's `command(name, run, help)`."""
-    process = command("process", process_flight,
-                      "Process a flight's stored frames again with a filter chain and detector; prints the run number.")
+    process = command(
+        "process",
+        process_flight,
+        "Process a flight's stored frames again with a filter chain and detector; prints the run number.",
+    )
     process.add_argument("flight", help="flight id or name")
-    process.add_argument("--filter", action=_PipelineStep, metavar="NAME",
-                         help="add a registered filter to the chain (repeat, in order); without any, the flight's "
-                         "saved default chain is used")
-    process.add_argument("--detector", action=_PipelineStep, metavar="NAME",
-                         help="registered detector (default baseline)")
-    process.add_argument("--param", action=_PipelineStep, metavar="KEY=VALUE",
-                         help="parameter of the --filter or --detector just before it (repeat)")
+    process.add_argument(
+        "--filter",
+        action=_PipelineStep,
+        metavar="NAME",
+        help="add a registered filter to the chain (repeat, in order); without any, the flight's "
+        "saved default chain is used",
+    )
+    process.add_argument(
+        "--detector", action=_PipelineStep, metavar="NAME", help="registered detector (default baseline)"
+    )
+    process.add_argument(
+        "--param",
+        action=_PipelineStep,
+        metavar="KEY=VALUE",
+        help="parameter of the --filter or --detector just before it (repeat)",
+    )
     process.add_argument("--gate-mm", type=float, help="fusion gate in mm (default: the flight's)")
     process.set_defaults(steps=[])
 
@@ -63,11 +76,11 @@ def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
 
 
 def process_flight(args: argparse.Namespace) -> int:
-    from server.cli_commands import _progress, _session_factory
-    from server.executor.service import executor_for
-    from server.flights.service import get_flight
-    from server.runs.pipeline import DEFAULT_DETECTOR, PipelineChoice
-    from server.runs.process import execute_run, start_run
+    from iiw.server.cli_commands import _progress, _session_factory
+    from iiw.server.executor.service import executor_for
+    from iiw.server.flights.service import get_flight
+    from iiw.server.runs.pipeline import DEFAULT_DETECTOR, PipelineChoice
+    from iiw.server.runs.process import execute_run, start_run
 
     settings = get_settings()
     filters = [{"name": name, "params": params} for kind, name, params in args.steps if kind == "filter"]
@@ -86,58 +99,87 @@ def process_flight(args: argparse.Namespace) -> int:
     started = start_run(factory, flight_ref=flight.id, choice=choice)
     with _progress(f"run {started.number} of {flight.name}") as bar:
         task = bar.add_task("process", total=flight.frame_count)
-        execute_run(factory, started=started, data_dir=settings.data_dir, executor=executor_for(settings),
-                    progress=lambda done, _total: bar.update(task, completed=done))
+        execute_run(
+            factory,
+            started=started,
+            data_dir=settings.data_dir,
+            executor=executor_for(settings),
+            progress=lambda done, _total: bar.update(task, completed=done),
+        )
     with factory() as session:
-        from server.runs.service import get_run
+        from iiw.server.runs.service import get_run
 
         run = get_run(session, flight_id=flight.id, number=started.number)
-        print(f"{flight.name} run {run.number}: {len(run.detections)} detections, {len(run.findings)} findings",
-              file=sys.stderr)
+        print(
+            f"{flight.name} run {run.number}: {len(run.detections)} detections, {len(run.findings)} findings",
+            file=sys.stderr,
+        )
     print(started.number)
     return 0
 
 
 def list_flight_runs(args: argparse.Namespace) -> int:
-    from server.cli_commands import _session_factory
-    from server.flights.service import get_flight
-    from server.runs.service import list_runs
+    from iiw.server.cli_commands import _session_factory
+    from iiw.server.flights.service import get_flight
+    from iiw.server.runs.service import list_runs
 
     with _session_factory(get_settings())() as session:
         flight = get_flight(session, args.flight)
         for run in list_runs(session, flight_id=flight.id):
             filters = " > ".join(step["name"] for step in run.pipeline.get("filters", [])) or "no filters"
             detector = run.pipeline.get("detector", {}).get("name", "?")
-            print(f"{run.number}\t{run.status}\t{run.frames_done}/{run.frame_count} frames\t"
-                  f"{len(run.findings)} findings\t{filters} | {detector}" + (f"\t{run.error}" if run.error else ""))
+            print(
+                f"{run.number}\t{run.status}\t{run.frames_done}/{run.frame_count} frames\t"
+                f"{len(run.findings)} findings\t{filters} | {detector}" + (f"\t{run.error}" if run.error else "")
+            )
     return 0
 
 
 def compare_flight_runs(args: argparse.Namespace) -> int:
-    from server.cli_commands import _session_factory
-    from server.findings.service import finding_record
-    from server.flights.service import get_flight
-    from server.runs.compare import compare_runs
+    from iiw.server.cli_commands import _session_factory
+    from iiw.server.findings.service import finding_record
+    from iiw.server.flights.service import get_flight
+    from iiw.server.runs.compare import compare_runs
 
     if args.gate_mm is not None and args.gate_mm <= 0:
         raise BadInput(f"--gate-mm must be positive, not {args.gate_mm}")
     with _session_factory(get_settings())() as session:
         flight = get_flight(session, args.flight)
-        result = compare_runs(session, flight=flight, base=args.base, other=args.other,
-                              gate_m=None if args.gate_mm is None else args.gate_mm / 1000.0)
+        result = compare_runs(
+            session,
+            flight=flight,
+            base=args.base,
+            other=args.other,
+            gate_m=None if args.gate_mm is None else args.gate_mm / 1000.0,
+        )
         if args.format == "json":
-            print(json.dumps({
-                "flight": flight.name, "base": result.base.number, "other": result.other.number,
-                "gate_m": result.gate_m,
-                "matched": [{"base": finding_record(m.base), "other": finding_record(m.other),
-                             "distance_m": round(m.distance_m, 5)} for m in result.matched],
-                "gained": [finding_record(f) for f in result.gained],
-                "lost": [finding_record(f) for f in result.lost],
-            }, indent=2))
+            print(
+                json.dumps(
+                    {
+                        "flight": flight.name,
+                        "base": result.base.number,
+                        "other": result.other.number,
+                        "gate_m": result.gate_m,
+                        "matched": [
+                            {
+                                "base": finding_record(m.base),
+                                "other": finding_record(m.other),
+                                "distance_m": round(m.distance_m, 5),
+                            }
+                            for m in result.matched
+                        ],
+                        "gained": [finding_record(f) for f in result.gained],
+                        "lost": [finding_record(f) for f in result.lost],
+                    },
+                    indent=2,
+                )
+            )
             return 0
-        print(f"{flight.name}: run {result.other.number} against run {result.base.number} "
-              f"(matched within {result.gate_m * 1000:.0f} mm): {len(result.matched)} kept, "
-              f"{len(result.gained)} gained, {len(result.lost)} lost")
+        print(
+            f"{flight.name}: run {result.other.number} against run {result.base.number} "
+            f"(matched within {result.gate_m * 1000:.0f} mm): {len(result.matched)} kept, "
+            f"{len(result.gained)} gained, {len(result.lost)} lost"
+        )
         for sign, findings in (("+", result.gained), ("-", result.lost)):
             for f in findings:
                 print(f"{sign} F{f.id} {f.kind} {f.confidence:.0%} at {f.x:.3f}, {f.y:.3f}, {f.z:.3f} m")

@@ -3,6 +3,7 @@
 Findings are matched by position: pairs of the same kind are taken closest first while they are within the
 gate (default: the flight's fusion gate), each finding in at most one pair.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -10,10 +11,10 @@ from dataclasses import dataclass
 import numpy as np
 from sqlalchemy.orm import Session
 
-from server.errors import BadInput
-from server.findings.service import list_findings
-from server.models import Finding, Flight, ProcessingRun
-from server.runs.service import get_run
+from iiw.server.errors import BadInput
+from iiw.server.findings.service import list_findings
+from iiw.server.models import Finding, Flight, ProcessingRun
+from iiw.server.runs.service import get_run
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,10 @@ def compare_runs(
     paired_before = {id(p.base) for p in matched}
     paired_after = {id(p.other) for p in matched}
     return RunComparison(
-        base=base_run, other=other_run, gate_m=gate, matched=matched,
+        base=base_run,
+        other=other_run,
+        gate_m=gate,
+        matched=matched,
         gained=[f for f in after if id(f) not in paired_after],
         lost=[f for f in before if id(f) not in paired_before],
     )
@@ -65,7 +69,8 @@ def match_by_position(before: list[Finding], after: list[Finding], *, gate_m: fl
     distance = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
     candidates = sorted(
         (float(distance[i, j]), i, j)
-        for i in range(len(before)) for j in range(len(after))
+        for i in range(len(before))
+        for j in range(len(after))
         if distance[i, j] <= gate_m and before[i].kind == after[j].kind
     )
     used_before: set[int] = set()

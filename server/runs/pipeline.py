@@ -1,4 +1,5 @@
 """What a processing run applies to every frame: a filter chain, a detector and the fusion settings."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -6,13 +7,13 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from pipelines import registry
-from pipelines.enhance.chain import FilterChain
-from pipelines.errors import ParameterError
-from pipelines.frames import CameraModel, Frame
-from pipelines.geometry.params import LocalizationParams
-from pipelines.geometry.stereo import StereoParams
-from pipelines.processing import FrameResult, Locator, process_frame
+from iiw.pipelines import registry
+from iiw.pipelines.enhance.chain import FilterChain
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.geometry.params import LocalizationParams
+from iiw.pipelines.geometry.stereo import StereoParams
+from iiw.pipelines.processing import FrameResult, Locator, process_frame
 
 DEFAULT_DETECTOR = "baseline"
 DEFAULT_GATE_M = 0.15
@@ -73,9 +74,16 @@ class Pipeline:
     stereo: StereoParams = field(default_factory=StereoParams)
 
     def process(self, frame: Frame, *, camera: CameraModel) -> FrameResult:
-        return process_frame(frame, camera=camera, chain=self.chain, detector=self.detector,
-                             detector_params=self.detector_params, locator=self.locator,
-                             localization=self.localization, stereo=self.stereo)
+        return process_frame(
+            frame,
+            camera=camera,
+            chain=self.chain,
+            detector=self.detector,
+            detector_params=self.detector_params,
+            locator=self.locator,
+            localization=self.localization,
+            stereo=self.stereo,
+        )
 
     def provenance(self) -> dict[str, Any]:
         """Everything needed to repeat the run: each filter and the detector with full parameters and schemas."""
@@ -91,7 +99,10 @@ class Pipeline:
                 "gate_m": self.gate_m,
                 "same_frame_kept_apart": self.keep_same_frame_apart,
             },
-            "localization": {"locator": self.locator, "params": self.localization.model_dump(),
-                             "schema": LocalizationParams.model_json_schema()},
+            "localization": {
+                "locator": self.locator,
+                "params": self.localization.model_dump(),
+                "schema": LocalizationParams.model_json_schema(),
+            },
             "stereo": {"params": self.stereo.model_dump(), "schema": StereoParams.model_json_schema()},
         }

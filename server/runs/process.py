@@ -5,6 +5,7 @@ once; its frames are then processed outside any transaction, with frames_done co
 its detections and findings are written, and the run marked complete, in one transaction. A run that fails is
 marked failed with its one-line error and keeps no results.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -16,16 +17,16 @@ from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from pipelines.errors import PipelineError
-from pipelines.frames import CameraModel
-from server.db import transaction
-from server.errors import BadInput, Conflict, DomainError
-from server.executor.service import FrameExecutor, InProcessExecutor
-from server.executor.storage import FrameStorage, StoredFrame
-from server.flights.service import get_flight
-from server.models import Camera, Flight, Frame, ProcessingRun, utcnow
-from server.runs.pipeline import Pipeline, PipelineChoice
-from server.runs.results import store_results
+from iiw.pipelines.errors import PipelineError
+from iiw.pipelines.frames import CameraModel
+from iiw.server.db import transaction
+from iiw.server.errors import BadInput, Conflict, DomainError
+from iiw.server.executor.service import FrameExecutor, InProcessExecutor
+from iiw.server.executor.storage import FrameStorage, StoredFrame
+from iiw.server.flights.service import get_flight
+from iiw.server.models import Camera, Flight, Frame, ProcessingRun, utcnow
+from iiw.server.runs.pipeline import Pipeline, PipelineChoice
+from iiw.server.runs.results import store_results
 
 
 @dataclass(frozen=True)
@@ -52,23 +53,35 @@ def _record_run(factory: sessionmaker[Session], *, flight_ref: int | str, pipeli
         flight = get_flight(session, flight_ref)
         if flight.status != "complete":
             raise Conflict(f"flight {flight.name!r} is {flight.status}; only a complete flight can be processed again")
-        mono = session.scalar(select(func.count(Frame.id)).where(Frame.flight_id == flight.id,
-                                                                 Frame.right_path.is_(None)))
+        mono = session.scalar(
+            select(func.count(Frame.id)).where(Frame.flight_id == flight.id, Frame.right_path.is_(None))
+        )
         if pipeline.chain.needs_right and mono:
             stereo = ", ".join(s.entry.name for s in pipeline.chain.steps if s.needs_right)
-            raise BadInput(f"{stereo} need(s) a stereo pair, and {mono} frame(s) of flight {flight.name!r} have no "
-                           "right image")
+            raise BadInput(
+                f"{stereo} need(s) a stereo pair, and {mono} frame(s) of flight {flight.name!r} have no right image"
+            )
         last = session.scalar(select(func.max(ProcessingRun.number)).where(ProcessingRun.flight_id == flight.id))
-        run = ProcessingRun(flight=flight, number=(last or 0) + 1, status="running",
-                            pipeline=pipeline.provenance(), frame_count=flight.frame_count, created_at=utcnow())
+        run = ProcessingRun(
+            flight=flight,
+            number=(last or 0) + 1,
+            status="running",
+            pipeline=pipeline.provenance(),
+            frame_count=flight.frame_count,
+            created_at=utcnow(),
+        )
         session.add(run)
         session.flush()
         return StartedRun(flight_id=flight.id, number=run.number, run_id=run.id, pipeline=pipeline)
 
 
 def execute_run(
-    factory: sessionmaker[Session], *, started: StartedRun, data_dir: Path,
-    progress: Callable[[int, int], None] | None = None, executor: FrameExecutor | None = None,
+    factory: sessionmaker[Session],
+    *,
+    started: StartedRun,
+    data_dir: Path,
+    progress: Callable[[int, int], None] | None = None,
+    executor: FrameExecutor | None = None,
 ) -> None:
     """Process every stored frame of the run's flight and store the results; on failure mark the run failed and
     raise again. `executor` processes the frames (default: in this process, from `data_dir`; see
@@ -99,8 +112,16 @@ def execute_run(
 
 def camera_model(row: Camera) -> CameraModel:
     """The pipelines' camera model of a stored camera."""
-    return CameraModel(fx=row.fx, fy=row.fy, cx=row.cx, cy=row.cy, width=row.width, height=row.height,
-                       depth_scale=row.depth_scale, camera_to_body=np.asarray(row.camera_to_body, dtype=np.float64))
+    return CameraModel(
+        fx=row.fx,
+        fy=row.fy,
+        cx=row.cx,
+        cy=row.cy,
+        width=row.width,
+        height=row.height,
+        depth_scale=row.depth_scale,
+        camera_to_body=np.asarray(row.camera_to_body, dtype=np.float64),
+    )
 
 
 def _mark_failed(factory: sessionmaker[Session], *, run_id: int, error: BaseException) -> None:

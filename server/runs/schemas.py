@@ -1,4 +1,5 @@
 """What the API says about processing runs and their comparison, and what it accepts to start one."""
+
 from __future__ import annotations
 
 from datetime import datetime
@@ -6,10 +7,10 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from server.findings.schemas import FindingOut
-from server.models import ProcessingRun
-from server.runs.compare import RunComparison
-from server.runs.pipeline import DEFAULT_DETECTOR
+from iiw.server.findings.schemas import FindingOut
+from iiw.server.models import ProcessingRun
+from iiw.server.runs.compare import RunComparison
+from iiw.server.runs.pipeline import DEFAULT_DETECTOR
 
 
 class ChainStep(BaseModel):
@@ -42,8 +43,14 @@ class RunOut(BaseModel):
     @classmethod
     def of(cls, run: ProcessingRun) -> RunOut:
         return cls(
-            number=run.number, status=run.status, frames_done=run.frames_done, frame_count=run.frame_count,
-            finding_count=len(run.findings), error=run.error, pipeline=run.pipeline, created_at=run.created_at,
+            number=run.number,
+            status=run.status,
+            frames_done=run.frames_done,
+            frame_count=run.frame_count,
+            finding_count=len(run.findings),
+            error=run.error,
+            pipeline=run.pipeline,
+            created_at=run.created_at,
             completed_at=run.completed_at,
         )
 
@@ -65,9 +72,13 @@ class ComparisonOut(BaseModel):
     @classmethod
     def of(cls, comparison: RunComparison) -> ComparisonOut:
         return cls(
-            base=RunOut.of(comparison.base), other=RunOut.of(comparison.other), gate_m=comparison.gate_m,
-            matched=[MatchOut(base=FindingOut.of(m.base), other=FindingOut.of(m.other), distance_m=m.distance_m)
-                     for m in comparison.matched],
+            base=RunOut.of(comparison.base),
+            other=RunOut.of(comparison.other),
+            gate_m=comparison.gate_m,
+            matched=[
+                MatchOut(base=FindingOut.of(m.base), other=FindingOut.of(m.other), distance_m=m.distance_m)
+                for m in comparison.matched
+            ],
             gained=[FindingOut.of(f) for f in comparison.gained],
             lost=[FindingOut.of(f) for f in comparison.lost],
         )

@@ -1,19 +1,22 @@
 """Looking processing runs up. A flight's findings, detections and counts are those of one run: by default its
 latest complete run."""
+
 from __future__ import annotations
 
 from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session
 
-from server.errors import NotFound
-from server.models import Flight, ProcessingRun
+from iiw.server.errors import NotFound
+from iiw.server.models import Flight, ProcessingRun
 
 
 def list_runs(session: Session, *, flight_id: int) -> list[ProcessingRun]:
     """A flight's runs, by number."""
-    return list(session.scalars(
-        select(ProcessingRun).where(ProcessingRun.flight_id == flight_id).order_by(ProcessingRun.number)
-    ))
+    return list(
+        session.scalars(
+            select(ProcessingRun).where(ProcessingRun.flight_id == flight_id).order_by(ProcessingRun.number)
+        )
+    )
 
 
 def get_run(session: Session, *, flight_id: int, number: int | None = None) -> ProcessingRun:
@@ -35,9 +38,11 @@ def latest_run_id(session: Session, *, flight_id: int) -> int | None:
     """Id of the flight's latest complete run, None if it has none yet (still ingesting). While a flight is live
     (server/live), its session's run counts: its findings show as each frame is committed."""
     return session.scalar(
-        select(ProcessingRun.id).join(Flight, Flight.id == ProcessingRun.flight_id)
+        select(ProcessingRun.id)
+        .join(Flight, Flight.id == ProcessingRun.flight_id)
         .where(ProcessingRun.flight_id == flight_id, or_(ProcessingRun.status == "complete", Flight.status == "live"))
-        .order_by(ProcessingRun.number.desc()).limit(1)
+        .order_by(ProcessingRun.number.desc())
+        .limit(1)
     )
 
 

@@ -1,4 +1,5 @@
 """Relaying a browser's WebSocket to a flight's viser server, so the scene is served from the app's origin."""
+
 from __future__ import annotations
 
 import asyncio
@@ -14,8 +15,9 @@ async def relay(websocket: WebSocket, *, upstream_url: str) -> None:
     side closes."""
     # The viser client names its version as the subprotocol; the server rejects a mismatch, so pass it through.
     offered = [Subprotocol(p) for p in websocket.scope.get("subprotocols", [])]
-    async with connect(upstream_url, subprotocols=offered or None, max_size=None, compression=None,
-                       open_timeout=10) as upstream:
+    async with connect(
+        upstream_url, subprotocols=offered or None, max_size=None, compression=None, open_timeout=10
+    ) as upstream:
         await websocket.accept(subprotocol=upstream.subprotocol)
 
         async def browser_to_viser() -> None:

@@ -1,4 +1,5 @@
 """What the API says about a flight's 3D scene."""
+
 from __future__ import annotations
 
 from pydantic import BaseModel, Field

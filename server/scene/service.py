@@ -2,6 +2,7 @@
 
 Scenes start lazily, once per flight, on the first request for them, and stop with the app.
 """
+
 from __future__ import annotations
 
 import math
@@ -15,12 +16,12 @@ import viser.transforms as vtf
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server.errors import Conflict, NotFound
-from server.findings.service import list_findings
-from server.frames.service import list_frames
-from server.frames.storage import FlightStore
-from server.models import Flight, Rivet
-from server.runs.service import latest_run_id
+from iiw.server.errors import Conflict, NotFound
+from iiw.server.findings.service import list_findings
+from iiw.server.frames.service import list_frames
+from iiw.server.frames.storage import FlightStore
+from iiw.server.models import Flight, Rivet
+from iiw.server.runs.service import latest_run_id
 
 FRUSTUM_COUNT = 12
 STATUS_COLOURS = {  # RGB, shared with web/style.css's status chips (server/reviews/service.py: STATUSES)
@@ -88,8 +89,11 @@ def load_scene_content(session: Session, *, data_dir: Path, flight: Flight) -> S
     store = FlightStore(data_dir, flight.artefact_dir)
     # A live flight's structure model is fused when its session ends: until then its scene shows the camera path
     # and the findings so far (SceneServers.refresh keeps them up to date).
-    points, colours = (store.load_structure() if flight.status == "complete"
-                       else (np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8)))
+    points, colours = (
+        store.load_structure()
+        if flight.status == "complete"
+        else (np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8))
+    )
     camera = flight.camera
     camera_to_body = np.asarray(camera.camera_to_body, dtype=np.float64)
     frames = list_frames(session, flight_id=flight.id)
@@ -112,8 +116,9 @@ def load_scene_content(session: Session, *, data_dir: Path, flight: Flight) -> S
 
 def _rivet_positions(session: Session, flight_id: int) -> np.ndarray:
     """(R, 3) world positions of the located rivets of the flight's latest complete run."""
-    query = select(Rivet.x, Rivet.y, Rivet.z).where(Rivet.flight_id == flight_id,
-                                                    Rivet.run_id == latest_run_id(session, flight_id=flight_id))
+    query = select(Rivet.x, Rivet.y, Rivet.z).where(
+        Rivet.flight_id == flight_id, Rivet.run_id == latest_run_id(session, flight_id=flight_id)
+    )
     rows = session.execute(query).all()
     return np.array([row for row in rows if None not in row], dtype=np.float64).reshape(-1, 3)
 
@@ -211,34 +216,63 @@ def build_scene(server: viser.ViserServer, *, flight_id: int, content: SceneCont
     """Add a flight's content to an empty viser server and keep the handles."""
     scale = _scene_scale(content)
     cloud = server.scene.add_point_cloud(
-        "/structure", points=content.points.astype(np.float32), colors=content.colours,
-        point_size=scale / 400.0, point_shape="rounded", precision="float32",
+        "/structure",
+        points=content.points.astype(np.float32),
+        colors=content.colours,
+        point_size=scale / 400.0,
+        point_shape="rounded",
+        precision="float32",
     )
     positions = content.camera_to_world[:, :3, 3]
     trajectory = _add_trajectory(server, positions, scale=scale)
     step = max(1, math.ceil(len(positions) / FRUSTUM_COUNT))
     frustums = [
         server.scene.add_camera_frustum(
-            f"/cameras/frame_{index:06d}", fov=content.fov_y, aspect=content.aspect, scale=scale / 25.0,
-            thickness=scale / 1500.0, color=FRUSTUM_COLOUR,
-            wxyz=vtf.SO3.from_matrix(pose[:3, :3]).wxyz, position=pose[:3, 3],
+            f"/cameras/frame_{index:06d}",
+            fov=content.fov_y,
+            aspect=content.aspect,
+            scale=scale / 25.0,
+            thickness=scale / 1500.0,
+            color=FRUSTUM_COLOUR,
+            wxyz=vtf.SO3.from_matrix(pose[:3, :3]).wxyz,
+            position=pose[:3, 3],
         )
         for index, pose in list(enumerate(content.camera_to_world))[::step]
     ]
     selection = server.gui.add_markdown("Click a finding marker to see its details.")
     eye_direction = _aim_initial_camera(server, content)
-    scene = FlightScene(flight_id, server, cloud, trajectory, frustums, {}, selection,
-                        view_offset=eye_direction * scale / 6.0, camera_to_world=content.camera_to_world,
-                        scale=scale)
+    scene = FlightScene(
+        flight_id,
+        server,
+        cloud,
+        trajectory,
+        frustums,
+        {},
+        selection,
+        view_offset=eye_direction * scale / 6.0,
+        camera_to_world=content.camera_to_world,
+        scale=scale,
+    )
     scene.shown.kinds = {m.kind for m in content.markers}
     if content.structure_model is not None:
         vertices, faces = content.structure_model
-        server.scene.add_mesh_simple("/structure_model", vertices=vertices, faces=faces, color=STRUCTURE_MODEL_COLOUR,
-                                     opacity=0.6, flat_shading=True, side="double")
+        server.scene.add_mesh_simple(
+            "/structure_model",
+            vertices=vertices,
+            faces=faces,
+            color=STRUCTURE_MODEL_COLOUR,
+            opacity=0.6,
+            flat_shading=True,
+            side="double",
+        )
     if len(content.rivets):
         scene.rivets = server.scene.add_point_cloud(
-            "/rivets", points=content.rivets.astype(np.float32), colors=RIVET_COLOUR, point_size=scale / 150.0,
-            point_shape="circle", precision="float32",
+            "/rivets",
+            points=content.rivets.astype(np.float32),
+            colors=RIVET_COLOUR,
+            point_size=scale / 150.0,
+            point_shape="circle",
+            precision="float32",
         )
     for marker in content.markers:
         scene.markers[marker.finding_id] = _add_marker(server, marker, scale=scale, on_select=scene.pick)
@@ -248,14 +282,16 @@ def build_scene(server: viser.ViserServer, *, flight_id: int, content: SceneCont
     return scene
 
 
-def _add_trajectory(server: viser.ViserServer, positions: np.ndarray, *,
-                    scale: float) -> viser.LineSegmentsHandle | None:
+def _add_trajectory(
+    server: viser.ViserServer, positions: np.ndarray, *, scale: float
+) -> viser.LineSegmentsHandle | None:
     """The camera path through (F, 3) positions, or None with fewer than two."""
     if len(positions) < 2:
         return None
     segments = np.stack([positions[:-1], positions[1:]], axis=1)
-    return server.scene.add_line_segments("/trajectory", points=segments, colors=TRAJECTORY_COLOUR,
-                                          thickness=scale / 500.0)
+    return server.scene.add_line_segments(
+        "/trajectory", points=segments, colors=TRAJECTORY_COLOUR, thickness=scale / 500.0
+    )
 
 
 def refresh_scene(scene: FlightScene, content: SceneContent) -> None:
@@ -314,27 +350,37 @@ def _add_marker(server: viser.ViserServer, marker: Marker, *, scale: float, on_s
     # Longer cracks get slightly bigger markers so they stand out, capped so none hides the structure.
     growth = 1.0 + min(marker.length_mm or 0.0, 200.0) / 200.0
     handle = server.scene.add_icosphere(
-        f"/findings/F{marker.finding_id}", radius=scale / 180.0 * growth,
-        color=STATUS_COLOURS.get(marker.status, UNKNOWN_STATUS_COLOUR), position=marker.position,
+        f"/findings/F{marker.finding_id}",
+        radius=scale / 180.0 * growth,
+        color=STATUS_COLOURS.get(marker.status, UNKNOWN_STATUS_COLOUR),
+        position=marker.position,
     )
     server.scene.add_label(
-        f"/findings/F{marker.finding_id}/label", f"F{marker.finding_id}", position=(0.0, 0.0, 0.0),
-        anchor="bottom-left", font_screen_scale=0.8,
+        f"/findings/F{marker.finding_id}/label",
+        f"F{marker.finding_id}",
+        position=(0.0, 0.0, 0.0),
+        anchor="bottom-left",
+        font_screen_scale=0.8,
     )
     if marker.polyline is not None and len(marker.polyline) >= 2:
         # A child of the marker, so it is placed relative to it and hidden with it.
         line = np.asarray(marker.polyline, dtype=np.float32) - np.asarray(marker.position, dtype=np.float32)
         server.scene.add_line_segments(
-            f"/findings/F{marker.finding_id}/crack", points=np.stack([line[:-1], line[1:]], axis=1),
-            colors=STATUS_COLOURS.get(marker.status, UNKNOWN_STATUS_COLOUR), thickness=3.0, thickness_units="screen",
+            f"/findings/F{marker.finding_id}/crack",
+            points=np.stack([line[:-1], line[1:]], axis=1),
+            colors=STATUS_COLOURS.get(marker.status, UNKNOWN_STATUS_COLOUR),
+            thickness=3.0,
+            thickness_units="screen",
         )
 
     @handle.on_click
     def _(event: viser.SceneNodePointerEvent) -> None:
         on_select(marker.finding_id)
         event.client.add_notification(
-            title=f"Finding F{marker.finding_id}", body=f"{marker.kind}, {marker.confidence:.0%}: selected in the page",
-            auto_close_seconds=6.0, with_close_button=True,
+            title=f"Finding F{marker.finding_id}",
+            body=f"{marker.kind}, {marker.confidence:.0%}: selected in the page",
+            auto_close_seconds=6.0,
+            with_close_button=True,
         )
 
     return handle

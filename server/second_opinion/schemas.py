@@ -1,4 +1,5 @@
 """What the API takes and says about second opinions."""
+
 from __future__ import annotations
 
 from datetime import datetime
@@ -6,7 +7,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from server.models import SecondOpinion, SecondOpinionVerdict
+from iiw.server.models import SecondOpinion, SecondOpinionVerdict
 
 
 class RegionIn(BaseModel):
@@ -27,8 +28,15 @@ class VerdictOut(BaseModel):
 
     @classmethod
     def of(cls, verdict: SecondOpinionVerdict) -> VerdictOut:
-        return cls(id=verdict.id, detector=verdict.detector, params=verdict.params, frame_index=verdict.frame_index,
-                   found=verdict.found, confidence=verdict.confidence, evidence=verdict.evidence)
+        return cls(
+            id=verdict.id,
+            detector=verdict.detector,
+            params=verdict.params,
+            frame_index=verdict.frame_index,
+            found=verdict.found,
+            confidence=verdict.confidence,
+            evidence=verdict.evidence,
+        )
 
 
 class SecondOpinionOut(BaseModel):
@@ -43,6 +51,13 @@ class SecondOpinionOut(BaseModel):
 
     @classmethod
     def of(cls, opinion: SecondOpinion) -> SecondOpinionOut:
-        return cls(id=opinion.id, flight_id=opinion.flight_id, finding_id=opinion.finding_id, target=opinion.target,
-                   requested_by=opinion.requested_by, summary=opinion.summary, at=opinion.at,
-                   verdicts=[VerdictOut.of(v) for v in opinion.verdicts])
+        return cls(
+            id=opinion.id,
+            flight_id=opinion.flight_id,
+            finding_id=opinion.finding_id,
+            target=opinion.target,
+            requested_by=opinion.requested_by,
+            summary=opinion.summary,
+            at=opinion.at,
+            verdicts=[VerdictOut.of(v) for v in opinion.verdicts],
+        )

@@ -7,6 +7,7 @@ its detections overlaps the target's box there (the finding's
 own observation box, or a region's projected circle). Detectors that need more than one image (a stereo pair)
 cannot run on stored mono frames and are named in the summary instead.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -18,16 +19,16 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from pipelines import registry
-from pipelines.enhance.chain import FilterChain
-from pipelines.errors import PipelineError
-from server.errors import BadInput, NotFound
-from server.flights.service import get_flight
-from server.frames.overlay import OverlayMark, draw_marks
-from server.frames.service import list_frames
-from server.frames.storage import encode_jpeg, load_colour
-from server.models import Finding, Flight, Frame, Rivet, SecondOpinion, SecondOpinionVerdict
-from server.reviews.crops import MARGIN_PX, enhancement_chain
+from iiw.pipelines import registry
+from iiw.pipelines.enhance.chain import FilterChain
+from iiw.pipelines.errors import PipelineError
+from iiw.server.errors import BadInput, NotFound
+from iiw.server.flights.service import get_flight
+from iiw.server.frames.overlay import OverlayMark, draw_marks
+from iiw.server.frames.service import list_frames
+from iiw.server.frames.storage import encode_jpeg, load_colour
+from iiw.server.models import Finding, Flight, Frame, Rivet, SecondOpinion, SecondOpinionVerdict
+from iiw.server.reviews.crops import MARGIN_PX, enhancement_chain
 
 MAX_FRAMES = 12  # frames per opinion, spread over those that saw the target, to bound the work
 CONTEXT_PX = 96
@@ -48,10 +49,19 @@ def second_opinion_on_finding(session: Session, *, data_dir: Path, finding_id: i
     finding = session.get(Finding, finding_id)
     if finding is None:
         raise NotFound(f"no finding with id {finding_id}")
-    sightings = [Sighting(d.frame, (d.x0, d.y0, d.x1, d.y1), enhancement_chain(d))
-                 for d in sorted(finding.detections, key=lambda d: d.frame.index)]
-    return _run(session, data_dir=data_dir, flight=finding.flight, finding_id=finding.id,
-                target={"finding_id": finding.id}, sightings=sightings, actor=actor)
+    sightings = [
+        Sighting(d.frame, (d.x0, d.y0, d.x1, d.y1), enhancement_chain(d))
+        for d in sorted(finding.detections, key=lambda d: d.frame.index)
+    ]
+    return _run(
+        session,
+        data_dir=data_dir,
+        flight=finding.flight,
+        finding_id=finding.id,
+        target={"finding_id": finding.id},
+        sightings=sightings,
+        actor=actor,
+    )
 
 
 def second_opinion_on_rivet(session: Session, *, data_dir: Path, rivet_id: int, actor: str) -> SecondOpinion:
@@ -66,33 +76,63 @@ def second_opinion_on_rivet(session: Session, *, data_dir: Path, rivet_id: int, 
     for seen in sorted(rivet.sightings, key=lambda s: s.frame_id):
         frame = session.get(Frame, seen.frame_id)
         r = 2.0 * seen.radius_px
-        box = (max(0, int(seen.u - r)), max(0, int(seen.v - r)),
-               min(flight.camera.width, int(np.ceil(seen.u + r))), min(flight.camera.height, int(np.ceil(seen.v + r))))
+        box = (
+            max(0, int(seen.u - r)),
+            max(0, int(seen.v - r)),
+            min(flight.camera.width, int(np.ceil(seen.u + r))),
+            min(flight.camera.height, int(np.ceil(seen.v + r))),
+        )
         sightings.append(Sighting(frame, box, chain))
     if not sightings:
         raise BadInput(f"rivet {rivet_id} has no sightings to look at")
-    return _run(session, data_dir=data_dir, flight=flight, finding_id=None, target={"rivet_id": rivet_id},
-                sightings=sightings, actor=actor)
+    return _run(
+        session,
+        data_dir=data_dir,
+        flight=flight,
+        finding_id=None,
+        target={"rivet_id": rivet_id},
+        sightings=sightings,
+        actor=actor,
+    )
 
 
-def second_opinion_on_region(session: Session, *, data_dir: Path, flight_ref: int | str, center: list[float],
-                             radius_m: float, actor: str) -> SecondOpinion:
+def second_opinion_on_region(
+    session: Session, *, data_dir: Path, flight_ref: int | str, center: list[float], radius_m: float, actor: str
+) -> SecondOpinion:
     """Run every detector on every frame whose camera saw the sphere (`center`, world metres; `radius_m`) in view
     and unoccluded by the stored depth; BadInput when no frame did."""
     flight = get_flight(session, flight_ref)
     if len(center) != 3 or radius_m <= 0:
         raise BadInput("a region needs a center [x, y, z] in metres and a positive radius_m")
     chain = FilterChain.of(list(flight.default_chain or []))
-    sightings = [Sighting(frame, box, chain) for frame in list_frames(session, flight_id=flight.id)
-                 if (box := _projected_box(flight, frame, np.asarray(center, float), radius_m, data_dir)) is not None]
+    sightings = [
+        Sighting(frame, box, chain)
+        for frame in list_frames(session, flight_id=flight.id)
+        if (box := _projected_box(flight, frame, np.asarray(center, float), radius_m, data_dir)) is not None
+    ]
     if not sightings:
         raise BadInput(f"no frame of flight {flight.name!r} saw the point {center} unoccluded")
-    return _run(session, data_dir=data_dir, flight=flight, finding_id=None,
-                target={"center": [float(v) for v in center], "radius_m": radius_m}, sightings=sightings, actor=actor)
+    return _run(
+        session,
+        data_dir=data_dir,
+        flight=flight,
+        finding_id=None,
+        target={"center": [float(v) for v in center], "radius_m": radius_m},
+        sightings=sightings,
+        actor=actor,
+    )
 
 
-def _run(session: Session, *, data_dir: Path, flight: Flight, finding_id: int | None, target: dict[str, Any],
-         sightings: list[Sighting], actor: str) -> SecondOpinion:
+def _run(
+    session: Session,
+    *,
+    data_dir: Path,
+    flight: Flight,
+    finding_id: int | None,
+    target: dict[str, Any],
+    sightings: list[Sighting],
+    actor: str,
+) -> SecondOpinion:
     if len(sightings) > MAX_FRAMES:
         keep = np.linspace(0, len(sightings) - 1, MAX_FRAMES).round().astype(int)
         sightings = [sightings[i] for i in sorted(set(keep))]
@@ -116,8 +156,9 @@ def _run(session: Session, *, data_dir: Path, flight: Flight, finding_id: int | 
                 continue
             opinion.verdicts.append(_verdict(detector.name, params.model_dump(), sighting, image, found))
     opinion.verdicts[:] = [v for v in opinion.verdicts if v.detector not in unavailable]
-    opinion.summary = _summary(opinion.verdicts, skipped=[d.name for d in detectors if d.inputs],
-                               unavailable=unavailable)
+    opinion.summary = _summary(
+        opinion.verdicts, skipped=[d.name for d in detectors if d.inputs], unavailable=unavailable
+    )
     session.add(opinion)
     session.flush()
     return opinion
@@ -137,7 +178,9 @@ def _shifted(detection, dx: int, dy: int):
     return replace(detection, bbox=(x0 + dx, y0 + dy, x1 + dx, y1 + dy))
 
 
-def _verdict(name: str, params: dict[str, Any], sighting: Sighting, image: np.ndarray, found: list) -> SecondOpinionVerdict:
+def _verdict(
+    name: str, params: dict[str, Any], sighting: Sighting, image: np.ndarray, found: list
+) -> SecondOpinionVerdict:
     x0, y0, x1, y1 = sighting.box
     hits = [d for d in found if d.bbox[0] < x1 and d.bbox[2] > x0 and d.bbox[1] < y1 and d.bbox[3] > y0]
     height, width = image.shape[:2]
@@ -148,13 +191,26 @@ def _verdict(name: str, params: dict[str, Any], sighting: Sighting, image: np.nd
     crop = draw_marks(image, marks=marks)[cy0:cy1, cx0:cx1]
     evidence = {
         "target_box": list(sighting.box),
-        "hits": [{"kind": d.kind, "confidence": round(float(d.confidence), 4), "bbox": list(d.bbox),
-                  "pixels": int(np.count_nonzero(d.mask))} for d in hits],
+        "hits": [
+            {
+                "kind": d.kind,
+                "confidence": round(float(d.confidence), 4),
+                "bbox": list(d.bbox),
+                "pixels": int(np.count_nonzero(d.mask)),
+            }
+            for d in hits
+        ],
         "detections_in_frame": len(found),
     }
-    return SecondOpinionVerdict(detector=name, params=params, frame_index=sighting.frame.index, found=bool(hits),
-                                confidence=max((float(d.confidence) for d in hits), default=None),
-                                evidence=evidence, evidence_jpeg=encode_jpeg(np.ascontiguousarray(crop)))
+    return SecondOpinionVerdict(
+        detector=name,
+        params=params,
+        frame_index=sighting.frame.index,
+        found=bool(hits),
+        confidence=max((float(d.confidence) for d in hits), default=None),
+        evidence=evidence,
+        evidence_jpeg=encode_jpeg(np.ascontiguousarray(crop)),
+    )
 
 
 def _summary(verdicts: list[SecondOpinionVerdict], *, skipped: list[str], unavailable: dict[str, str]) -> str:
@@ -171,8 +227,9 @@ def _summary(verdicts: list[SecondOpinionVerdict], *, skipped: list[str], unavai
     return text
 
 
-def _projected_box(flight: Flight, frame: Frame, center: np.ndarray, radius_m: float,
-                   data_dir: Path) -> tuple[int, int, int, int] | None:
+def _projected_box(
+    flight: Flight, frame: Frame, center: np.ndarray, radius_m: float, data_dir: Path
+) -> tuple[int, int, int, int] | None:
     """The box of the sphere's image in `frame`, if it is in view and the stored depth does not hide it."""
     camera = flight.camera
     camera_to_world = np.asarray(frame.body_to_world, float) @ np.asarray(camera.camera_to_body, float)
@@ -194,8 +251,11 @@ def _projected_box(flight: Flight, frame: Frame, center: np.ndarray, radius_m: f
 
 
 def opinions_of_rivet(session: Session, *, rivet_id: int) -> list[SecondOpinion]:
-    query = select(SecondOpinion).where(SecondOpinion.target["rivet_id"].as_integer() == rivet_id) \
+    query = (
+        select(SecondOpinion)
+        .where(SecondOpinion.target["rivet_id"].as_integer() == rivet_id)
         .order_by(SecondOpinion.id)
+    )
     return list(session.scalars(query))
 
 

@@ -5,6 +5,7 @@ is actually decompressed (headers can lie). Only regular files and folders with 
 anything else (absolute paths, `..`, symbolic or hard links, device files, FIFOs, duplicate names, encrypted zip
 members) refuses the whole archive with one message naming the member, and the staging folder is removed.
 """
+
 from __future__ import annotations
 
 import lzma
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import IO
 
-from server.errors import BadInput, TooLarge
+from iiw.server.errors import BadInput, TooLarge
 
 CHUNK = 1 << 20
 _DRIVE = re.compile(r"^[A-Za-z]:")
@@ -76,8 +77,16 @@ def extract_archive(archive: Path, *, into: Path, limits: ArchiveLimits) -> Path
         shutil.rmtree(into, ignore_errors=True)
         name = Path(error.filename).relative_to(into) if error.filename else "a member"
         raise BadInput(f"the archive member {str(name)!r} clashes with another member of that name") from None
-    except (tarfile.TarError, zipfile.BadZipFile, EOFError, zlib.error, lzma.LZMAError, RuntimeError, ValueError,
-            OSError) as error:
+    except (
+        tarfile.TarError,
+        zipfile.BadZipFile,
+        EOFError,
+        zlib.error,
+        lzma.LZMAError,
+        RuntimeError,
+        ValueError,
+        OSError,
+    ) as error:
         shutil.rmtree(into, ignore_errors=True)
         if isinstance(error, OSError) and error.errno is not None:
             raise  # the server's own disk, not the archive
@@ -123,8 +132,9 @@ def _zip_members(packed: zipfile.ZipFile) -> Iterator[_Member]:
         mode = info.external_attr >> 16
         kind = _special_kind(mode) if mode else None
         if kind:
-            raise BadInput(f"the archive member {info.filename!r} is a {kind}; archives may hold only regular "
-                           "files and folders")
+            raise BadInput(
+                f"the archive member {info.filename!r} is a {kind}; archives may hold only regular files and folders"
+            )
         if info.flag_bits & 0x1:
             raise BadInput(f"the archive member {info.filename!r} is encrypted")
         yield _Member(info.filename, info.is_dir(), lambda info=info: packed.open(info))
@@ -134,11 +144,20 @@ def _tar_members(packed: tarfile.TarFile) -> Iterator[_Member]:
     # Iterating reads headers one at a time: a bomb of headers stops at max_files without listing them all.
     for info in packed:
         if not (info.isreg() or info.isdir()):
-            kind = ("symbolic link" if info.issym() else "hard link" if info.islnk()
-                    else "device file" if info.ischr() or info.isblk() else "FIFO" if info.isfifo()
-                    else "special file")
-            raise BadInput(f"the archive member {info.name!r} is a {kind}; archives may hold only regular files "
-                           "and folders")
+            kind = (
+                "symbolic link"
+                if info.issym()
+                else "hard link"
+                if info.islnk()
+                else "device file"
+                if info.ischr() or info.isblk()
+                else "FIFO"
+                if info.isfifo()
+                else "special file"
+            )
+            raise BadInput(
+                f"the archive member {info.name!r} is a {kind}; archives may hold only regular files and folders"
+            )
         yield _Member(info.name, info.isdir(), lambda info=info: _tar_file(packed, info))
 
 
@@ -164,5 +183,7 @@ def _special_kind(mode: int) -> str | None:
 def _too_much(budget: int, limits: ArchiveLimits, packed: int) -> str:
     if budget == limits.max_extracted_bytes:
         return f"the archive unpacks to more than {limits.max_extracted_bytes} bytes (the upload limit)"
-    return (f"the archive unpacks to more than {limits.max_ratio:g} times its {packed} bytes: refused as a "
-            "decompression bomb")
+    return (
+        f"the archive unpacks to more than {limits.max_ratio:g} times its {packed} bytes: refused as a "
+        "decompression bomb"
+    )

@@ -1,16 +1,17 @@
 """POST /api/uploads: a recording archive as the request body becomes a new flight."""
+
 from __future__ import annotations
 
 from fastapi import APIRouter, Query, Request, status
 from starlette.concurrency import run_in_threadpool
 
-from server.api import SettingsDep
-from server.auth.access import requires
-from server.auth.service import Role
-from server.errors import BadInput
-from server.flights.service import get_flight
-from server.uploads.schemas import UploadedFlight
-from server.uploads.service import ingest_upload, receive
+from iiw.server.api import SettingsDep
+from iiw.server.auth.access import requires
+from iiw.server.auth.service import Role
+from iiw.server.errors import BadInput
+from iiw.server.flights.service import get_flight
+from iiw.server.uploads.schemas import UploadedFlight
+from iiw.server.uploads.service import ingest_upload, receive
 
 router = APIRouter(prefix="/api/uploads", tags=["uploads"])
 
@@ -24,13 +25,17 @@ ARCHIVE_BODY = {
 
 
 @router.post(
-    "", response_model=UploadedFlight, status_code=status.HTTP_201_CREATED, openapi_extra=ARCHIVE_BODY,
+    "",
+    response_model=UploadedFlight,
+    status_code=status.HTTP_201_CREATED,
+    openapi_extra=ARCHIVE_BODY,
     summary="Upload a recording archive and ingest it as a new flight",
     responses={413: {"description": "over the upload limits"}, 422: {"description": "a refused archive"}},
 )
 @requires(Role.lead)
 async def upload_recording(
-    request: Request, settings: SettingsDep,
+    request: Request,
+    settings: SettingsDep,
     name: str | None = Query(None, min_length=1, max_length=200, description="flight name (default the recording's)"),
     format: str = Query("auto", pattern=r"^[a-z0-9_-]{1,20}$", description="recording layout (default auto)"),
 ) -> UploadedFlight:
@@ -39,9 +44,11 @@ async def upload_recording(
         raise BadInput(f"the Content-Length header {declared!r} is not a number of bytes")
     upload = await receive(request.stream(), settings=settings, declared_size=int(declared) if declared else None)
     factory = request.app.state.session_factory
-    flight_id = await run_in_threadpool(ingest_upload, factory, upload=upload, settings=settings, name=name,
-                                        format=format)
+    flight_id = await run_in_threadpool(
+        ingest_upload, factory, upload=upload, settings=settings, name=name, format=format
+    )
     with factory() as session:
         flight = get_flight(session, flight_id)
-        return UploadedFlight(flight_id=flight.id, name=flight.name, frame_count=flight.frame_count,
-                              upload_bytes=upload.size)
+        return UploadedFlight(
+            flight_id=flight.id, name=flight.name, frame_count=flight.frame_count, upload_bytes=upload.size
+        )

@@ -1,4 +1,5 @@
 """What POST /api/uploads answers."""
+
 from __future__ import annotations
 
 from pydantic import BaseModel

@@ -5,6 +5,7 @@ Layout under the data dir: uploads/<id>.partial/ while the archive arrives and u
 partial folders), then uploads/<id>/ holding the unpacked recording, which the flight names as its source. A refused
 or failed upload leaves nothing behind.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -15,13 +16,13 @@ from pathlib import Path
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from pipelines.errors import RecordingError
-from pipelines.recordings import open_recording
-from server.config import Settings
-from server.errors import BadInput, TooLarge
-from server.flights.ingest import _sweep_partial_folders as sweep_partial_folders
-from server.flights.ingest import ingest_recording
-from server.uploads.archive import ArchiveLimits, extract_archive
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.recordings import open_recording
+from iiw.server.config import Settings
+from iiw.server.errors import BadInput, TooLarge
+from iiw.server.flights.ingest import _sweep_partial_folders as sweep_partial_folders
+from iiw.server.flights.ingest import ingest_recording
+from iiw.server.uploads.archive import ArchiveLimits, extract_archive
 
 ARCHIVE_NAME = "upload.archive"
 UNPACKED_NAME = "unpacked"
@@ -65,13 +66,21 @@ async def receive(chunks: AsyncIterator[bytes], *, settings: Settings, declared_
 
 
 def ingest_upload(
-    factory: sessionmaker[Session], *, upload: StagedUpload, settings: Settings, name: str | None, format: str,
+    factory: sessionmaker[Session],
+    *,
+    upload: StagedUpload,
+    settings: Settings,
+    name: str | None,
+    format: str,
 ) -> int:
     """Unpack, open and ingest a staged upload; returns the new flight's id. The staging folder is gone after."""
     final = upload.staging.with_suffix("")
     try:
-        limits = ArchiveLimits(max_extracted_bytes=settings.upload_max_extracted_bytes,
-                               max_files=settings.upload_max_files, max_ratio=settings.upload_max_ratio)
+        limits = ArchiveLimits(
+            max_extracted_bytes=settings.upload_max_extracted_bytes,
+            max_files=settings.upload_max_files,
+            max_ratio=settings.upload_max_ratio,
+        )
         extract_archive(upload.archive, into=upload.staging / UNPACKED_NAME, limits=limits)
         upload.archive.unlink()
         upload.staging.rename(final)

@@ -1,5 +1,6 @@
 """The baseline crack detector on images drawn here with known answers, on the sample flight's ground truth and
 on real crack photos (CrackForest, skipped when ../shared/data is absent)."""
+
 from __future__ import annotations
 
 import inspect
@@ -8,10 +9,10 @@ import cv2
 import numpy as np
 import pytest
 
-from pipelines import registry
-from pipelines.detect.baseline import BaselineParams, detect_baseline
-from pipelines.detect.evaluation import PixelScore, within
-from pipelines.errors import ParameterError
+from iiw.pipelines import registry
+from iiw.pipelines.detect.baseline import BaselineParams, detect_baseline
+from iiw.pipelines.detect.evaluation import PixelScore, within
+from iiw.pipelines.errors import ParameterError
 from tests.conftest import shared_data
 
 SURFACE = 150.0
@@ -176,7 +177,7 @@ def test_grey_colour_and_uint16_inputs_agree(crack_scene):
     deep = _detect(image.astype(np.uint16) * 257)
     for other in (colour, deep):
         assert [d.bbox for d in other] == [d.bbox for d in grey]
-        assert all(np.array_equal(a.mask, b.mask) for a, b in zip(other, grey))
+        assert all(np.array_equal(a.mask, b.mask) for a, b in zip(other, grey, strict=False))
         assert np.allclose([d.confidence for d in other], [d.confidence for d in grey], atol=1e-3)
 
 
@@ -197,8 +198,13 @@ def test_the_registry_validates_and_runs_the_parameters(crack_scene):
     entry = registry.get("detector", "baseline")
     assert entry.params_model is BaselineParams
     assert entry.validate({"min_length_px": 20}).min_length_px == 20
-    for bad in ({"min_length_px": 0.5}, {"contrast_threshold": 0.9}, {"scale_count": 0}, {"no_such": 1},
-                {"ridge_sigma_min_px": 3.0, "ridge_sigma_max_px": 1.5}):
+    for bad in (
+        {"min_length_px": 0.5},
+        {"contrast_threshold": 0.9},
+        {"scale_count": 0},
+        {"no_such": 1},
+        {"ridge_sigma_min_px": 3.0, "ridge_sigma_max_px": 1.5},
+    ):
         with pytest.raises(ParameterError):
             entry.validate(bad)
     image, line = crack_scene
@@ -224,7 +230,7 @@ def _project(points_world: np.ndarray, frame, camera) -> np.ndarray:
 
 def _densified(polyline: np.ndarray, step: float = 0.5) -> np.ndarray:
     pieces = [polyline[:1]]
-    for a, b in zip(polyline[:-1], polyline[1:]):
+    for a, b in zip(polyline[:-1], polyline[1:], strict=False):
         count = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
         pieces.append(a + (b - a) * np.linspace(0.0, 1.0, count + 1)[1:, None])
     return np.concatenate(pieces)
@@ -234,7 +240,7 @@ def test_sample_flight_cracks_are_found_and_little_else():
     """Seed 0, both trajectories, 3 frames each: ground-truth cracks fully in view must be found (a detection
     covers at least 30 % of the crack's projected polyline within 3 px), and detections touching no crack
     are false. Measured while tuning (seeds 0-3, 10 frames each): recall 0.98, 0.01 false per frame."""
-    from pipelines.sample import generate_flight
+    from iiw.pipelines.sample import generate_flight
 
     cracks = found = false = frames = 0
     for trajectory in ("line", "zigzag"):

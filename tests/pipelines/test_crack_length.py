@@ -1,4 +1,5 @@
 """Crack length across observations and at rivets, and the sample renderer beyond the panel's edge (issue 6)."""
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -6,21 +7,29 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from pipelines.geometry.backproject import Observation
-from pipelines.geometry.fusion import fuse_cracks, longest_consistent_length
-from pipelines.geometry.sizing import polyline_length, trim_end_hooks
-from pipelines.sample.camera import SAMPLE_CAMERA
-from pipelines.sample.panel import PANEL_X, TEXTURE_HEIGHT, TEXTURE_WIDTH, Y_MAX
-from pipelines.sample.render import BACKGROUND_RGB, render_colour, render_depth
+from iiw.pipelines.geometry.backproject import Observation
+from iiw.pipelines.geometry.fusion import fuse_cracks, longest_consistent_length
+from iiw.pipelines.geometry.sizing import polyline_length, trim_end_hooks
+from iiw.pipelines.sample.camera import SAMPLE_CAMERA
+from iiw.pipelines.sample.panel import PANEL_X, TEXTURE_HEIGHT, TEXTURE_WIDTH, Y_MAX
+from iiw.pipelines.sample.render import BACKGROUND_RGB, render_colour, render_depth
 
 
 def seen(x: float, *, length: float, truncated: bool = False) -> Observation:
     position = np.array([x, 0.0, 1.0])
     line = np.array([position - [length / 2, 0, 0], position + [length / 2, 0, 0]])
     return Observation(
-        position=position, camera_position=np.array([x, 0.0, 0.0]), depth_m=1.0, kind="crack", confidence=0.5,
-        length_m=length, truncated=truncated, covariance=np.eye(3) * 1e-6, polyline=line,
-        width_max_m=0.002, width_mean_m=0.001,
+        position=position,
+        camera_position=np.array([x, 0.0, 0.0]),
+        depth_m=1.0,
+        kind="crack",
+        confidence=0.5,
+        length_m=length,
+        truncated=truncated,
+        covariance=np.eye(3) * 1e-6,
+        polyline=line,
+        width_max_m=0.002,
+        width_mean_m=0.001,
     )
 
 
@@ -37,7 +46,8 @@ def test_longest_consistent_length_by_hand():
 
 def test_fused_length_leaves_out_border_cut_views_and_merges():
     observations = [
-        seen(0.0, length=0.040), seen(0.001, length=0.044),
+        seen(0.0, length=0.040),
+        seen(0.001, length=0.044),
         seen(0.002, length=0.020, truncated=True),  # cut by the image border: joins, but does not set the length
         seen(0.001, length=0.130),  # the detector merged the crack with a seam in this view
     ]
@@ -73,8 +83,7 @@ def test_the_renderer_shows_background_and_no_depth_beyond_the_panel():
     body_to_world[:3, 3] = camera_position - SAMPLE_CAMERA.camera_to_body[:3, 3]
     camera_to_world = body_to_world @ SAMPLE_CAMERA.camera_to_body
     depth = render_depth(SAMPLE_CAMERA, camera_to_world)
-    colour = render_colour(np.full((TEXTURE_HEIGHT, TEXTURE_WIDTH, 3), 200, np.uint8), SAMPLE_CAMERA,
-                           camera_to_world)
+    colour = render_colour(np.full((TEXTURE_HEIGHT, TEXTURE_WIDTH, 3), 200, np.uint8), SAMPLE_CAMERA, camera_to_world)
     column = int(SAMPLE_CAMERA.cx)
     np.testing.assert_allclose(depth[:, column + 5 :], 1.0, atol=1e-5)  # on the panel, face on: depth = standoff
     assert np.all(depth[:, : column - 5] == 0.0)

@@ -1,5 +1,6 @@
 """The crack-mask detector's tiling and grouping, on a hand-made per-pixel ONNX model whose answer is
 known everywhere: probability = 1 - the pixel's mean brightness (dark pixels are cracks)."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipelines import registry
-from pipelines.detect.crackseg import _starts, crack_probability
-from pipelines.detect.onnx_model import ModelError, load_model
+from iiw.pipelines import registry
+from iiw.pipelines.detect.crackseg import _starts, crack_probability
+from iiw.pipelines.detect.onnx_model import ModelError, load_model
 
 onnx = pytest.importorskip("onnx")
 from onnx import TensorProto, helper, numpy_helper  # noqa: E402
@@ -18,14 +19,17 @@ from onnx import TensorProto, helper, numpy_helper  # noqa: E402
 def _darkness_model(path: Path, input_hw: tuple = ("height", "width"), output_channels: int = 1) -> Path:
     image = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, *input_hw])
     out = helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, output_channels, *input_hw])
-    nodes = [helper.make_node("ReduceMean", ["images"], ["mean"], axes=[1], keepdims=1),
-             helper.make_node("Sub", ["one", "mean"], ["dark"])]
+    nodes = [
+        helper.make_node("ReduceMean", ["images"], ["mean"], axes=[1], keepdims=1),
+        helper.make_node("Sub", ["one", "mean"], ["dark"]),
+    ]
     if output_channels > 1:
         nodes.append(helper.make_node("Concat", ["dark"] * output_channels, ["output0"], axis=1))
     else:
         nodes[-1].output[0] = "output0"
-    graph = helper.make_graph(nodes, "darkness", [image], [out], [numpy_helper.from_array(np.array(1.0, np.float32),
-                                                                                            "one")])
+    graph = helper.make_graph(
+        nodes, "darkness", [image], [out], [numpy_helper.from_array(np.array(1.0, np.float32), "one")]
+    )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
     onnx.checker.check_model(model)
@@ -37,7 +41,9 @@ def test_tiles_cover_the_image_and_overlap():
     assert _starts(100, 512) == [0]
     starts = _starts(700, 128)
     assert starts[0] == 0 and starts[-1] == 700 - 128
-    assert all(b - a <= 128 - 32 for a, b in zip(starts, starts[1:]))  # consecutive tiles overlap >= 32 px
+    assert all(
+        b - a <= 128 - 32 for a, b in zip(starts, starts[1:], strict=False)
+    )  # consecutive tiles overlap >= 32 px
 
 
 def test_tiled_probability_equals_the_per_pixel_answer(tmp_path):

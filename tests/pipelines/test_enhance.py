@@ -1,4 +1,5 @@
 """The enhancement filters against values worked out by hand on small arrays, and their properties."""
+
 from __future__ import annotations
 
 import math
@@ -7,16 +8,16 @@ import cv2
 import numpy as np
 import pytest
 
-from pipelines import registry
-from pipelines.enhance.chain import FilterChain, StereoPair
-from pipelines.enhance.monoscopic import clahe, high_frequency_emphasis, unsharp_mask
-from pipelines.enhance.stereoscopic import (
+from iiw.pipelines import registry
+from iiw.pipelines.enhance.chain import FilterChain, StereoPair
+from iiw.pipelines.enhance.monoscopic import clahe, high_frequency_emphasis, unsharp_mask
+from iiw.pipelines.enhance.stereoscopic import (
     augmented_stereo_emphasis,
     disparity_adjust,
     stereo_emphasis,
     stereo_view,
 )
-from pipelines.errors import ParameterError
+from iiw.pipelines.errors import ParameterError
 from tests.conftest import shared_data
 
 
@@ -34,7 +35,10 @@ def emphasised(value: float, low: float, *, gain: float, fraction: float) -> flo
 
 # ---- high-frequency emphasis ---------------------------------------------------------------------
 
-@pytest.mark.parametrize("dtype, level, fraction, expected", [(np.uint8, 100, 0.5, 50), (np.uint16, 40000, 0.25, 10000)])
+
+@pytest.mark.parametrize(
+    "dtype, level, fraction, expected", [(np.uint8, 100, 0.5, 50), (np.uint16, 40000, 0.25, 10000)]
+)
 def test_emphasis_of_a_flat_image_is_the_low_pass_fraction(dtype, level, fraction, expected):
     flat = np.full((9, 11), level, dtype)
     out = high_frequency_emphasis(flat, high_pass_gain=3.0, low_pass_fraction=fraction, kernel_sigma_px=2.0)
@@ -88,11 +92,12 @@ def test_emphasis_raises_the_high_frequency_share_monotonically_with_the_gain():
     texture = cv2.GaussianBlur(rng.normal(0, 600, (128, 128)), (0, 0), 0.7)
     image = np.clip(shading + texture, 0, 65535).astype(np.uint16)  # 16-bit: nothing saturates
     shares = [
-        _high_frequency_share(high_frequency_emphasis(image, high_pass_gain=gain, low_pass_fraction=0.8,
-                                                      kernel_sigma_px=3.0))
+        _high_frequency_share(
+            high_frequency_emphasis(image, high_pass_gain=gain, low_pass_fraction=0.8, kernel_sigma_px=3.0)
+        )
         for gain in (0.5, 1.0, 2.0, 4.0, 8.0)
     ]
-    assert all(later > earlier for earlier, later in zip(shares, shares[1:])), shares
+    assert all(later > earlier for earlier, later in zip(shares, shares[1:], strict=False)), shares
     assert shares[0] < _high_frequency_share(image) < shares[-1]
 
 
@@ -108,6 +113,7 @@ def test_colour_is_emphasised_on_luminance_and_keeps_a_grey_image_grey():
 
 
 # ---- unsharp mask, CLAHE --------------------------------------------------------------------------
+
 
 def test_unsharp_mask_of_an_impulse_and_a_flat_image():
     image = np.full((15, 15), 100, np.uint8)
@@ -149,6 +155,7 @@ def test_clahe_of_colour_equalises_luminance_only():
 
 
 # ---- stereo ---------------------------------------------------------------------------------------
+
 
 def _featured_pair() -> StereoPair:
     """Flat 100 left and right images with a few bright thin features (a scratch, dots), the right one 5 px left."""
@@ -220,8 +227,13 @@ def test_a_pair_of_different_sizes_is_named():
 
 def test_a_stereo_chain_runs_monoscopic_filters_on_both_sides_and_ends_in_a_view():
     pair = _featured_pair()
-    chain = FilterChain.of([{"name": "clahe"}, {"name": "disparity_adjust", "params": {"horizontal_px": 1}},
-                            {"name": "stereo_view", "params": {"mode": "side_by_side"}}])
+    chain = FilterChain.of(
+        [
+            {"name": "clahe"},
+            {"name": "disparity_adjust", "params": {"horizontal_px": 1}},
+            {"name": "stereo_view", "params": {"mode": "side_by_side"}},
+        ]
+    )
     assert chain.needs_right
     view, right = chain.apply(pair.left, right=pair.right)
     equalised_left = clahe(pair.left, clip_limit=2.0, tile_grid=8)
@@ -260,6 +272,7 @@ def test_augmented_features_on_middlebury_cones_gain_the_offset_in_disparity():
 
 # ---- every registry entry -------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("entry", registry.entries(), ids=lambda e: f"{e.kind}-{e.name}")
 def test_every_registry_entry_runs_with_its_defaults_on_a_64x64_image(entry):
     rng = np.random.default_rng(4)
@@ -282,7 +295,10 @@ def test_every_filter_schema_has_a_range_or_options_and_help_for_each_parameter(
     for entry in registry.entries("filter"):
         for name, field in entry.schema()["properties"].items():
             assert field.get("description"), (entry.name, name)
-            assert ("minimum" in field and "maximum" in field and "step" in field) or "enum" in field, (entry.name, name)
+            assert ("minimum" in field and "maximum" in field and "step" in field) or "enum" in field, (
+                entry.name,
+                name,
+            )
 
 
 def test_an_out_of_range_parameter_names_the_range():

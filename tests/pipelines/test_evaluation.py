@@ -1,10 +1,11 @@
 """Scoring findings against ground truth: numbers worked out by hand."""
+
 from __future__ import annotations
 
 import numpy as np
 
-from pipelines.frames import CameraModel
-from pipelines.geometry.evaluation import score_localization, visible_defects
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.geometry.evaluation import score_localization, visible_defects
 
 
 def test_matching_is_one_to_one_closest_first_within_the_gate():

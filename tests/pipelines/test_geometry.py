@@ -1,17 +1,18 @@
 """ACIS-style localization: back-projection, the camera rig of ACIS Eq. 2, crack sizing, duplicate fusion
 (Algorithm 1) and the voxel-downsampled structure cloud, against hand-computed numbers."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pipelines.detect.types import Detection
-from pipelines.errors import ParameterError
-from pipelines.frames import CameraModel
-from pipelines.geometry.backproject import Observation, detection_depth, locate_detection, pixel_to_camera
-from pipelines.geometry.fusion import fuse_observations
-from pipelines.geometry.poses import rotation_about, transform_points
-from pipelines.geometry.sizing import crack_length_m
+from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.geometry.backproject import Observation, detection_depth, locate_detection, pixel_to_camera
+from iiw.pipelines.geometry.fusion import fuse_observations
+from iiw.pipelines.geometry.poses import rotation_about, transform_points
+from iiw.pipelines.geometry.sizing import crack_length_m
 
 ACIS_RIG = np.array([[0, 0, 1, 0.13], [-1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 0, 1]], dtype=float)
 
@@ -120,11 +121,17 @@ def test_crack_length_by_hand():
     assert crack_length_m(np.zeros((4, 4), bool), depth_m=1.0, camera=square) == 0.0
 
 
-def observation(x: float, *, kind: str = "crack", truncated: bool = False, confidence: float = 0.5,
-                length_m: float = 0.05) -> Observation:
+def observation(
+    x: float, *, kind: str = "crack", truncated: bool = False, confidence: float = 0.5, length_m: float = 0.05
+) -> Observation:
     return Observation(
-        position=np.array([x, 0.0, 0.0]), camera_position=np.array([x, 0.0, -1.0]), depth_m=1.0,
-        kind=kind, confidence=confidence, length_m=length_m, truncated=truncated,
+        position=np.array([x, 0.0, 0.0]),
+        camera_position=np.array([x, 0.0, -1.0]),
+        depth_m=1.0,
+        kind=kind,
+        confidence=confidence,
+        length_m=length_m,
+        truncated=truncated,
     )
 
 
@@ -136,12 +143,14 @@ def test_fusion_gate_and_kind():
 
 
 def test_fusion_summaries():
-    clusters = fuse_observations([
-        observation(0.00, confidence=0.4, length_m=0.04),
-        observation(0.08, truncated=True, confidence=0.9, length_m=0.01),
-        observation(1.00, kind="crack"),
-        observation(0.04, confidence=0.6, length_m=0.06),
-    ])
+    clusters = fuse_observations(
+        [
+            observation(0.00, confidence=0.4, length_m=0.04),
+            observation(0.08, truncated=True, confidence=0.9, length_m=0.01),
+            observation(1.00, kind="crack"),
+            observation(0.04, confidence=0.6, length_m=0.06),
+        ]
+    )
     assert [c.members for c in clusters] == [[0, 1, 3], [2]]
     first = clusters[0]
     assert (first.kind, first.observation_count) == ("crack", 3)

@@ -1,13 +1,14 @@
 """The IIW classifier: backpropagation with momentum learns separable data, the shipped weights load, and the
 training script weighs its sources equally."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pipelines.detect.iiw.classifier import Net, load_net, train
-from pipelines.detect.iiw.features import EXTENDED_FEATURES, PAPER_FEATURES
-from pipelines.errors import PipelineError
+from iiw.pipelines.detect.iiw.classifier import Net, load_net, train
+from iiw.pipelines.detect.iiw.features import EXTENDED_FEATURES, PAPER_FEATURES
+from iiw.pipelines.errors import PipelineError
 
 
 def _separable(n=400, seed=0):
@@ -31,9 +32,11 @@ def test_a_6_4_1_net_learns_separable_data_and_generalises():
 
 def test_momentum_speeds_up_learning():
     x, y = _separable()
+
     def loss(net):
         p = np.clip(net.probability(x), 1e-9, 1 - 1e-9)
         return -np.mean(y * np.log(p) + (1 - y) * np.log(1 - p))
+
     with_momentum = train(x, y, features=PAPER_FEATURES, hidden=4, epochs=60, momentum=0.9)
     without = train(x, y, features=PAPER_FEATURES, hidden=4, epochs=60, momentum=0.0)
     assert loss(with_momentum) < loss(without)
@@ -80,5 +83,6 @@ def test_every_training_source_weighs_the_same_and_within_it_cracks_weigh_the_cr
     expected = [0.5 * 0.3, 0.5 * 0.7 * 0.75, 0.5 * 0.7 * 0.25, 0.5 * 0.3 * 0.5, 0.5 * 0.3 * 0.5, 0.5 * 0.7]
     np.testing.assert_allclose(loss_weights(pixels, y, source), expected)
     # A source with no crack edges keeps only its non-crack share; nothing divides by zero.
-    np.testing.assert_allclose(loss_weights(np.array([4.0, 4.0]), np.array([0.0, 1.0]), np.array(["a", "b"])),
-                               [0.5 * 0.7, 0.5 * 0.3])
+    np.testing.assert_allclose(
+        loss_weights(np.array([4.0, 4.0]), np.array([0.0, 1.0]), np.array(["a", "b"])), [0.5 * 0.7, 0.5 * 0.3]
+    )

@@ -1,5 +1,6 @@
 """The IIW detector as a registered detector: its parameter model and sliders, its inputs (one image or a sweep),
 its scope, and `iiw detect --detector iiw` on an image and on a sweep written by `iiw sample-sweep`, with masks."""
+
 from __future__ import annotations
 
 import inspect
@@ -13,14 +14,20 @@ import cv2
 import numpy as np
 import pytest
 
-from pipelines import registry
-from pipelines.detect.evaluation import within
-from pipelines.detect.iiw.detector import IIWParams, detect_iiw
-from pipelines.errors import ParameterError
-from pipelines.sample.sweep import generate_sweep
+from iiw.pipelines import registry
+from iiw.pipelines.detect.evaluation import within
+from iiw.pipelines.detect.iiw.detector import IIWParams, detect_iiw
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.sample.sweep import generate_sweep
 
-SLIDERS = {"min_edge_length_px", "max_arc_fit_error_px", "roi_offset_px", "max_link_angle_deg",
-           "threshold_percentile", "classifier_threshold"}
+SLIDERS = {
+    "min_edge_length_px",
+    "max_arc_fit_error_px",
+    "roi_offset_px",
+    "max_link_angle_deg",
+    "threshold_percentile",
+    "classifier_threshold",
+}
 
 
 def test_the_registry_entry_exposes_one_parameter_model_with_the_papers_sliders():
@@ -74,8 +81,11 @@ def test_inputs_one_image_grey_colour_sweep_and_bad_ones():
     # A sweep of identical images is that image.
     assert [d.bbox for d in run(np.stack([image] * 3), {"scope": "image"})] == grey
     assert run(np.zeros((1, 1), np.uint8)) == []
-    for bad, problem in ((np.zeros((9, 9), np.float32), "dtype"), ([[1]], "numpy array"),
-                         (np.zeros((2, 9, 9, 4), np.uint8), "sweep")):
+    for bad, problem in (
+        (np.zeros((9, 9), np.float32), "dtype"),
+        ([[1]], "numpy array"),
+        (np.zeros((2, 9, 9, 4), np.uint8), "sweep"),
+    ):
         with pytest.raises(ParameterError, match=problem):
             run(bad)
 
@@ -83,16 +93,31 @@ def test_inputs_one_image_grey_colour_sweep_and_bad_ones():
 def _iiw(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if not k.startswith("IIW_")}
     env["IIW_DATA_DIR"] = str(cwd / "data")
-    return subprocess.run([sys.executable, "-m", "server.cli", *args], capture_output=True, text=True, env=env,
-                          timeout=300, cwd=Path(__file__).resolve().parents[2])
+    return subprocess.run(
+        [sys.executable, "-m", "iiw.server.cli", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        cwd=Path(__file__).resolve().parents[2],
+    )
 
 
 def test_iiw_detect_on_an_image_and_on_a_sweep_writes_json_and_masks(tmp_path):
     image, crack = _crack_photo()
     photo = tmp_path / "photo.png"
     cv2.imwrite(str(photo), image)
-    result = _iiw("detect", str(photo), "--detector", "iiw", "--params", '{"scope": "image"}',
-                  "--masks", str(tmp_path / "masks"), cwd=tmp_path)
+    result = _iiw(
+        "detect",
+        str(photo),
+        "--detector",
+        "iiw",
+        "--params",
+        '{"scope": "image"}',
+        "--masks",
+        str(tmp_path / "masks"),
+        cwd=tmp_path,
+    )
     assert result.returncode == 0, result.stderr
     entry = json.loads(result.stdout)["results"][0]
     assert entry["width"] == 260 and entry["height"] == 200 and entry["detections"]

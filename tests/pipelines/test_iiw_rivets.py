@@ -1,12 +1,13 @@
 """Rivet finding of the IIW detector: circles drawn at known sub-pixel centres are found there, and nothing
 circular is made of straight lines; regions of interest are the clipped squares around the centres."""
+
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-from pipelines.detect.iiw.detector import IIWParams, find_image_rivets
-from pipelines.detect.iiw.rivets import Rivet, fit_circles, regions_of_interest
+from iiw.pipelines.detect.iiw.detector import IIWParams, find_image_rivets
+from iiw.pipelines.detect.iiw.rivets import Rivet, fit_circles, regions_of_interest
 
 CENTRES = [(60.25, 50.5, 8.0), (150.0, 100.75, 6.0), (240.5, 150.25, 10.0), (80.75, 150.0, 5.0)]
 
@@ -60,8 +61,9 @@ def test_the_circle_fit_recovers_a_sampled_circle_exactly():
 
 
 def test_regions_of_interest_are_squares_of_plus_minus_the_offset_clipped_to_the_image():
-    region = regions_of_interest([Rivet(10.0, 20.0, 3.0, 1, 10), Rivet(95.0, 45.0, 3.0, 1, 10)], (50, 100),
-                                 offset_px=15)
+    region = regions_of_interest(
+        [Rivet(10.0, 20.0, 3.0, 1, 10), Rivet(95.0, 45.0, 3.0, 1, 10)], (50, 100), offset_px=15
+    )
     expected = np.zeros((50, 100), bool)
     expected[5:36, 0:26] = True
     expected[30:50, 80:100] = True

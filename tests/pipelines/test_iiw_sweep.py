@@ -1,14 +1,15 @@
 """Light sweeps: the sample generator renders cracks and scratches differently, and the IIW detector uses a
 sweep to tell them apart where one image cannot."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pipelines import registry
-from pipelines.detect.evaluation import within
-from pipelines.errors import ParameterError
-from pipelines.sample.sweep import generate_sweep
+from iiw.pipelines import registry
+from iiw.pipelines.detect.evaluation import within
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.sample.sweep import generate_sweep
 
 
 def _covered(predicted: np.ndarray, truth: np.ndarray) -> bool:

@@ -1,12 +1,13 @@
 """The Mallat-Zhong filter bank of the IIW detector: coefficients, a trous dilation, the transform itself and the
 propagation depth of step, ramp and thin-line edges."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pipelines.detect.iiw.propagation import propagation_depth
-from pipelines.detect.iiw.wavelets import (
+from iiw.pipelines.detect.iiw.propagation import propagation_depth
+from iiw.pipelines.detect.iiw.wavelets import (
     G0,
     H0,
     a_trous,
@@ -24,11 +25,14 @@ def test_the_filter_bank_is_the_papers():
     assert H0.sum() == 1.0 and G0.sum() == 0.0
 
 
-@pytest.mark.parametrize("level, h, g", [
-    (0, [0.125, 0.375, 0.375, 0.125], [-2, 2]),
-    (1, [0.125, 0, 0.375, 0, 0.375, 0, 0.125], [-2, 0, 2]),
-    (2, [0.125, 0, 0, 0, 0.375, 0, 0, 0, 0.375, 0, 0, 0, 0.125], [-2, 0, 0, 0, 2]),
-])
+@pytest.mark.parametrize(
+    "level, h, g",
+    [
+        (0, [0.125, 0.375, 0.375, 0.125], [-2, 2]),
+        (1, [0.125, 0, 0.375, 0, 0.375, 0, 0.125], [-2, 0, 2]),
+        (2, [0.125, 0, 0, 0, 0.375, 0, 0, 0, 0.375, 0, 0, 0, 0.125], [-2, 0, 0, 0, 2]),
+    ],
+)
 def test_a_trous_inserts_two_to_the_n_minus_one_zeros(level, h, g):
     assert a_trous(H0, level).tolist() == h
     assert a_trous(G0, level).tolist() == g
@@ -85,8 +89,9 @@ def test_linking_follows_angles_and_splits_where_they_turn_too_far():
 def _edges_and_depth(image: np.ndarray):
     scales = wavelet_transform(image.astype(np.float32))
     found = [scale_edges(s, percentile=90, max_angle_deg=60, low_fraction=0.5) for s in scales]
-    depth = propagation_depth([f[0] for f in found], [f[1] for f in found], [s.angle for s in scales],
-                              max_angle_deg=60).depth
+    depth = propagation_depth(
+        [f[0] for f in found], [f[1] for f in found], [s.angle for s in scales], max_angle_deg=60
+    ).depth
     return scales, found[0][0], depth
 
 

@@ -1,12 +1,13 @@
 """Image decoding for recordings and stills: every supported kind becomes (H, W, 3) uint8 RGB."""
+
 from __future__ import annotations
 
 import cv2
 import numpy as np
 import pytest
 
-from pipelines.errors import RecordingError
-from pipelines.recordings.images import load_colour, load_still
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.recordings.images import load_colour, load_still
 
 
 def test_colour_png_is_returned_as_rgb(tmp_path):
@@ -22,7 +23,7 @@ def test_grey_and_sixteen_bit_frames_become_grey_rgb(tmp_path):
     cv2.imwrite(str(tmp_path / "g.png"), grey)
     rgb = load_colour(tmp_path / "g.png", width=6, height=4)
     assert np.array_equal(rgb[..., 0], grey) and np.array_equal(rgb[..., 2], grey)
-    twelve_bit = (np.arange(24, dtype=np.uint16).reshape(4, 6) * 178)  # max 4094
+    twelve_bit = np.arange(24, dtype=np.uint16).reshape(4, 6) * 178  # max 4094
     cv2.imwrite(str(tmp_path / "w.png"), twelve_bit)
     scaled = load_still(tmp_path / "w.png")
     assert scaled[..., 1].max() == 255 and scaled[0, 1, 0] == round(178 * 255 / 4094)

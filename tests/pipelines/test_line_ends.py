@@ -1,19 +1,20 @@
 """A crack line's ends found in the image: the rim of the rivet it starts from, and its visible tip (issue 6)."""
+
 from __future__ import annotations
 
 import cv2
 import numpy as np
 import pytest
 
-from pipelines.detect.types import Detection
-from pipelines.geometry.backproject import locate_crack
-from pipelines.geometry.line_ends import refine_ends, rivet_at_end
-from pipelines.geometry.sizing import polyline_length
-from pipelines.sample.camera import SAMPLE_CAMERA
-from pipelines.sample.layout import CRACK_COLOUR, RIVET_RADIUS_MM, Defect, PanelLayout
-from pipelines.sample.panel import PANEL_X, panel_to_world
-from pipelines.sample.render import panel_homography, render_colour, render_depth
-from pipelines.sample.texture import PAINT_COLOUR, paint_panel
+from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.geometry.backproject import locate_crack
+from iiw.pipelines.geometry.line_ends import refine_ends, rivet_at_end
+from iiw.pipelines.geometry.sizing import polyline_length
+from iiw.pipelines.sample.camera import SAMPLE_CAMERA
+from iiw.pipelines.sample.layout import CRACK_COLOUR, RIVET_RADIUS_MM, Defect, PanelLayout
+from iiw.pipelines.sample.panel import PANEL_X, panel_to_world
+from iiw.pipelines.sample.render import panel_homography, render_colour, render_depth
+from iiw.pipelines.sample.texture import PAINT_COLOUR, paint_panel
 
 # A dome head lit from above is brighter than the paint around it; its rim is a dark groove.
 PAINT, CRACK, RIM, HEAD = 170.0, 40.0, 70.0, 205.0
@@ -70,8 +71,9 @@ def points(start, end, step_px=1.0) -> np.ndarray:
 def test_a_free_end_moves_to_the_crack_s_tip_whether_the_mask_stops_short_or_runs_on(mask_end_x):
     # The crack ends at x = 60.3; the detector's line stopped 5.3 px short of it, or ran 2.2 px past it.
     image = painted((40, 90), [bar((20.0, 20.0), (60.3, 20.0), width_px=1.5)])
-    line, rivets = refine_ends(points((22.0, 20.0), (mask_end_x, 20.0)), image, radius_px=np.zeros(2),
-                               min_contrast=0.03, side_px=3.0)
+    line, rivets = refine_ends(
+        points((22.0, 20.0), (mask_end_x, 20.0)), image, radius_px=np.zeros(2), min_contrast=0.03, side_px=3.0
+    )
     assert rivets == []
     # A square end blurred by a symmetric lens keeps half the crack's contrast exactly at the end.
     assert line[-1] == pytest.approx([60.3, 20.0], abs=0.3)
@@ -82,8 +84,9 @@ def test_a_tip_is_not_moved_past_a_gap_of_a_pixel_or_two_noise_dips_are_ignored(
     rng = np.random.default_rng(4)
     image = painted((40, 90), [bar((20.0, 20.0), (60.0, 20.0), width_px=1.5)])
     noisy = (image + rng.normal(0.0, 3.0, image.shape)).astype(np.float32)
-    line, _ = refine_ends(points((21.0, 20.0), (59.0, 20.0)), noisy, radius_px=np.zeros(2), min_contrast=0.03,
-                          side_px=3.0)
+    line, _ = refine_ends(
+        points((21.0, 20.0), (59.0, 20.0)), noisy, radius_px=np.zeros(2), min_contrast=0.03, side_px=3.0
+    )
     assert polyline_length(line) == pytest.approx(40.0, abs=0.8)
 
 
@@ -93,13 +96,19 @@ def test_a_line_that_runs_over_a_rivet_is_cut_where_the_crack_leaves_the_rim(rad
     heading = np.array([np.cos(np.radians(-35.0)), np.sin(np.radians(-35.0))])
     rim_exit = centre + radius_px * heading
     tip = rim_exit + 30.0 * heading
-    image = painted((60, 90), [rivet(centre, radius_px=radius_px, rim_px=0.5),
-                               rivet(centre + [0.0, 25.0], radius_px=radius_px, rim_px=0.5),
-                               bar(rim_exit, tip, width_px=1.2)])
+    image = painted(
+        (60, 90),
+        [
+            rivet(centre, radius_px=radius_px, rim_px=0.5),
+            rivet(centre + [0.0, 25.0], radius_px=radius_px, rim_px=0.5),
+            bar(rim_exit, tip, width_px=1.2),
+        ],
+    )
     # The mask ran on across the head to its far rim.
     line = points(centre - radius_px * heading, tip)
-    refined, rivets = refine_ends(line, image, radius_px=np.array([radius_px, radius_px]), min_contrast=0.03,
-                                  side_px=2.5)
+    refined, rivets = refine_ends(
+        line, image, radius_px=np.array([radius_px, radius_px]), min_contrast=0.03, side_px=2.5
+    )
     assert len(rivets) == 1
     assert [rivets[0].x, rivets[0].y] == pytest.approx(centre, abs=0.6)
     assert refined[0] == pytest.approx(rim_exit, abs=0.6)
@@ -108,13 +117,13 @@ def test_a_line_that_runs_over_a_rivet_is_cut_where_the_crack_leaves_the_rim(rad
 
 
 def test_no_rivet_is_found_at_a_crack_end_on_paint_nor_at_one_beside_a_rivet():
-    image = painted((60, 90), [rivet((30.0, 30.0), radius_px=2.0, rim_px=0.8),
-                               bar((40.0, 30.0), (80.0, 30.0), width_px=1.2)])
+    image = painted(
+        (60, 90), [rivet((30.0, 30.0), radius_px=2.0, rim_px=0.8), bar((40.0, 30.0), (80.0, 30.0), width_px=1.2)]
+    )
     # The crack's left end is 8 px from the rivet's centre: past its rim and the search margin.
     assert rivet_at_end(image, np.array([40.0, 30.0]), radius_px=2.0, min_contrast=0.03) is None
     assert rivet_at_end(image, np.array([80.0, 30.0]), radius_px=2.0, min_contrast=0.03) is None
     assert rivet_at_end(image, np.array([30.5, 31.0]), radius_px=2.0, min_contrast=0.03) is not None
-
 
 
 @pytest.mark.parametrize("standoff_m", [0.5, 1.0])

@@ -1,9 +1,10 @@
 """CrackFusion (live sessions): fusing frame by frame by fuse_cracks' rules, with findings that keep their keys."""
+
 from __future__ import annotations
 
 import numpy as np
 
-from pipelines.geometry.fusion import CrackFusion, fuse_cracks
+from iiw.pipelines.geometry.fusion import CrackFusion, fuse_cracks
 from tests.pipelines.test_localization import seen
 
 
@@ -11,7 +12,9 @@ def _fuse_by_frame(observations, frames):
     fusion = CrackFusion()
     updates = []
     for frame in sorted(set(frames)):
-        updates.append(fusion.add_frame([o for o, f in zip(observations, frames) if f == frame], frame=frame))
+        updates.append(
+            fusion.add_frame([o for o, f in zip(observations, frames, strict=False) if f == frame], frame=frame)
+        )
     return fusion, updates
 
 
@@ -21,9 +24,12 @@ def test_frame_by_frame_keeps_neighbours_apart_and_joins_the_same_crack():
     line = np.array([[-0.03, 0.0, 1.0], [0.0, 0.0, 1.0], [0.03, 0.0, 1.0]])
     neighbour = line + [0.0, 0.03, 0.0]
     observations = [
-        seen([0, 0, 1], line=line), seen([0, 0.03, 1], line=neighbour),
-        seen([0.001, 0, 1], line=line + [0.001, 0, 0]), seen([0.001, 0.03, 1], line=neighbour + [0.001, 0, 0]),
-        seen([0.0, 0.0, 1.3], line=line + [0, 0, 0.3]), seen([0, 0, 1], line=line, kind="scratch"),
+        seen([0, 0, 1], line=line),
+        seen([0, 0.03, 1], line=neighbour),
+        seen([0.001, 0, 1], line=line + [0.001, 0, 0]),
+        seen([0.001, 0.03, 1], line=neighbour + [0.001, 0, 0]),
+        seen([0.0, 0.0, 1.3], line=line + [0, 0, 0.3]),
+        seen([0, 0, 1], line=line, kind="scratch"),
     ]
     fusion, updates = _fuse_by_frame(observations, [0, 0, 1, 1, 2, 2])
     assert [f.members for f in fusion.findings] == [[0, 2, 4], [1, 3], [5]]

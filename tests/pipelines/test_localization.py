@@ -1,5 +1,6 @@
 """IIW localization (issue 6): distortion, rigs, pose interpolation, the crack-line observation, its uncertainty,
 multi-view fusion and sizing, against hand-computed numbers, OpenCV and rendered ground truth."""
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -8,13 +9,13 @@ import cv2
 import numpy as np
 import pytest
 
-from pipelines.detect.types import Detection
-from pipelines.errors import ParameterError
-from pipelines.frames import CameraModel
-from pipelines.geometry.backproject import Observation, locate_crack, pixel_rays, pixel_to_camera
-from pipelines.geometry.fusion import fuse_cracks, robust_mean, shape_distance
-from pipelines.geometry.params import LocalizationParams
-from pipelines.geometry.poses import (
+from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.geometry.backproject import Observation, locate_crack, pixel_rays, pixel_to_camera
+from iiw.pipelines.geometry.fusion import fuse_cracks, robust_mean, shape_distance
+from iiw.pipelines.geometry.params import LocalizationParams
+from iiw.pipelines.geometry.poses import (
     interpolate_pose,
     matrix_to_quaternion,
     pose_matrix,
@@ -22,10 +23,10 @@ from pipelines.geometry.poses import (
     rotation_about,
     slerp,
 )
-from pipelines.geometry.rigs import ACIS_CAMERA_TO_BODY, compose_chain, preset
-from pipelines.geometry.sizing import centre_line_px, polyline_length, widths_px
-from pipelines.sample.panel import PANEL_X, TEXTURE_HEIGHT, TEXTURE_WIDTH, panel_to_world
-from pipelines.sample.render import render_colour, render_depth
+from iiw.pipelines.geometry.rigs import ACIS_CAMERA_TO_BODY, compose_chain, preset
+from iiw.pipelines.geometry.sizing import centre_line_px, polyline_length, widths_px
+from iiw.pipelines.sample.panel import PANEL_X, TEXTURE_HEIGHT, TEXTURE_WIDTH, panel_to_world
+from iiw.pipelines.sample.render import render_colour, render_depth
 
 CAMERA = CameraModel(fx=500.0, fy=500.0, cx=320.0, cy=240.0, width=640, height=480)
 
@@ -139,8 +140,13 @@ def test_crack_line_on_a_plane_through_holes_a_depth_step_and_outliers():
     # Three pixels wide at about 2 m: 3 * 2 / 500 = 12 mm.
     assert observation.width_mean_m == pytest.approx(0.012, rel=0.15)
     # The mask's own depth is 20 mm off everywhere: the 'mask' method inherits that, the plane does not.
-    from_mask = locate_crack(detection, depth=corrupted, camera=camera, body_to_world=np.eye(4),
-                             params=LocalizationParams(depth_method="mask"))
+    from_mask = locate_crack(
+        detection,
+        depth=corrupted,
+        camera=camera,
+        body_to_world=np.eye(4),
+        params=LocalizationParams(depth_method="mask"),
+    )
     assert from_mask.depth_source == "mask" and from_mask.position[2] == pytest.approx(2.02, abs=0.004)
 
 
@@ -148,17 +154,22 @@ def test_observation_covariance_from_the_noise_model_by_hand():
     camera = CAMERA
     depth = np.full((camera.height, camera.width), 1.0, np.float32)
     detection = crack_detection(240, 300, 340)
-    params = LocalizationParams(pose_position_sigma_m=0.0, pose_rotation_sigma_deg=0.0, pixel_sigma_px=2.0,
-                                depth_noise_per_m2=0.01)
+    params = LocalizationParams(
+        pose_position_sigma_m=0.0, pose_rotation_sigma_deg=0.0, pixel_sigma_px=2.0, depth_noise_per_m2=0.01
+    )
     observation = locate_crack(detection, depth=depth, camera=camera, body_to_world=np.eye(4), params=params)
     covariance = observation.covariance
     # On the optical axis at 1 m: across the ray, 2 px * 1 m / 500 px = 4 mm; along it, the correlated-noise
     # floor of a tenth of 0.01 * 1^2 = 1 mm (the plane's own fit error is far smaller on a perfect plane).
     np.testing.assert_allclose(np.sqrt(np.diag(covariance)), [0.004, 0.004, 0.001], rtol=0.02)
     # The pose adds its position variance to every axis and, through the 1 m lever arm, its attitude across it.
-    posed = locate_crack(detection, depth=depth, camera=camera, body_to_world=np.eye(4),
-                         params=params.model_copy(update={"pose_position_sigma_m": 0.003,
-                                                          "pose_rotation_sigma_deg": 0.2}))
+    posed = locate_crack(
+        detection,
+        depth=depth,
+        camera=camera,
+        body_to_world=np.eye(4),
+        params=params.model_copy(update={"pose_position_sigma_m": 0.003, "pose_rotation_sigma_deg": 0.2}),
+    )
     lever = np.radians(0.2) * 1.0
     expected = np.diag(covariance) + 0.003**2 + np.array([lever**2, lever**2, 0.0])
     np.testing.assert_allclose(np.diag(posed.covariance), expected, rtol=0.02)
@@ -195,8 +206,9 @@ def rendered_crack(*, length_mm: float, width_mm: float, standoff_m: float):
     along = np.clip(u - 1500.0, -length_mm / 2, length_mm / 2)
     inside = np.hypot(u - 1500.0 - along, v - 650.0) <= width_mm / 2
     texture[600:701, 1400:1601][inside] = 40
-    camera = CameraModel(fx=600.0, fy=600.0, cx=424.0, cy=240.0, width=848, height=480,
-                         camera_to_body=ACIS_CAMERA_TO_BODY)
+    camera = CameraModel(
+        fx=600.0, fy=600.0, cx=424.0, cy=240.0, width=848, height=480, camera_to_body=ACIS_CAMERA_TO_BODY
+    )
     centre = panel_to_world(np.array([[1500.0, 650.0]]))[0]
     body = np.eye(4)
     body[:3, 3] = [PANEL_X - standoff_m - 0.13, centre[1], centre[2]]
@@ -220,29 +232,38 @@ def test_length_and_width_of_a_rendered_crack_of_known_size(length_mm, width_mm,
     np.testing.assert_allclose(observation.position, panel_to_world(np.array([[1500.0, 650.0]]))[0], atol=0.002)
 
 
-
 @pytest.mark.parametrize("length_mm, width_mm, standoff_m", [(60.0, 3.0, 0.5), (40.0, 2.0, 1.0), (40.0, 5.0, 1.0)])
 def test_with_its_image_a_rendered_crack_is_measured_to_its_painted_tips(length_mm, width_mm, standoff_m):
     # A capsule painted length_mm between the centres of its round ends, in whole 1 mm texels: end to end its
     # paint reaches length_mm + width_mm, plus up to half a texel at either end.
-    detection, depth, camera, body, image = rendered_crack(length_mm=length_mm, width_mm=width_mm,
-                                                           standoff_m=standoff_m)
+    detection, depth, camera, body, image = rendered_crack(
+        length_mm=length_mm, width_mm=width_mm, standoff_m=standoff_m
+    )
     observation = locate_crack(detection, depth=depth, camera=camera, body_to_world=body, image=image)
     assert length_mm <= observation.length_m * 1000 <= length_mm + width_mm + 1.0
     np.testing.assert_allclose(observation.position, panel_to_world(np.array([[1500.0, 650.0]]))[0], atol=0.002)
 
+
 # --- fusion ---------------------------------------------------------------------------------------
 
 
-def seen(position, *, covariance=None, line=None, kind="crack", camera=(0.0, 0.0, -1.0), truncated=False,
-         length=0.05) -> Observation:
+def seen(
+    position, *, covariance=None, line=None, kind="crack", camera=(0.0, 0.0, -1.0), truncated=False, length=0.05
+) -> Observation:
     position = np.asarray(position, dtype=float)
     line = np.asarray(line if line is not None else [position - [0.02, 0, 0], position + [0.02, 0, 0]], dtype=float)
     return Observation(
-        position=position, camera_position=np.asarray(camera, dtype=float), depth_m=1.0, kind=kind, confidence=0.7,
-        length_m=length, truncated=truncated,
+        position=position,
+        camera_position=np.asarray(camera, dtype=float),
+        depth_m=1.0,
+        kind=kind,
+        confidence=0.7,
+        length_m=length,
+        truncated=truncated,
         covariance=np.diag([1e-6, 1e-6, 1e-6]) if covariance is None else np.asarray(covariance, dtype=float),
-        polyline=line, width_max_m=0.002, width_mean_m=0.0015,
+        polyline=line,
+        width_max_m=0.002,
+        width_mean_m=0.0015,
     )
 
 
@@ -250,8 +271,9 @@ def test_robust_mean_weights_by_information_by_hand():
     # Two observations along x with variances 1 and 4 mm^2: the mean is (4 * 0 + 1 * 5) / 5 = 1 mm; its variance
     # 1 / (1 + 1/4) = 0.8 mm^2 times the reduced chi-square (1^2/1 + 4^2/4) / 3 = 5/3: 4/3 mm^2.
     mm2 = 1e-6
-    mean, covariance = robust_mean(np.array([[0.0, 0, 0], [0.005, 0, 0]]),
-                                   np.array([np.diag([1, 1, 1]) * mm2, np.diag([4, 1, 1]) * mm2]))
+    mean, covariance = robust_mean(
+        np.array([[0.0, 0, 0], [0.005, 0, 0]]), np.array([np.diag([1, 1, 1]) * mm2, np.diag([4, 1, 1]) * mm2])
+    )
     np.testing.assert_allclose(mean, [0.001, 0, 0], atol=1e-9)
     assert covariance[0, 0] == pytest.approx(0.8 * mm2 * 5 / 3)
     # Nine consistent observations and one 50 sigma off: the outlier gets no weight.
@@ -271,8 +293,10 @@ def test_fusion_merges_one_crack_and_keeps_a_parallel_neighbour_apart():
     line = np.array([[-0.03, 0.0, 1.0], [0.0, 0.0, 1.0], [0.03, 0.0, 1.0]])
     neighbour = line + [0.0, 0.03, 0.0]  # 30 mm away: inside the 150 mm gate, outside the 15 mm shape gate
     observations = [
-        seen([0, 0, 1], line=line), seen([0, 0.03, 1], line=neighbour),
-        seen([0.001, 0, 1], line=line + [0.001, 0, 0]), seen([0.001, 0.03, 1], line=neighbour + [0.001, 0, 0]),
+        seen([0, 0, 1], line=line),
+        seen([0, 0.03, 1], line=neighbour),
+        seen([0.001, 0, 1], line=line + [0.001, 0, 0]),
+        seen([0.001, 0.03, 1], line=neighbour + [0.001, 0, 0]),
         seen([0.0, 0.0, 1.3], line=line + [0, 0, 0.3]),  # the first crack at a wrong depth (along the view)
         seen([0, 0, 1], line=line, kind="scratch"),
     ]
@@ -330,7 +354,7 @@ def test_fusion_refuses_acis_observations():
 
 
 def test_tsdf_fuses_a_wall_into_its_surface_and_keeps_memory_bounded():
-    from pipelines.geometry.structure import TsdfVolume
+    from iiw.pipelines.geometry.structure import TsdfVolume
 
     camera = CameraModel(fx=100.0, fy=100.0, cx=39.5, cy=29.5, width=80, height=60)
     depth = np.full((60, 80), 1.234, np.float32)  # a wall 1.234 m ahead
@@ -358,8 +382,8 @@ def test_tsdf_fuses_a_wall_into_its_surface_and_keeps_memory_bounded():
 def test_structure_model_is_loaded_and_registered(tmp_path):
     import trimesh
 
-    from pipelines.errors import RecordingError
-    from pipelines.recordings.structure_model import load_structure_model
+    from iiw.pipelines.errors import RecordingError
+    from iiw.pipelines.recordings.structure_model import load_structure_model
 
     box = trimesh.creation.box(extents=(1000.0, 2000.0, 10.0))  # millimetres
     box.export(tmp_path / "panel.stl")
@@ -381,9 +405,9 @@ def test_structure_model_is_loaded_and_registered(tmp_path):
 
 
 def test_tum_reader_interpolates_poses_with_a_clock_offset(tmp_path):
-    from pipelines.recordings import open_recording
-    from pipelines.recordings.writers import write_tum
-    from pipelines.sample import generate_flight
+    from iiw.pipelines.recordings import open_recording
+    from iiw.pipelines.recordings.writers import write_tum
+    from iiw.pipelines.sample import generate_flight
 
     flight = generate_flight(trajectory="line", seed=0, frames=3)
     frames = list(flight.frames())
@@ -391,8 +415,9 @@ def test_tum_reader_interpolates_poses_with_a_clock_offset(tmp_path):
     camera_poses = [f.camera_to_world(flight.camera) for f in frames]
     # The pose clock runs 0.05 s ahead: image 0 (t = 0) takes the pose halfway between samples 0 and 1.
     shifted = list(open_recording(folder, pose_time_offset_s=0.05).frames())
-    np.testing.assert_allclose(shifted[0].body_to_world[:3, 3], (camera_poses[0][:3, 3] + camera_poses[1][:3, 3]) / 2,
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        shifted[0].body_to_world[:3, 3], (camera_poses[0][:3, 3] + camera_poses[1][:3, 3]) / 2, atol=1e-6
+    )
     halfway = slerp(matrix_to_quaternion(camera_poses[0][:3, :3]), matrix_to_quaternion(camera_poses[1][:3, :3]), 0.5)
     np.testing.assert_allclose(shifted[0].body_to_world[:3, :3], quaternion_to_matrix(halfway), atol=1e-6)
     unshifted = list(open_recording(folder).frames())

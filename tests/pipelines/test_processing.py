@@ -1,15 +1,16 @@
 """The per-frame processing step: chain, detector, location; and the chain's validation."""
+
 from __future__ import annotations
 
 import cv2
 import numpy as np
 import pytest
 
-from pipelines import registry
-from pipelines.enhance.chain import FilterChain
-from pipelines.errors import ParameterError, UnknownPipelineError
-from pipelines.frames import CameraModel, Frame
-from pipelines.processing import process_frame
+from iiw.pipelines import registry
+from iiw.pipelines.enhance.chain import FilterChain
+from iiw.pipelines.errors import ParameterError, UnknownPipelineError
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.processing import process_frame
 
 CAMERA = CameraModel(fx=100.0, fy=100.0, cx=48.0, cy=48.0, width=96, height=96)
 BASELINE = registry.get("detector", "baseline")
@@ -23,8 +24,9 @@ def _frame(depth: np.ndarray | None, right: np.ndarray | None = None) -> Frame:
 
 
 def _process(frame: Frame, chain: list[dict]) -> object:
-    return process_frame(frame, camera=CAMERA, chain=FilterChain.of(chain), detector=BASELINE,
-                         detector_params=BASELINE.validate({}))
+    return process_frame(
+        frame, camera=CAMERA, chain=FilterChain.of(chain), detector=BASELINE, detector_params=BASELINE.validate({})
+    )
 
 
 def test_a_crack_is_detected_on_the_enhanced_image_and_located_from_depth():
@@ -55,13 +57,18 @@ def test_a_chain_that_changes_the_frame_size_cannot_be_processed():
         _process(frame, [{"name": "stereo_view", "params": {"mode": "side_by_side"}}])
 
 
-@pytest.mark.parametrize("spec, message", [
-    ([{"name": "high_frequency_emphasis", "params": {"high_pass_gain": 99}}],
-     r"chain step 0: filter 'high_frequency_emphasis': high_pass_gain: Input should be less than or equal to 10"),
-    ([{"name": "clahe"}, {"name": "clahe", "params": {"tile": 3}}], r"chain step 1: .*tile: Extra inputs"),
-    ([{"name": "clahe", "parms": {}}], r"chain step 0: unknown key\(s\) parms"),
-    (["clahe"], r"chain step 0: expected"),
-])
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        (
+            [{"name": "high_frequency_emphasis", "params": {"high_pass_gain": 99}}],
+            r"chain step 0: filter 'high_frequency_emphasis': high_pass_gain: Input should be less than or equal to 10",
+        ),
+        ([{"name": "clahe"}, {"name": "clahe", "params": {"tile": 3}}], r"chain step 1: .*tile: Extra inputs"),
+        ([{"name": "clahe", "parms": {}}], r"chain step 0: unknown key\(s\) parms"),
+        (["clahe"], r"chain step 0: expected"),
+    ],
+)
 def test_chain_errors_name_the_step_and_parameter(spec, message):
     with pytest.raises(ParameterError, match=message):
         FilterChain.of(spec)

@@ -1,6 +1,7 @@
 """File recordings (ROS 1/2 bags, MCAP, RealSense .bag/.db3, video) on small recordings written here with rosbags
 and OpenCV: frames come back exactly as written, topics are chosen or refused clearly, tf gives the rig, clock
 faults are counted, and corrupt files give one RecordingError."""
+
 from __future__ import annotations
 
 import shutil
@@ -10,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipelines.errors import RecordingError
-from pipelines.frames import CameraModel, Frame, StereoCalibration
-from pipelines.geometry.poses import pose_matrix
-from pipelines.recordings import open_recording
-from pipelines.recordings.file_writers import (
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.frames import CameraModel, Frame, StereoCalibration
+from iiw.pipelines.geometry.poses import pose_matrix
+from iiw.pipelines.recordings import open_recording
+from iiw.pipelines.recordings.file_writers import (
     ACIS_TOPICS,
     BAG_TIME_ORIGIN_S,
     _BagWriter,
@@ -23,8 +24,8 @@ from pipelines.recordings.file_writers import (
     write_stereo,
     write_video,
 )
-from pipelines.recordings.realsense import register_depth
-from pipelines.recordings.streamed import RecordingOptions
+from iiw.pipelines.recordings.realsense import register_depth
+from iiw.pipelines.recordings.streamed import RecordingOptions
 
 WIDTH, HEIGHT = 16, 12
 RIG = pose_matrix(np.array([0.13, 0.0, 0.02]), np.array([0.5, -0.5, 0.5, -0.5]))
@@ -38,17 +39,25 @@ def frames(count: int = 3) -> list[Frame]:
         rng = np.random.default_rng(index)
         depth = rng.integers(400, 3000, (HEIGHT, WIDTH)).astype(np.float32) / 1000.0
         depth[0, 0] = 0.0
-        pose = pose_matrix(np.array([0.1 * index, 1.0, -0.5]), np.array([0.0, 0.0, np.sin(index / 10), np.cos(index / 10)]))
-        out.append(Frame(index=index, timestamp=round(0.1 * index, 6),
-                         colour=rng.integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8), depth=depth,
-                         body_to_world=pose))
+        pose = pose_matrix(
+            np.array([0.1 * index, 1.0, -0.5]), np.array([0.0, 0.0, np.sin(index / 10), np.cos(index / 10)])
+        )
+        out.append(
+            Frame(
+                index=index,
+                timestamp=round(0.1 * index, 6),
+                colour=rng.integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8),
+                depth=depth,
+                body_to_world=pose,
+            )
+        )
     return out
 
 
 def assert_same_frames(recording, written: list[Frame], *, world_pose: bool = False) -> None:
     read = list(recording.frames())
     assert len(read) == recording.frame_count == len(written)
-    for got, want in zip(read, written):
+    for got, want in zip(read, written, strict=False):
         assert np.array_equal(got.colour, want.colour)
         assert np.allclose(got.depth, want.depth, atol=1e-6)
         if world_pose:  # RealSense stores the camera pose: compare where the camera was
@@ -57,20 +66,26 @@ def assert_same_frames(recording, written: list[Frame], *, world_pose: bool = Fa
             assert np.allclose(got.body_to_world, want.body_to_world, atol=1e-9)
 
 
-@pytest.mark.parametrize("version, storage, name", [(1, "sqlite3", "flight.bag"), (2, "sqlite3", "flight"),
-                                                    (2, "mcap", "flight_mcap")])
+@pytest.mark.parametrize(
+    "version, storage, name", [(1, "sqlite3", "flight.bag"), (2, "sqlite3", "flight"), (2, "mcap", "flight_mcap")]
+)
 def test_ros_bags_read_back_with_camera_info_pose_and_tf_rig(tmp_path, version, storage, name):
     written = frames()
     path = write_ros_bag(tmp_path / name, camera=CAMERA, frames=written, version=version, storage=storage)
     recording = open_recording(path)
     assert recording.format == "rosbag" and recording.skipped == 0 and recording.warnings == ()
-    assert recording.topics == {"colour": ACIS_TOPICS["colour"], "depth": ACIS_TOPICS["depth"], "right": None,
-                                "camera_info": ACIS_TOPICS["camera_info"], "pose": ACIS_TOPICS["pose"]}
+    assert recording.topics == {
+        "colour": ACIS_TOPICS["colour"],
+        "depth": ACIS_TOPICS["depth"],
+        "right": None,
+        "camera_info": ACIS_TOPICS["camera_info"],
+        "pose": ACIS_TOPICS["pose"],
+    }
     camera = recording.camera
     assert (camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height) == (20, 21, 7.5, 5.5, 16, 12)
     assert np.allclose(camera.camera_to_body, RIG, atol=1e-12)  # from /tf_static base_link -> camera frame
     assert_same_frames(recording, written)
-    assert [f.timestamp for f in recording.frames()] == pytest.approx([BAG_TIME_ORIGIN_S + t for t in (0, .1, .2)])
+    assert [f.timestamp for f in recording.frames()] == pytest.approx([BAG_TIME_ORIGIN_S + t for t in (0, 0.1, 0.2)])
 
 
 def test_rig_flag_overrides_tf_and_no_pose_topic_places_frames_at_origin(tmp_path):
@@ -81,8 +96,15 @@ def test_rig_flag_overrides_tf_and_no_pose_topic_places_frames_at_origin(tmp_pat
         open_recording(path, options=RecordingOptions(pose_topic="/nope"))
 
 
-def _custom_bag(path: Path, *, colour_topics: list[str], pose: str = "odometry", stamps=(0.0, 0.1, 0.2),
-                encoding: str = "rgb8", with_info: bool = True) -> None:
+def _custom_bag(
+    path: Path,
+    *,
+    colour_topics: list[str],
+    pose: str = "odometry",
+    stamps=(0.0, 0.1, 0.2),
+    encoding: str = "rgb8",
+    with_info: bool = True,
+) -> None:
     """A ROS 1 bag written message by message: several colour topics, Odometry or tf poses, any stamps."""
     with _BagWriter(path, version=1) as bag:
         for number, t in enumerate(stamps):
@@ -99,13 +121,23 @@ def _custom_bag(path: Path, *, colour_topics: list[str], pose: str = "odometry",
                 odometry = bag.t("nav_msgs/msg/Odometry")
                 covariance = bag.t("geometry_msgs/msg/PoseWithCovariance")
                 twist = bag.t("geometry_msgs/msg/TwistWithCovariance")(
-                    twist=bag.t("geometry_msgs/msg/Twist")(linear=bag.t("geometry_msgs/msg/Vector3")(x=0, y=0, z=0),
-                                                           angular=bag.t("geometry_msgs/msg/Vector3")(x=0, y=0, z=0)),
-                    covariance=np.zeros(36))
+                    twist=bag.t("geometry_msgs/msg/Twist")(
+                        linear=bag.t("geometry_msgs/msg/Vector3")(x=0, y=0, z=0),
+                        angular=bag.t("geometry_msgs/msg/Vector3")(x=0, y=0, z=0),
+                    ),
+                    covariance=np.zeros(36),
+                )
                 stamped = bag.pose_stamped(t, "odom", matrix)
-                bag.write("/odom", odometry(header=stamped.header, child_frame_id="base_link",
-                                            pose=covariance(pose=stamped.pose, covariance=np.zeros(36)), twist=twist),
-                          log)
+                bag.write(
+                    "/odom",
+                    odometry(
+                        header=stamped.header,
+                        child_frame_id="base_link",
+                        pose=covariance(pose=stamped.pose, covariance=np.zeros(36)),
+                        twist=twist,
+                    ),
+                    log,
+                )
             else:
                 bag.write("/tf", bag.tf(t, "map", "base_link", matrix), log)
 
@@ -113,7 +145,9 @@ def _custom_bag(path: Path, *, colour_topics: list[str], pose: str = "odometry",
 def test_several_colour_topics_need_a_flag_and_the_flag_picks_one(tmp_path):
     path = tmp_path / "two.bag"
     _custom_bag(path, colour_topics=["/cam/image_raw", "/cam2/image_raw"])
-    with pytest.raises(RecordingError, match=r"several colour image topics .*/cam/image_raw, /cam2/image_raw.*--colour-topic"):
+    with pytest.raises(
+        RecordingError, match=r"several colour image topics .*/cam/image_raw, /cam2/image_raw.*--colour-topic"
+    ):
         open_recording(path)
     recording = open_recording(path, options=RecordingOptions(colour_topic="/cam/image_raw"))
     assert recording.frame_count == 3 and recording.camera.depth_scale == 1000
@@ -126,8 +160,13 @@ def test_acis_topic_names_settle_an_ambiguous_choice(tmp_path):
     path = tmp_path / "acis.bag"
     _custom_bag(path, colour_topics=["/camera/color/image_raw", "/camera/infra1/image_rect_raw"])
     recording = open_recording(path)
-    assert recording.topics == {"colour": "/camera/color/image_raw", "depth": None, "right": None,
-                                "camera_info": "/cam/camera_info", "pose": "/odom"}
+    assert recording.topics == {
+        "colour": "/camera/color/image_raw",
+        "depth": None,
+        "right": None,
+        "camera_info": "/cam/camera_info",
+        "pose": "/odom",
+    }
 
 
 def test_tf_poses_of_the_body_frame(tmp_path):
@@ -211,15 +250,18 @@ def test_video_frames_have_no_depth_and_no_pose(tmp_path):
     recording = open_recording(path)
     assert recording.format == "video" and recording.frame_count == 4
     got = list(recording.frames())
-    assert all(np.array_equal(g.colour, w.colour) for g, w in zip(got, written))
+    assert all(np.array_equal(g.colour, w.colour) for g, w in zip(got, written, strict=False))
     assert all(g.depth is None and np.array_equal(g.body_to_world, np.eye(4)) for g in got)
     assert [g.timestamp for g in got] == pytest.approx([0, 0.1, 0.2, 0.3])
 
 
-@pytest.mark.parametrize("make, match", [
-    (lambda p: p.write_bytes(b""), "cannot be read as a ROS1 bag"),
-    (lambda p: p.write_bytes(b"#ROSBAG V2.0\n" + bytes(range(256)) * 4), "cannot be read as a ROS1 bag"),
-])
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda p: p.write_bytes(b""), "cannot be read as a ROS1 bag"),
+        (lambda p: p.write_bytes(b"#ROSBAG V2.0\n" + bytes(range(256)) * 4), "cannot be read as a ROS1 bag"),
+    ],
+)
 def test_corrupt_bags_are_one_recording_error(tmp_path, make, match):
     path = tmp_path / "broken.bag"
     make(path)
@@ -273,7 +315,7 @@ def test_stereo_folder_reads_back_with_its_calibration(tmp_path, calibration):
     assert camera.right.baseline_m == pytest.approx(0.12)
     assert np.allclose(camera.right.extrinsics(), STEREO.right.extrinsics())
     assert np.allclose(camera.camera_to_body, RIG)
-    for got, want in zip(recording.frames(), written):
+    for got, want in zip(recording.frames(), written, strict=False):
         assert got.depth is None and np.array_equal(got.colour, want.colour) and np.array_equal(got.right, want.right)
         assert np.allclose(got.body_to_world, want.body_to_world, atol=1e-8)
 
@@ -288,7 +330,10 @@ def test_side_by_side_video_needs_and_uses_a_calibration(tmp_path):
     recording = open_recording(video, format="stereo", options=RecordingOptions(calibration=str(pair / "calib.txt")))
     got = list(recording.frames())
     assert recording.camera.width == WIDTH and recording.camera.right.baseline_m == pytest.approx(0.12)
-    assert all(np.array_equal(g.colour, w.colour) and np.array_equal(g.right, w.right) for g, w in zip(got, written))
+    assert all(
+        np.array_equal(g.colour, w.colour) and np.array_equal(g.right, w.right)
+        for g, w in zip(got, written, strict=False)
+    )
 
 
 def test_kitti_pair_depth_matches_the_reference_disparity(tmp_path):
@@ -298,7 +343,7 @@ def test_kitti_pair_depth_matches_the_reference_disparity(tmp_path):
 
     import cv2
 
-    from pipelines.geometry.stereo import stereo_depth
+    from iiw.pipelines.geometry.stereo import stereo_depth
     from tests.conftest import shared_data
 
     source = shared_data("kitti_stereo_pair_slambook2")
@@ -326,7 +371,9 @@ def test_ros_bag_with_a_right_topic_carries_the_stereo_baseline(tmp_path):
     recording = open_recording(path)
     assert recording.camera.right.baseline_m == pytest.approx(0.12)
     got = list(recording.frames())
-    assert all(np.array_equal(g.right, w.right) and np.allclose(g.depth, w.depth) for g, w in zip(got, written))
+    assert all(
+        np.array_equal(g.right, w.right) and np.allclose(g.depth, w.depth) for g, w in zip(got, written, strict=False)
+    )
 
 
 def test_reading_a_bag_streams_it_with_flat_memory(tmp_path):
@@ -337,8 +384,16 @@ def test_reading_a_bag_streams_it_with_flat_memory(tmp_path):
     colour = np.random.default_rng(1).integers(0, 256, (120, 160, 3), dtype=np.uint8)
     peaks = {}
     for count in (20, 80):
-        written = (Frame(index=i, timestamp=0.1 * i, colour=colour, depth=np.ones((120, 160), np.float32),
-                         body_to_world=np.eye(4)) for i in range(count))
+        written = (
+            Frame(
+                index=i,
+                timestamp=0.1 * i,
+                colour=colour,
+                depth=np.ones((120, 160), np.float32),
+                body_to_world=np.eye(4),
+            )
+            for i in range(count)
+        )
         recording = open_recording(write_ros_bag(tmp_path / f"{count}.bag", camera=camera, frames=written, version=1))
         tracemalloc.start()
         assert sum(1 for _ in recording.frames()) == count

@@ -1,6 +1,7 @@
 """Fuzzing the file parsers with hypothesis: damaged bags, RealSense files, videos, calibration files, image
 messages and live frame messages raise only the documented errors (RecordingError, MessageError, BadInput).
 Bounded: a few hundred examples in all, on tiny recordings."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -10,12 +11,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pipelines.errors import RecordingError
-from pipelines.frames import CameraModel, Frame
-from pipelines.recordings import open_recording
-from pipelines.recordings.file_writers import write_realsense, write_ros_bag, write_video
-from pipelines.recordings.ros_messages import MessageError, decode_colour, decode_depth
-from pipelines.recordings.stereo import read_calibration
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.recordings import open_recording
+from iiw.pipelines.recordings.file_writers import write_realsense, write_ros_bag, write_video
+from iiw.pipelines.recordings.ros_messages import MessageError, decode_colour, decode_depth
+from iiw.pipelines.recordings.stereo import read_calibration
 
 CAMERA = CameraModel(fx=10.0, fy=10.0, cx=3.5, cy=2.5, width=8, height=6)
 FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -23,8 +24,16 @@ FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthChe
 
 def _frames(count: int = 2) -> list[Frame]:
     rng = np.random.default_rng(0)
-    return [Frame(index=i, timestamp=0.1 * i, colour=rng.integers(0, 256, (6, 8, 3), dtype=np.uint8),
-                  depth=np.full((6, 8), 1.5, np.float32), body_to_world=np.eye(4)) for i in range(count)]
+    return [
+        Frame(
+            index=i,
+            timestamp=0.1 * i,
+            colour=rng.integers(0, 256, (6, 8, 3), dtype=np.uint8),
+            depth=np.full((6, 8), 1.5, np.float32),
+            body_to_world=np.eye(4),
+        )
+        for i in range(count)
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -92,14 +101,27 @@ class _Image:
 
 
 @FUZZ
-@given(height=st.integers(-2, 8), width=st.integers(-2, 8), step=st.integers(-4, 40),
-       encoding=st.sampled_from(["rgb8", "bgr8", "mono8", "mono16", "16UC1", "32FC1", "rgba8", "yuv422", ""]),
-       bigendian=st.integers(0, 1), data=st.binary(max_size=400))
+@given(
+    height=st.integers(-2, 8),
+    width=st.integers(-2, 8),
+    step=st.integers(-4, 40),
+    encoding=st.sampled_from(["rgb8", "bgr8", "mono8", "mono16", "16UC1", "32FC1", "rgba8", "yuv422", ""]),
+    bigendian=st.integers(0, 1),
+    data=st.binary(max_size=400),
+)
 def test_image_decoding_raises_only_message_errors(height, width, step, encoding, bigendian, data):
-    message = _Image(height=height, width=width, step=step, encoding=encoding, is_bigendian=bigendian,
-                     data=np.frombuffer(data, np.uint8))
-    for decode in (lambda m: decode_colour(m, "sensor_msgs/msg/Image"),
-                   lambda m: decode_depth(m, "sensor_msgs/msg/Image", metres_per_unit=0.001)):
+    message = _Image(
+        height=height,
+        width=width,
+        step=step,
+        encoding=encoding,
+        is_bigendian=bigendian,
+        data=np.frombuffer(data, np.uint8),
+    )
+    for decode in (
+        lambda m: decode_colour(m, "sensor_msgs/msg/Image"),
+        lambda m: decode_depth(m, "sensor_msgs/msg/Image", metres_per_unit=0.001),
+    ):
         try:
             decode(message)
         except MessageError:
@@ -109,11 +131,10 @@ def test_image_decoding_raises_only_message_errors(height, width, step, encoding
 @FUZZ
 @given(data=st.binary(max_size=600))
 def test_live_frame_parser_raises_only_bad_input(data):
-    from server.errors import BadInput
-    from server.live.protocol import decode_message
+    from iiw.server.errors import BadInput
+    from iiw.server.live.protocol import decode_message
 
     try:
         decode_message(data, camera=CAMERA, index=0)
     except BadInput:
         pass
-

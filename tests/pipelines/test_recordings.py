@@ -1,5 +1,6 @@
 """Recording readers: native flights and TUM RGB-D (standard and key-frame layouts), on folders written
 here by hand, and on the real TUM subsets in ../shared/data when present."""
+
 from __future__ import annotations
 
 import json
@@ -9,9 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
-from pipelines.errors import RecordingError
-from pipelines.geometry.poses import quaternion_to_matrix, rotation_about
-from pipelines.recordings import open_recording
+from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.geometry.poses import quaternion_to_matrix, rotation_about
+from iiw.pipelines.recordings import open_recording
 
 SHARED_DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 FR1_DESK = SHARED_DATA / "tum_rgbd_fr1_desk_subset"
@@ -62,7 +63,12 @@ def manifest(frames: list[dict]) -> dict:
         "name": "hand-made",
         "structure": {"kind": "aircraft", "identifier": "N-TEST"},
         "camera": {
-            "fx": 10.0, "fy": 11.0, "cx": 4.0, "cy": 3.0, "width": WIDTH, "height": HEIGHT,
+            "fx": 10.0,
+            "fy": 11.0,
+            "cx": 4.0,
+            "cy": 3.0,
+            "width": WIDTH,
+            "height": HEIGHT,
             "depth_scale": 1000.0,
             "camera_to_body": [[1, 0, 0, 0.5], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
             "right": None,
@@ -163,7 +169,9 @@ def test_native_ground_truth_and_intrinsics_override(native: Path):
 
 
 def test_native_bad_ground_truth(native: Path):
-    (native / "ground_truth.json").write_text(json.dumps({"defects": [{"id": 1, "kind": "dent", "position": [0, 0, 0]}]}))
+    (native / "ground_truth.json").write_text(
+        json.dumps({"defects": [{"id": 1, "kind": "dent", "position": [0, 0, 0]}]})
+    )
     with raises_naming(r"ground_truth\.json: defect 0 has kind 'dent'"):
         open_recording(native)
     (native / "ground_truth.json").write_text(json.dumps({"defects": [{"id": 1, "kind": "crack", "position": [0, 0]}]}))
@@ -199,8 +207,10 @@ def test_native_missing_keys_are_named(native: Path):
     [
         (lambda m: m["camera"].update(fx="600"), r"camera 'fx' must be a positive number, not '600'"),
         (lambda m: m["camera"].update(width=8.5), r"camera 'width' must be a positive whole number"),
-        (lambda m: m["camera"].update(camera_to_body=[[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]),
-         "rigid transform"),
+        (
+            lambda m: m["camera"].update(camera_to_body=[[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]),
+            "rigid transform",
+        ),
         (lambda m: m.update(format="something-else"), "'format' must be 'iiw-flight'"),
         (lambda m: m.update(frames=[]), "'frames' must be a non-empty list"),
         (lambda m: m["frames"][0].update(timestamp="zero"), "frame 0 'timestamp' must be a number"),
@@ -339,7 +349,7 @@ def test_tum_skips_absent_frames_and_pairs_depth_and_pose(tum: Path):
     np.testing.assert_array_equal(camera.camera_to_body, np.eye(4))
     frames = list(recording.frames())
     assert [f.timestamp for f in frames] == [10.03, 10.06]
-    for frame, seed in zip(frames, (1, 2)):
+    for frame, seed in zip(frames, (1, 2), strict=False):
         np.testing.assert_array_equal(frame.colour, colour_image(seed))
         np.testing.assert_allclose(frame.depth, depth_raw(seed) / 5000.0, rtol=1e-6)
     # Interpolated: 10.03 is 3/4 of the way from the identity at the origin (10.00) to the quarter turn at
@@ -472,7 +482,7 @@ def test_fr1_desk_subset():
     assert (camera.width, camera.height, camera.depth_scale) == (640, 480, 5000)
     frames = list(recording.frames())
     interpolated = np.loadtxt(FR1_DESK / "groundtruth_at_rgb_present.txt", comments="#")
-    for frame, expected in zip(frames, interpolated):
+    for frame, expected in zip(frames, interpolated, strict=False):
         assert frame.timestamp == pytest.approx(expected[0], abs=1e-6)
         # The poses are interpolated to the frame's time, as the benchmark's own interpolated trajectory is
         # (given to 4 decimals).
@@ -494,7 +504,7 @@ def test_fr3_cabinet_keyframes():
     assert recording.frame_count == len(colour_files) == 29 and recording.skipped == 0
     rows = np.loadtxt(FR3_CABINET / "groundtruth_keyframes.txt", comments="#")
     frames = list(recording.frames())
-    for frame, row in zip(frames, rows):
+    for frame, row in zip(frames, rows, strict=False):
         assert frame.timestamp == row[1]
         np.testing.assert_allclose(frame.body_to_world[:3, 3], row[2:5])
         valid = frame.depth[frame.depth > 0]
@@ -503,7 +513,7 @@ def test_fr3_cabinet_keyframes():
     assert (camera.fx, camera.fy, camera.cx, camera.cy) == (535.4, 539.2, 320.1, 247.6)
     # The camera circles the cabinet, so for some pairs the scene's depth barely changes even with identity
     # poses; compare over every consecutive pair (README: 0.4-7 cm with poses, 2-30 cm without).
-    pairs = list(zip(frames[:-1], frames[1:]))
+    pairs = list(zip(frames[:-1], frames[1:], strict=False))
     with_poses = [depth_agreement(camera, a.depth, b.depth, a.body_to_world, b.body_to_world) for a, b in pairs]
     identity = [depth_agreement(camera, a.depth, b.depth, np.eye(4), np.eye(4)) for a, b in pairs]
     assert max(with_poses) < 0.07

@@ -1,4 +1,5 @@
 """The synthetic sample flight and the recording writers, checked against hand-computed geometry."""
+
 from __future__ import annotations
 
 import json
@@ -7,11 +8,11 @@ import cv2
 import numpy as np
 import pytest
 
-from pipelines.errors import ParameterError, RecordingError
-from pipelines.frames import Frame
-from pipelines.geometry.poses import quaternion_to_matrix
-from pipelines.recordings.writers import write_native, write_tum
-from pipelines.sample import ACIS_CAMERA_TO_BODY, SAMPLE_CAMERA, generate_flight
+from iiw.pipelines.errors import ParameterError, RecordingError
+from iiw.pipelines.frames import Frame
+from iiw.pipelines.geometry.poses import quaternion_to_matrix
+from iiw.pipelines.recordings.writers import write_native, write_tum
+from iiw.pipelines.sample import ACIS_CAMERA_TO_BODY, SAMPLE_CAMERA, generate_flight
 
 ACIS_RIG = np.array([[0, 0, 1, 0.13], [-1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 0, 1]], dtype=float)
 
@@ -73,7 +74,7 @@ def test_flight_describes_the_sample_camera_and_rig(line_flight, line_frames):
 def test_same_arguments_give_byte_identical_frames(line_flight, line_frames):
     again = generate_flight(trajectory="line", seed=3, frames=10)
     assert again.ground_truth == line_flight.ground_truth
-    for first, second, third in zip(line_frames, again.frames(), line_flight.frames()):
+    for first, second, third in zip(line_frames, again.frames(), line_flight.frames(), strict=False):
         for other in (second, third):
             assert first.colour.tobytes() == other.colour.tobytes()
             assert first.depth.tobytes() == other.depth.tobytes()
@@ -189,9 +190,7 @@ def test_every_view_stays_on_the_panel(trajectory):
             assert rivets[:, 2].min() - 0.05 < hit[2] < rivets[:, 2].max() + 0.05
 
 
-@pytest.mark.parametrize(
-    "arguments", [{"trajectory": "circle"}, {"frames": 0}, {"seed": -1}, {"seed": 1.5}]
-)
+@pytest.mark.parametrize("arguments", [{"trajectory": "circle"}, {"frames": 0}, {"seed": -1}, {"seed": 1.5}])
 def test_bad_arguments_raise_parameter_error(arguments):
     with pytest.raises(ParameterError):
         generate_flight(**arguments)
@@ -225,8 +224,15 @@ def test_native_writer_writes_the_documented_layout(tmp_path, line_flight, line_
     assert manifest["name"] == "sample-line-s3"
     assert manifest["structure"] == {"kind": "aircraft", "identifier": "N-SAMPLE"}
     assert manifest["camera"] == {
-        "fx": 600.0, "fy": 600.0, "cx": 424.0, "cy": 240.0, "width": 848, "height": 480,
-        "depth_scale": 1000.0, "camera_to_body": ACIS_RIG.tolist(), "right": None,
+        "fx": 600.0,
+        "fy": 600.0,
+        "cx": 424.0,
+        "cy": 240.0,
+        "width": 848,
+        "height": 480,
+        "depth_scale": 1000.0,
+        "camera_to_body": ACIS_RIG.tolist(),
+        "right": None,
     }
     assert manifest["frames"] == [
         {"timestamp": t, "colour": f"colour/00000{i}.png", "depth": f"depth/00000{i}.png"}
@@ -235,7 +241,7 @@ def test_native_writer_writes_the_documented_layout(tmp_path, line_flight, line_
     assert json.loads((out / "ground_truth.json").read_text()) == line_flight.ground_truth
     pose_lines = (out / "poses.txt").read_text().splitlines()
     assert len(pose_lines) == 3
-    for frame, entry, line in zip(frames, manifest["frames"], pose_lines):
+    for frame, entry, line in zip(frames, manifest["frames"], pose_lines, strict=False):
         colour = _read_png(out / entry["colour"])
         np.testing.assert_array_equal(colour[:, :, ::-1], frame.colour)
         raw = _read_png(out / entry["depth"])
@@ -248,14 +254,20 @@ def test_native_writer_writes_the_documented_layout(tmp_path, line_flight, line_
 
 
 def test_native_recording_reads_back_through_the_reader(tmp_path, line_flight, line_frames):
-    from pipelines.recordings import open_recording
+    from iiw.pipelines.recordings import open_recording
 
-    out = write_native(tmp_path / "flight", name=line_flight.name, structure=line_flight.structure,
-                       camera=line_flight.camera, frames=line_frames[:2], ground_truth=line_flight.ground_truth)
+    out = write_native(
+        tmp_path / "flight",
+        name=line_flight.name,
+        structure=line_flight.structure,
+        camera=line_flight.camera,
+        frames=line_frames[:2],
+        ground_truth=line_flight.ground_truth,
+    )
     recording = open_recording(out)
     assert recording.format == "native" and recording.name == line_flight.name
     np.testing.assert_array_equal(recording.camera.camera_to_body, ACIS_RIG)
-    for written, read in zip(line_frames[:2], recording.frames()):
+    for written, read in zip(line_frames[:2], recording.frames(), strict=False):
         np.testing.assert_array_equal(read.colour, written.colour)
         np.testing.assert_allclose(read.depth, written.depth, atol=0.0005)
         np.testing.assert_allclose(read.body_to_world, written.body_to_world, atol=1e-8)
@@ -264,8 +276,13 @@ def test_native_recording_reads_back_through_the_reader(tmp_path, line_flight, l
 def test_tum_writer_writes_camera_poses_and_depth_at_5000_per_metre(tmp_path, line_flight, line_frames):
     frames = line_frames[:3]
     called = []
-    out = write_tum(tmp_path / "tum", camera=line_flight.camera, frames=frames,
-                    ground_truth=line_flight.ground_truth, progress=called.append)
+    out = write_tum(
+        tmp_path / "tum",
+        camera=line_flight.camera,
+        frames=frames,
+        ground_truth=line_flight.ground_truth,
+        progress=called.append,
+    )
     assert called == [1, 2, 3]
     stamps = ["1700000000.000000", "1700000000.100000", "1700000000.200000"]
     assert sorted(p.name for p in (out / "rgb").iterdir()) == [f"{s}.png" for s in stamps]
@@ -277,10 +294,17 @@ def test_tum_writer_writes_camera_poses_and_depth_at_5000_per_metre(tmp_path, li
     assert data_lines("rgb.txt") == [[s, f"rgb/{s}.png"] for s in stamps]
     assert data_lines("depth.txt") == [[s, f"depth/{s}.png"] for s in stamps]
     intrinsics = json.loads((out / "intrinsics.json").read_text())
-    assert intrinsics == {"fx": 600.0, "fy": 600.0, "cx": 424.0, "cy": 240.0, "width": 848, "height": 480,
-                          "depth_scale": 5000.0}
+    assert intrinsics == {
+        "fx": 600.0,
+        "fy": 600.0,
+        "cx": 424.0,
+        "cy": 240.0,
+        "width": 848,
+        "height": 480,
+        "depth_scale": 5000.0,
+    }
     assert json.loads((out / "ground_truth.json").read_text()) == line_flight.ground_truth
-    for frame, stamp, pose_fields in zip(frames, stamps, data_lines("groundtruth.txt")):
+    for frame, stamp, pose_fields in zip(frames, stamps, data_lines("groundtruth.txt"), strict=False):
         np.testing.assert_array_equal(_read_png(out / "rgb" / f"{stamp}.png")[:, :, ::-1], frame.colour)
         raw = _read_png(out / "depth" / f"{stamp}.png")
         assert raw.dtype == np.uint16
@@ -319,6 +343,12 @@ def test_a_failed_write_leaves_nothing_behind(tmp_path, line_flight, line_frames
 
 def _write(writer, out, flight, frames):
     if writer == "native":
-        return write_native(out, name=flight.name, structure=flight.structure, camera=flight.camera,
-                            frames=frames, ground_truth=flight.ground_truth)
+        return write_native(
+            out,
+            name=flight.name,
+            structure=flight.structure,
+            camera=flight.camera,
+            frames=frames,
+            ground_truth=flight.ground_truth,
+        )
     return write_tum(out, camera=flight.camera, frames=frames, ground_truth=flight.ground_truth)

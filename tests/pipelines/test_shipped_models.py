@@ -1,15 +1,16 @@
 """The shipped ONNX models load through their detectors and find defects and cracks in shared photos they were
 never trained on (aircraft_skin_ih_valid; the test part of the crack-mask sets). Skipped without shared data."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pipelines import registry
-from pipelines.detect.box_evaluation import box_iou
-from pipelines.detect.evaluation import PixelScore
-from pipelines.detect.onnx_model import SHIPPED_MODELS, class_names, load_model
-from pipelines.recordings.images import load_still
+from iiw.pipelines import registry
+from iiw.pipelines.detect.box_evaluation import box_iou
+from iiw.pipelines.detect.evaluation import PixelScore
+from iiw.pipelines.detect.onnx_model import SHIPPED_MODELS, class_names, load_model
+from iiw.pipelines.recordings.images import load_still
 from tests.conftest import shared_data
 from training.crack_sets import crack_sets
 from training.skin_data import CLASS_NAMES, image_paths, read_labels
@@ -32,8 +33,9 @@ def test_the_default_yolo_model_finds_missing_rivet_heads_in_validation_photos()
     params = yolo.validate({})  # the shipped model at its defaults (confidence 0.25)
     missing_head = CLASS_NAMES.index("missing-head")
     # The first 12 validation photos (never trained on) with a labelled missing head, in name order.
-    chosen = [p for p in image_paths(valid)
-              if (read_labels(valid / "labels" / f"{p.stem}.txt")[:, 0] == missing_head).any()][:12]
+    chosen = [
+        p for p in image_paths(valid) if (read_labels(valid / "labels" / f"{p.stem}.txt")[:, 0] == missing_head).any()
+    ][:12]
     found = labelled = reported = 0
     for path in chosen:
         image = load_still(path)
@@ -41,8 +43,9 @@ def test_the_default_yolo_model_finds_missing_rivet_heads_in_validation_photos()
         labels = read_labels(valid / "labels" / f"{path.stem}.txt")
         truth = labels[labels[:, 0] == missing_head, 1:] * [width, height, width, height]
         detections = yolo.run(image, params)
-        assert all(d.kind in CLASS_NAMES and d.mask.shape == (d.bbox[3] - d.bbox[1], d.bbox[2] - d.bbox[0])
-                   for d in detections)
+        assert all(
+            d.kind in CLASS_NAMES and d.mask.shape == (d.bbox[3] - d.bbox[1], d.bbox[2] - d.bbox[0]) for d in detections
+        )
         boxes = np.array([d.bbox for d in detections if d.kind == "missing-head"], dtype=float).reshape(-1, 4)
         labelled += len(truth)
         reported += len(boxes)

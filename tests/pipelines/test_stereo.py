@@ -1,5 +1,6 @@
 """Stereo depth (pipelines.geometry.stereo): the Middlebury 2003 Cones pair against its ground-truth disparity,
 and rendered sample stereo pairs against the rendered depth, including a rig that needs real rectification."""
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -8,13 +9,13 @@ import cv2
 import numpy as np
 import pytest
 
-from pipelines.errors import ParameterError
-from pipelines.frames import StereoCalibration
-from pipelines.geometry.poses import rotation_about
-from pipelines.geometry.stereo import StereoParams, depth_from_disparity, disparity, stereo_depth
-from pipelines.sample import generate_flight
-from pipelines.sample.options import RenderOptions
-from pipelines.sample.render import render_colour, render_depth
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.frames import StereoCalibration
+from iiw.pipelines.geometry.poses import rotation_about
+from iiw.pipelines.geometry.stereo import StereoParams, depth_from_disparity, disparity, stereo_depth
+from iiw.pipelines.sample import generate_flight
+from iiw.pipelines.sample.options import RenderOptions
+from iiw.pipelines.sample.render import render_colour, render_depth
 from tests.conftest import shared_data
 
 
@@ -45,8 +46,9 @@ def test_depth_from_disparity_by_hand():
 
 @pytest.fixture(scope="module")
 def stereo_frame():
-    flight = generate_flight(trajectory="line", seed=3, frames=2,
-                             options=RenderOptions(stereo_baseline_m=0.095, depth=False))
+    flight = generate_flight(
+        trajectory="line", seed=3, frames=2, options=RenderOptions(stereo_baseline_m=0.095, depth=False)
+    )
     frame = next(iter(flight.frames()))
     return flight, frame
 
@@ -70,8 +72,10 @@ def test_a_rotated_right_camera_is_rectified(stereo_frame):
     right_from_left[:3, :3] = rotation_about("y", -2.0) @ rotation_about("z", 1.0)
     right_from_left[:3, 3] = right_from_left[:3, :3] @ np.array([-0.095, 0.0, 0.0])
     c = flight.camera
-    camera = replace(c, right=StereoCalibration(fx=c.fx, fy=c.fy, cx=c.cx, cy=c.cy, baseline_m=0.095,
-                                                right_from_left=right_from_left))
+    camera = replace(
+        c,
+        right=StereoCalibration(fx=c.fx, fy=c.fy, cx=c.cx, cy=c.cy, baseline_m=0.095, right_from_left=right_from_left),
+    )
     left_to_world = frame.camera_to_world(camera)
     right_image = render_colour(flight.texture, camera, left_to_world @ np.linalg.inv(right_from_left))
     truth = render_depth(camera, left_to_world)

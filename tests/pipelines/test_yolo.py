@@ -1,5 +1,6 @@
 """The onnxruntime YOLO detector: layouts decoded from hand-made tensors, NMS on known boxes, the letterbox
 round trip, and tiny ONNX models built here (onnx.helper) run end to end through onnxruntime."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipelines import registry
-from pipelines.detect.onnx_model import ModelError
-from pipelines.detect.yolo import decode, letterbox_image, nms
+from iiw.pipelines import registry
+from iiw.pipelines.detect.onnx_model import ModelError
+from iiw.pipelines.detect.yolo import decode, letterbox_image, nms
 
 onnx = pytest.importorskip("onnx")
 from onnx import TensorProto, helper, numpy_helper  # noqa: E402
@@ -90,13 +91,16 @@ def test_a_shape_that_fits_no_layout_names_the_shape_and_the_class_count():
 
 
 def test_nms_keeps_the_best_of_overlapping_boxes_per_class():
-    boxes = np.array([
-        [0, 0, 10, 10],    # 0: best
-        [1, 1, 11, 11],    # 1: IoU with 0 = 81 / 119 = 0.68 -> dropped at 0.5
-        [20, 20, 30, 30],  # 2: apart -> kept
-        [0, 0, 10, 10],    # 3: same place as 0 but another class -> kept
-        [5, 0, 15, 10],    # 4: IoU with 0 = 50 / 150 = 0.33 -> kept at 0.5
-    ], dtype=np.float32)
+    boxes = np.array(
+        [
+            [0, 0, 10, 10],  # 0: best
+            [1, 1, 11, 11],  # 1: IoU with 0 = 81 / 119 = 0.68 -> dropped at 0.5
+            [20, 20, 30, 30],  # 2: apart -> kept
+            [0, 0, 10, 10],  # 3: same place as 0 but another class -> kept
+            [5, 0, 15, 10],  # 4: IoU with 0 = 50 / 150 = 0.33 -> kept at 0.5
+        ],
+        dtype=np.float32,
+    )
     scores = np.array([0.9, 0.8, 0.7, 0.6, 0.5], dtype=np.float32)
     classes = np.array([0, 0, 0, 1, 0])
     assert nms(boxes, scores, classes, iou_threshold=0.5).tolist() == [0, 2, 3, 4]
@@ -125,12 +129,16 @@ def test_letterbox_round_trip_of_coordinates_and_pixels():
 
 # --- tiny ONNX models through onnxruntime -------------------------------------------------------------------------
 
-def _constant_model(path: Path, outputs: list[np.ndarray], metadata: dict[str, str] | None,
-                    input_hw: tuple = ("height", "width")) -> Path:
+
+def _constant_model(
+    path: Path, outputs: list[np.ndarray], metadata: dict[str, str] | None, input_hw: tuple = ("height", "width")
+) -> Path:
     """An ONNX model whose outputs are the given tensors (plus 0 * the input's mean, so the input is used)."""
     image = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, *input_hw])
-    nodes = [helper.make_node("ReduceMean", ["images"], ["mean"], keepdims=0),
-             helper.make_node("Mul", ["mean", "zero"], ["nothing"])]
+    nodes = [
+        helper.make_node("ReduceMean", ["images"], ["mean"], keepdims=0),
+        helper.make_node("Mul", ["mean", "zero"], ["nothing"]),
+    ]
     initialisers = [numpy_helper.from_array(np.array(0.0, np.float32), "zero")]
     infos = []
     for i, tensor in enumerate(outputs):
@@ -153,12 +161,15 @@ def _constant_model(path: Path, outputs: list[np.ndarray], metadata: dict[str, s
 METADATA = {"imgsz": "[320, 320]", "names": str(dict(enumerate(NAMES)))}
 
 
-@pytest.mark.parametrize("layout, tensors", [
-    ("yolov8", [_yolov8_tensor()]),
-    ("yolov5", [_yolov5_tensor()]),
-    ("nms", [_nms_tensor()]),
-    ("nms4", [np.array([[2.0]]), _nms_tensor()[:, :, :4], _nms_tensor()[:, :, 4], _nms_tensor()[:, :, 5]]),
-])
+@pytest.mark.parametrize(
+    "layout, tensors",
+    [
+        ("yolov8", [_yolov8_tensor()]),
+        ("yolov5", [_yolov5_tensor()]),
+        ("nms", [_nms_tensor()]),
+        ("nms4", [np.array([[2.0]]), _nms_tensor()[:, :, :4], _nms_tensor()[:, :, 4], _nms_tensor()[:, :, 5]]),
+    ],
+)
 def test_each_layout_end_to_end_through_onnxruntime(tmp_path, layout, tensors):
     model = _constant_model(tmp_path / f"{layout}.onnx", tensors, METADATA)
     # A 320 x 240 image letterboxed to 320: scale 1, 40 rows of padding on top, so input (80, 130, 120, 150)
@@ -193,7 +204,7 @@ def test_segmentation_export_gives_the_models_mask_inside_the_box(tmp_path):
     prototypes = np.full((1, 1, 80, 80), -1.0, dtype=np.float32)  # a quarter of the input's resolution
     prototypes[0, 0, 128 // 4 : 152 // 4, 80 // 4 : 100 // 4] = 1.0  # the left half of the box, all its rows
     model = _constant_model(tmp_path / "seg.onnx", [rows, prototypes], METADATA)
-    detection, = registry.get("detector", "yolo").run(np.zeros((240, 320, 3), np.uint8), {"model": str(model)})
+    (detection,) = registry.get("detector", "yolo").run(np.zeros((240, 320, 3), np.uint8), {"model": str(model)})
     assert detection.bbox == (80, 90, 120, 110)
     # The mask covers the left half of the box (columns 80..100), within a pixel of resampling.
     covered = detection.mask.mean(axis=0)
@@ -222,15 +233,27 @@ def test_iiw_detect_runs_a_users_export_with_model_and_masks(tmp_path, capsys):
 
     import cv2
 
-    from server.cli import main
+    from iiw.server.cli import main
 
     model = _constant_model(tmp_path / "user.onnx", [_yolov8_tensor()], METADATA)
     image_path = tmp_path / "still.png"
     cv2.imwrite(str(image_path), np.zeros((240, 320, 3), dtype=np.uint8))
-    code = main(["detect", str(image_path), "--detector", "yolo", "--model", str(model),
-                 "--params", '{"confidence_threshold": 0.5}', "--masks", str(tmp_path / "masks")])
+    code = main(
+        [
+            "detect",
+            str(image_path),
+            "--detector",
+            "yolo",
+            "--model",
+            str(model),
+            "--params",
+            '{"confidence_threshold": 0.5}',
+            "--masks",
+            str(tmp_path / "masks"),
+        ]
+    )
     assert code == 0
-    result, = json.loads(capsys.readouterr().out)["results"]
+    (result,) = json.loads(capsys.readouterr().out)["results"]
     assert result["detections"] == [{"kind": "dent", "confidence": 0.8, "bbox": [80, 90, 120, 110]}]
     mask = cv2.imread(str(tmp_path / "masks" / "still.png"), cv2.IMREAD_GRAYSCALE)
     assert (mask > 0).sum() == 40 * 20 and mask[90:110, 80:120].all()

@@ -1,4 +1,5 @@
 """The HTTP API against a real SQLite database holding a really ingested sample flight."""
+
 from __future__ import annotations
 
 import csv
@@ -9,11 +10,11 @@ import numpy as np
 import pytest
 from sqlalchemy import func, select
 
-from server.config import Settings
-from server.db import head_revision, make_engine, session_factory, transaction
-from server.errors import SchemaOutOfDate
-from server.frames.storage import decode_mask_png
-from server.models import Detection, Finding, FindingDetection, Flight, Frame, Structure
+from iiw.server.config import Settings
+from iiw.server.db import head_revision, make_engine, session_factory, transaction
+from iiw.server.errors import SchemaOutOfDate
+from iiw.server.frames.storage import decode_mask_png
+from iiw.server.models import Detection, Finding, FindingDetection, Flight, Frame, Structure
 from tests.support import api_client
 
 
@@ -27,8 +28,13 @@ def client(ingested):
 @pytest.fixture(scope="module")
 def busiest_frame(db, flight) -> Frame:
     """The frame with the most detections."""
-    query = (select(Frame).join(Detection).where(Frame.flight_id == flight.id).group_by(Frame.id)
-             .order_by(func.count(Detection.id).desc()))
+    query = (
+        select(Frame)
+        .join(Detection)
+        .where(Frame.flight_id == flight.id)
+        .group_by(Frame.id)
+        .order_by(func.count(Detection.id).desc())
+    )
     return db.scalars(query).first()
 
 
@@ -68,7 +74,7 @@ def test_frames_list_positions_and_detection_counts(client, db, flight):
     rows = db.scalars(select(Frame).where(Frame.flight_id == flight.id).order_by(Frame.index)).all()
     assert [f["index"] for f in frames] == [r.index for r in rows]
     camera_to_body = np.array(flight.camera.camera_to_body)
-    for listed, row in zip(frames, rows):
+    for listed, row in zip(frames, rows, strict=False):
         expected = (np.array(row.body_to_world) @ camera_to_body)[:3, 3]
         np.testing.assert_allclose(listed["position"], expected, atol=1e-9)
         detections = db.scalar(select(func.count(Detection.id)).where(Detection.frame_id == row.id))
@@ -92,8 +98,8 @@ def test_overlay_tints_the_detection_masks_and_leaves_the_rest(client, flight, b
     inside = np.zeros(raw.shape[:2], bool)
     near = np.zeros(raw.shape[:2], bool)  # boxes grown by room for outlines and labels
     for d in busiest_frame.detections:
-        inside[d.y0:d.y1, d.x0:d.x1] |= decode_mask_png(d.mask_png)
-        near[max(0, d.y0 - 30):d.y1 + 30, max(0, d.x0 - 10):d.x1 + 150] = True
+        inside[d.y0 : d.y1, d.x0 : d.x1] |= decode_mask_png(d.mask_png)
+        near[max(0, d.y0 - 30) : d.y1 + 30, max(0, d.x0 - 10) : d.x1 + 150] = True
     difference = np.abs(overlay - raw).mean(axis=2)
     assert inside.any() and (~near).any()
     assert difference[inside].mean() > 25.0
@@ -102,10 +108,13 @@ def test_overlay_tints_the_detection_masks_and_leaves_the_rest(client, flight, b
 
 def test_frame_detections_carry_their_finding(client, db, flight, busiest_frame):
     listed = client.get(f"/api/flights/{flight.id}/frames/{busiest_frame.index}/detections").json()
-    fused = dict(db.execute(
-        select(FindingDetection.detection_id, FindingDetection.finding_id)
-        .join(Detection, Detection.id == FindingDetection.detection_id).where(Detection.frame_id == busiest_frame.id)
-    ).all())
+    fused = dict(
+        db.execute(
+            select(FindingDetection.detection_id, FindingDetection.finding_id)
+            .join(Detection, Detection.id == FindingDetection.detection_id)
+            .where(Detection.frame_id == busiest_frame.id)
+        ).all()
+    )
     assert sorted(d["id"] for d in listed) == sorted(d.id for d in busiest_frame.detections)
     for item in listed:
         assert item["finding_id"] == fused.get(item["id"])
@@ -128,8 +137,11 @@ def test_findings_list_count_and_sorting(client, db, flight):
 def test_finding_detail_lists_its_observations(client, db, flight):
     finding = db.scalars(select(Finding).where(Finding.flight_id == flight.id).order_by(Finding.id)).first()
     detail = client.get(f"/api/findings/{finding.id}").json()
-    linked = db.scalars(select(Detection).join(FindingDetection, FindingDetection.detection_id == Detection.id)
-                        .where(FindingDetection.finding_id == finding.id)).all()
+    linked = db.scalars(
+        select(Detection)
+        .join(FindingDetection, FindingDetection.detection_id == Detection.id)
+        .where(FindingDetection.finding_id == finding.id)
+    ).all()
     assert detail["observations"] == finding.observation_count == len(detail["observation_list"]) == len(linked)
     assert detail["position"] == [finding.x, finding.y, finding.z]
     frame_of = {d.id: d.frame.index for d in linked}
@@ -139,11 +151,19 @@ def test_finding_detail_lists_its_observations(client, db, flight):
     assert detail["best_frame_index"] == best.frame.index
 
 
-@pytest.mark.parametrize("path", [
-    "/api/flights/999999", "/api/flights/no-such-flight/frames", "/api/flights/{flight}/frames/99999/image",
-    "/api/flights/{flight}/frames/99999/overlay", "/api/flights/{flight}/frames/99999/detections",
-    "/api/findings/999999", "/api/flights/999999/findings.csv", "/api/flights/999999/scene",
-])
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/api/flights/999999",
+        "/api/flights/no-such-flight/frames",
+        "/api/flights/{flight}/frames/99999/image",
+        "/api/flights/{flight}/frames/99999/overlay",
+        "/api/flights/{flight}/frames/99999/detections",
+        "/api/findings/999999",
+        "/api/flights/999999/findings.csv",
+        "/api/flights/999999/scene",
+    ],
+)
 def test_unknown_things_answer_404_json(client, flight, path):
     response = client.get(path.format(flight=flight.id))
     assert response.status_code == 404
@@ -159,7 +179,7 @@ def test_csv_export_matches_the_json_export(client, flight):
     assert table.headers["content-type"].startswith("text/csv")
     rows = list(csv.DictReader(io.StringIO(table.text)))
     assert len(rows) == len(records) == len(client.get(f"/api/flights/{flight.id}/findings").json())
-    for row, record in zip(rows, records):
+    for row, record in zip(rows, records, strict=False):
         assert int(row["id"]) == record["id"] and row["kind"] == record["kind"]
         assert [float(row[axis]) for axis in "xyz"] == pytest.approx(record["position"])
         assert float(row["confidence"]) == record["confidence"]
@@ -173,8 +193,9 @@ def test_pipelines_lists_baseline_with_bounded_parameters(client):
     assert baseline["kind"] == "detector" and baseline["summary"]
     properties = baseline["params"]["properties"]
     numeric = [p for p in properties.values() if p.get("type") in ("number", "integer")]
-    assert numeric and all("minimum" in p and "maximum" in p and p["minimum"] <= p["default"] <= p["maximum"]
-                           for p in numeric)
+    assert numeric and all(
+        "minimum" in p and "maximum" in p and p["minimum"] <= p["default"] <= p["maximum"] for p in numeric
+    )
 
 
 def test_pages_and_openapi_are_served(client, flight):
@@ -203,9 +224,18 @@ def test_startup_refuses_a_database_not_at_the_migration_head(tmp_path):
 def test_a_flight_still_ingesting_is_listed_but_has_no_scene(migrated_settings):
     engine = make_engine(migrated_settings.resolved_database_url)
     with transaction(session_factory(engine)) as session:
-        session.add(Flight(name="half-done", structure=Structure(kind="bridge", identifier="span-2"),
-                           source_path="/nowhere", source_format="native", status="ingesting",
-                           artefact_dir="flights/none", pipeline={}, fusion_gate_m=0.15))
+        session.add(
+            Flight(
+                name="half-done",
+                structure=Structure(kind="bridge", identifier="span-2"),
+                source_path="/nowhere",
+                source_format="native",
+                status="ingesting",
+                artefact_dir="flights/none",
+                pipeline={},
+                fusion_gate_m=0.15,
+            )
+        )
     engine.dispose()
     with api_client(migrated_settings) as app:
         (listed,) = app.get("/api/flights").json()

@@ -1,5 +1,6 @@
 """Accounts and access: every API route but login and health needs a session, roles are enforced on the server,
 unsafe methods need the CSRF token, sign-in is rate limited and no password reaches a log."""
+
 from __future__ import annotations
 
 import logging
@@ -10,12 +11,12 @@ from fastapi.routing import APIRoute, APIWebSocketRoute, iter_route_contexts
 from sqlalchemy import select, update
 from starlette.websockets import WebSocketDisconnect
 
-from server.auth.access import SAFE_METHODS, required_role
-from server.auth.service import FAILURES_PER_NAME, Role
-from server.cli import main as iiw
-from server.config import get_settings
-from server.db import make_engine, session_factory
-from server.models import AuthSession, LoginAttempt, User, utcnow
+from iiw.server.auth.access import SAFE_METHODS, required_role
+from iiw.server.auth.service import FAILURES_PER_NAME, Role
+from iiw.server.cli import main as iiw
+from iiw.server.config import get_settings
+from iiw.server.db import make_engine, session_factory
+from iiw.server.models import AuthSession, LoginAttempt, User, utcnow
 from tests.support import TEST_PASSWORD, account_name, api_client, ensure_user, sign_in_client
 
 PUBLIC_API = {("/api/auth/login", "POST"), ("/api/health", "GET")}
@@ -34,9 +35,17 @@ def api_operations(app) -> list[tuple[str, str, object]]:
 
 
 def concrete(path: str) -> str:
-    return path.replace("{flight_id}", "1").replace("{finding_id}", "1").replace("{index}", "0") \
-        .replace("{position}", "0").replace("{detection_id}", "1").replace("{opinion_id}", "1") \
-        .replace("{verdict_id}", "1").replace("{run}", "1").replace("{number}", "1")
+    return (
+        path.replace("{flight_id}", "1")
+        .replace("{finding_id}", "1")
+        .replace("{index}", "0")
+        .replace("{position}", "0")
+        .replace("{detection_id}", "1")
+        .replace("{opinion_id}", "1")
+        .replace("{verdict_id}", "1")
+        .replace("{run}", "1")
+        .replace("{number}", "1")
+    )
 
 
 @pytest.fixture
@@ -70,8 +79,11 @@ def test_every_api_route_but_login_and_health_needs_a_session(anonymous):
 
 def test_a_viewers_writes_are_refused_with_403(migrated_settings):
     with api_client(migrated_settings, role="viewer") as viewer:
-        writes = [(p, m, e) for p, m, e in api_operations(viewer.app)
-                  if p.startswith("/api/") and m not in SAFE_METHODS | {"WS"} and (p, m) not in PUBLIC_API]
+        writes = [
+            (p, m, e)
+            for p, m, e in api_operations(viewer.app)
+            if p.startswith("/api/") and m not in SAFE_METHODS | {"WS"} and (p, m) not in PUBLIC_API
+        ]
         refused = [(p, m) for p, m, e in writes if required_role(e, m) > Role.viewer]
         assert ("/api/findings/{finding_id}/review", "PATCH") in refused
         assert ("/api/flights/{flight_id}/signoffs", "POST") in refused and ("/api/users", "POST") in refused
@@ -92,8 +104,10 @@ def test_roles_are_ordered_and_checked_per_route(migrated_settings):
         assert made.status_code == 201 and made.json()["role"] == "inspector"
         assert "password" not in made.text and "argon2" not in made.text
         assert {u["name"]: u["role"] for u in admin.get("/api/users").json()}["ines"] == "inspector"
-        assert admin.post("/api/users", json={"name": "ines", "role": "viewer", "password": "long enough"}
-                          ).status_code == 409
+        assert (
+            admin.post("/api/users", json={"name": "ines", "role": "viewer", "password": "long enough"}).status_code
+            == 409
+        )
 
 
 def test_unsafe_methods_need_the_csrf_token(migrated_settings):
@@ -111,8 +125,9 @@ def test_passwords_are_argon2_hashed_and_never_logged(migrated_settings, caplog)
     with api_client(migrated_settings, role=None) as client:
         ensure_user(client.app, name="dora", role="inspector", password="dora's secret words")
         assert client.post("/api/auth/login", json={"name": "dora", "password": "wrong words"}).status_code == 401
-        assert client.post("/api/auth/login", json={"name": "dora", "password": "dora's secret words"}
-                           ).status_code == 200
+        assert (
+            client.post("/api/auth/login", json={"name": "dora", "password": "dora's secret words"}).status_code == 200
+        )
         with client.app.state.session_factory() as session:
             stored = session.scalar(select(User).where(User.name == "dora"))
             assert stored.password_hash.startswith("$argon2id$") and "secret" not in stored.password_hash
@@ -165,4 +180,7 @@ def test_cli_adds_users_and_refuses_bad_ones(migrated_settings, monkeypatch, cap
         assert {u.name: u.role for u in session.scalars(select(User))} == {"gina": "lead"}
     engine.dispose()
     with api_client(migrated_settings, role=None) as client:
-        assert client.post("/api/auth/login", json={"name": "gina", "password": "gina's long pass"}).json()["role"] == "lead"
+        assert (
+            client.post("/api/auth/login", json={"name": "gina", "password": "gina's long pass"}).json()["role"]
+            == "lead"
+        )

@@ -1,4 +1,5 @@
 """The console in Debian's headless chromium: flight list -> flight page with findings, frame and 3D view."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.db import make_engine, session_factory, transaction
-from server.models import Flight, Structure
+from iiw.server.db import make_engine, session_factory, transaction
+from iiw.server.models import Flight, Structure
 from tests.support import LiveServer, browser_tests, wait_for
 
 SCREENSHOT = Path("/tmp/flight_page.png")
@@ -53,13 +54,18 @@ def test_inspector_opens_a_flight_and_sees_findings_frame_and_scene(ingested, br
             "src => document.getElementById('frame').src.endsWith(src)",
             arg=f"/frames/{detail['best_frame_index']}/overlay",
         )
-        page.wait_for_function("t => document.getElementById('finding-facts').innerText.includes(t)",
-                               arg=f"F{chosen['id']}")
+        page.wait_for_function(
+            "t => document.getElementById('finding-facts').innerText.includes(t)", arg=f"F{chosen['id']}"
+        )
         (viewer,) = scene.server.get_clients().values()
-        wait_for(lambda: np.allclose(viewer.camera.look_at, chosen["position"], atol=1e-6), timeout_s=10,
-                 what="the 3D view to turn to the chosen finding")
-        page.wait_for_function("n => document.querySelectorAll('#observations tbody tr').length === n",
-                               arg=detail["observations"])
+        wait_for(
+            lambda: np.allclose(viewer.camera.look_at, chosen["position"], atol=1e-6),
+            timeout_s=10,
+            what="the 3D view to turn to the chosen finding",
+        )
+        page.wait_for_function(
+            "n => document.querySelectorAll('#observations tbody tr').length === n", arg=detail["observations"]
+        )
 
         page.locator("#overlay-toggle").uncheck()
         page.wait_for_function("() => document.getElementById('frame').src.endsWith('/image')")
@@ -73,9 +79,16 @@ def test_inspector_opens_a_flight_and_sees_findings_frame_and_scene(ingested, br
 def test_a_flight_still_ingesting_is_listed_but_not_ready(migrated_settings, browser):
     engine = make_engine(migrated_settings.resolved_database_url)
     with transaction(session_factory(engine)) as session:
-        flight = Flight(name="still-ingesting", structure=Structure(kind="aircraft", identifier="N-TEST"),
-                        source_path="/nowhere", source_format="native", status="ingesting",
-                        artefact_dir="flights/none", pipeline={}, fusion_gate_m=0.15)
+        flight = Flight(
+            name="still-ingesting",
+            structure=Structure(kind="aircraft", identifier="N-TEST"),
+            source_path="/nowhere",
+            source_format="native",
+            status="ingesting",
+            artefact_dir="flights/none",
+            pipeline={},
+            fusion_gate_m=0.15,
+        )
         session.add(flight)
         session.flush()
         flight_id = flight.id

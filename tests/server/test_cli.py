@@ -1,4 +1,5 @@
 """The `iiw` command end to end, as a user runs it: a real process, a real database, a rendered sample flight."""
+
 from __future__ import annotations
 
 import json
@@ -13,10 +14,10 @@ import numpy as np
 import pytest
 from sqlalchemy import func, select
 
-from pipelines.geometry.evaluation import score_localization, visible_defects
-from pipelines.recordings import open_recording
-from server.db import head_revision, make_engine, upgrade
-from server.models import Flight
+from iiw.pipelines.geometry.evaluation import score_localization, visible_defects
+from iiw.pipelines.recordings import open_recording
+from iiw.server.db import head_revision, make_engine, upgrade
+from iiw.server.models import Flight
 
 COMMANDS = ["serve", "demo", "sample-flight", "ingest", "findings", "detect", "db", "db upgrade", "db current"]
 
@@ -27,7 +28,11 @@ def run_iiw(*args: str, env_dir: Path, database_url: str | None = None) -> subpr
     if database_url:
         env["IIW_DATABASE_URL"] = database_url
     return subprocess.run(
-        [sys.executable, "-m", "server.cli", *args], capture_output=True, text=True, env=env, timeout=600,
+        [sys.executable, "-m", "iiw.server.cli", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
         cwd=Path(__file__).resolve().parents[2],
     )
 
@@ -67,15 +72,19 @@ def test_sample_flight_ingest_and_export_recover_the_ground_truth(tmp_path, samp
     cracks = [d for d in recording.ground_truth["defects"] if d["kind"] == "crack"]
     shown = visible_defects(cracks, camera=recording.camera, camera_to_world=poses)
     assert shown, "the sample flight must show cracks"
-    score = score_localization([f["position"] for f in findings if f["kind"] == "crack"],
-                               [d["position"] for d in shown], gate_m=0.15)
+    score = score_localization(
+        [f["position"] for f in findings if f["kind"] == "crack"], [d["position"] for d in shown], gate_m=0.15
+    )
     assert score.recall >= 0.6, score
     assert score.mean_error_m <= 0.1, score
 
     by_name = run_iiw("findings", "sample-line-s0", "--format", "csv", env_dir=data)
     assert by_name.returncode == 0, by_name.stderr
     rows = by_name.stdout.strip().splitlines()
-    assert rows[0] == "id,kind,x,y,z,confidence,observations,length_mm,status,sigma_x_mm,sigma_y_mm,sigma_z_mm,width_max_mm,width_mean_mm"
+    assert (
+        rows[0]
+        == "id,kind,x,y,z,confidence,observations,length_mm,status,sigma_x_mm,sigma_y_mm,sigma_z_mm,width_max_mm,width_mean_mm"
+    )
     assert len(rows) == len(findings) + 1
 
 
@@ -140,8 +149,9 @@ def test_detect_prints_boxes_and_writes_masks(tmp_path):
     cv2.polylines(image, [crack], False, (60, 60, 60), 2)
     path = tmp_path / "panel.png"
     cv2.imwrite(str(path), image)
-    result = run_iiw("detect", str(path), "--detector", "baseline", "--masks", str(tmp_path / "masks"),
-                     env_dir=tmp_path / "data")
+    result = run_iiw(
+        "detect", str(path), "--detector", "baseline", "--masks", str(tmp_path / "masks"), env_dir=tmp_path / "data"
+    )
     assert result.returncode == 0, result.stderr
     (entry,) = json.loads(result.stdout)["results"]
     assert (entry["width"], entry["height"]) == (320, 240)

@@ -5,16 +5,17 @@ Each writer does a read-modify-write of the finding's notes (appending its own l
 console tells a person to. Without optimistic versioning two writers that read the same notes would both save, and
 one line would vanish; with it, every line is in the final notes and each save is one version and one history event.
 """
+
 from __future__ import annotations
 
 import threading
 
 from sqlalchemy import select
 
-from server.db import make_engine, session_factory, transaction
-from server.errors import Conflict
-from server.models import Finding, ReviewEvent
-from server.reviews.service import update_review
+from iiw.server.db import make_engine, session_factory, transaction
+from iiw.server.errors import Conflict
+from iiw.server.models import Finding, ReviewEvent
+from iiw.server.reviews.service import update_review
 
 WRITERS = 6
 SAVES_PER_WRITER = 3
@@ -26,8 +27,9 @@ def test_concurrent_writers_on_one_finding_lose_no_update(own_flight):
     engine = make_engine(settings.resolved_database_url)
     factory = session_factory(engine)
     with factory() as session:
-        finding_id = session.scalars(select(Finding.id).where(Finding.flight_id == flight_id)
-                                     .order_by(Finding.id)).first()
+        finding_id = session.scalars(
+            select(Finding.id).where(Finding.flight_id == flight_id).order_by(Finding.id)
+        ).first()
         start_version = session.get(Finding, finding_id).version
     start = threading.Barrier(WRITERS)
     conflicts = [0] * WRITERS
@@ -44,9 +46,13 @@ def test_concurrent_writers_on_one_finding_lose_no_update(own_flight):
                         version, notes = finding.version, finding.notes
                     try:
                         with transaction(factory) as session:
-                            update_review(session, finding_id=finding_id, expected_version=version,
-                                          actor=f"inspector-{number}",
-                                          changes={"notes": f"{notes}\n{line}" if notes else line})
+                            update_review(
+                                session,
+                                finding_id=finding_id,
+                                expected_version=version,
+                                actor=f"inspector-{number}",
+                                changes={"notes": f"{notes}\n{line}" if notes else line},
+                            )
                         break
                     except Conflict:
                         conflicts[number] += 1
@@ -74,12 +80,13 @@ def test_concurrent_writers_on_one_finding_lose_no_update(own_flight):
             mine = [line for line in lines if line.startswith(f"writer {n} ")]
             assert mine == [f"writer {n} save {s}" for s in range(SAVES_PER_WRITER)]
         assert finding.version == start_version + WRITERS * SAVES_PER_WRITER
-        events = session.scalars(select(ReviewEvent).where(ReviewEvent.finding_id == finding_id)
-                                 .order_by(ReviewEvent.id)).all()
+        events = session.scalars(
+            select(ReviewEvent).where(ReviewEvent.finding_id == finding_id).order_by(ReviewEvent.id)
+        ).all()
         assert [e.field for e in events] == ["notes"] * len(expected)
         # The history chains: each event's before is the previous event's after.
         assert events[0].before is None
-        assert all(later.before == earlier.after for earlier, later in zip(events, events[1:]))
+        assert all(later.before == earlier.after for earlier, later in zip(events, events[1:], strict=False))
         assert events[-1].after == finding.notes
         assert {e.actor for e in events} == {f"inspector-{n}" for n in range(WRITERS)}
     engine.dispose()
@@ -93,12 +100,22 @@ def test_a_stale_version_is_refused_and_writes_nothing(own_flight):
         finding_id = session.scalars(select(Finding.id).where(Finding.flight_id == flight_id)).first()
         version = session.get(Finding, finding_id).version
     with transaction(factory) as session:
-        update_review(session, finding_id=finding_id, expected_version=version, actor="a",
-                      changes={"disposition": "confirmed_crack"})
+        update_review(
+            session,
+            finding_id=finding_id,
+            expected_version=version,
+            actor="a",
+            changes={"disposition": "confirmed_crack"},
+        )
     try:
         with transaction(factory) as session:
-            update_review(session, finding_id=finding_id, expected_version=version, actor="b",
-                          changes={"disposition": "false_alarm"})
+            update_review(
+                session,
+                finding_id=finding_id,
+                expected_version=version,
+                actor="b",
+                changes={"disposition": "false_alarm"},
+            )
     except Conflict as error:
         assert "reload it" in str(error)
     else:

@@ -1,5 +1,6 @@
 """Triage, review history and versioning, crops, second opinions, reports and matching across inspections, on a
 really ingested sample flight in a database of this module's own."""
+
 from __future__ import annotations
 
 import csv
@@ -14,14 +15,14 @@ from pypdf import PdfReader
 from sqlalchemy import select, text
 from sqlalchemy.exc import DBAPIError
 
-from pipelines import registry
-from server.cli import main as iiw
-from server.config import Settings, get_settings
-from server.db import make_engine, session_factory, transaction, upgrade
-from server.errors import Conflict
-from server.models import Finding, Flight, ProcessingRun, ReviewEvent, Rivet, RivetSighting
-from server.reviews.crops import MARGIN_PX
-from server.reviews.service import update_review
+from iiw.pipelines import registry
+from iiw.server.cli import main as iiw
+from iiw.server.config import Settings, get_settings
+from iiw.server.db import make_engine, session_factory, transaction, upgrade
+from iiw.server.errors import Conflict
+from iiw.server.models import Finding, Flight, ProcessingRun, ReviewEvent, Rivet, RivetSighting
+from iiw.server.reviews.crops import MARGIN_PX
+from iiw.server.reviews.service import update_review
 from tests.support import account_name, api_client, ingest_into
 
 
@@ -48,22 +49,36 @@ def findings_of(client, flight_id, **params):
 def test_a_review_changes_status_bumps_the_version_and_is_in_the_history(console, inspector):
     _, flight_id = console
     finding = findings_of(inspector, flight_id, sort="id")[0]
-    response = inspector.patch(f"/api/findings/{finding['id']}/review",
-                               json={"version": finding["version"], "disposition": "confirmed_crack",
-                                     "severity": "major", "notes": "runs from the rivet"})
+    response = inspector.patch(
+        f"/api/findings/{finding['id']}/review",
+        json={
+            "version": finding["version"],
+            "disposition": "confirmed_crack",
+            "severity": "major",
+            "notes": "runs from the rivet",
+        },
+    )
     assert response.status_code == 200, response.text
     reviewed = response.json()
-    assert (reviewed["status"], reviewed["disposition"], reviewed["severity"], reviewed["notes"]) == \
-        ("confirmed", "confirmed_crack", "major", "runs from the rivet")
+    assert (reviewed["status"], reviewed["disposition"], reviewed["severity"], reviewed["notes"]) == (
+        "confirmed",
+        "confirmed_crack",
+        "major",
+        "runs from the rivet",
+    )
     assert reviewed["version"] == finding["version"] + 1
     history = inspector.get(f"/api/findings/{finding['id']}/history").json()
     assert {(e["field"], e["before"], e["after"]) for e in history} == {
-        ("disposition", None, "confirmed_crack"), ("severity", None, "major"),
-        ("notes", None, "runs from the rivet"), ("status", "new", "confirmed")}
+        ("disposition", None, "confirmed_crack"),
+        ("severity", None, "major"),
+        ("notes", None, "runs from the rivet"),
+        ("status", "new", "confirmed"),
+    }
     assert {e["actor"] for e in history} == {account_name("inspector")}
 
-    unchanged = inspector.patch(f"/api/findings/{finding['id']}/review",
-                                json={"version": reviewed["version"], "severity": "major"}).json()
+    unchanged = inspector.patch(
+        f"/api/findings/{finding['id']}/review", json={"version": reviewed["version"], "severity": "major"}
+    ).json()
     assert unchanged["version"] == reviewed["version"]  # nothing changed, nothing recorded
     assert len(inspector.get(f"/api/findings/{finding['id']}/history").json()) == 4
 
@@ -71,19 +86,24 @@ def test_a_review_changes_status_bumps_the_version_and_is_in_the_history(console
 def test_a_stale_edit_is_refused_with_409_and_nothing_is_saved(console, inspector):
     _, flight_id = console
     finding = findings_of(inspector, flight_id, sort="id")[1]
-    first = inspector.patch(f"/api/findings/{finding['id']}/review",
-                            json={"version": finding["version"], "disposition": "scratch"})
+    first = inspector.patch(
+        f"/api/findings/{finding['id']}/review", json={"version": finding["version"], "disposition": "scratch"}
+    )
     assert first.status_code == 200
-    stale = inspector.patch(f"/api/findings/{finding['id']}/review",
-                            json={"version": finding["version"], "disposition": "false_alarm"})
+    stale = inspector.patch(
+        f"/api/findings/{finding['id']}/review", json={"version": finding["version"], "disposition": "false_alarm"}
+    )
     assert stale.status_code == 409
     message = stale.json()["detail"]
     assert "changed since you loaded it" in message and f"version {finding['version'] + 1}" in message
     assert "nothing was saved" in message
     now = inspector.get(f"/api/findings/{finding['id']}").json()
     assert (now["disposition"], now["status"]) == ("scratch", "cosmetic")
-    assert [e["after"] for e in inspector.get(f"/api/findings/{finding['id']}/history").json()
-            if e["field"] == "disposition"] == ["scratch"]
+    assert [
+        e["after"]
+        for e in inspector.get(f"/api/findings/{finding['id']}/history").json()
+        if e["field"] == "disposition"
+    ] == ["scratch"]
 
 
 def test_concurrent_writers_on_one_version_one_wins_and_one_gets_conflict(console):
@@ -100,8 +120,13 @@ def test_concurrent_writers_on_one_version_one_wins_and_one_gets_conflict(consol
             with transaction(factory) as session:
                 session.get(Finding, finding_id)
                 barrier.wait(timeout=10)
-                update_review(session, finding_id=finding_id, expected_version=version, actor=disposition,
-                              changes={"disposition": disposition})
+                update_review(
+                    session,
+                    finding_id=finding_id,
+                    expected_version=version,
+                    actor=disposition,
+                    changes={"disposition": disposition},
+                )
             outcomes.append("saved")
         except Conflict:
             outcomes.append("conflict")
@@ -113,8 +138,9 @@ def test_concurrent_writers_on_one_version_one_wins_and_one_gets_conflict(consol
         thread.join(timeout=60)
     assert sorted(outcomes) == ["conflict", "saved"]
     with factory() as session:
-        events = session.scalars(select(ReviewEvent).where(ReviewEvent.finding_id == finding_id,
-                                                           ReviewEvent.field == "disposition")).all()
+        events = session.scalars(
+            select(ReviewEvent).where(ReviewEvent.finding_id == finding_id, ReviewEvent.field == "disposition")
+        ).all()
         assert len(events) == 1 and session.get(Finding, finding_id).disposition == events[0].after
     engine.dispose()
 
@@ -132,15 +158,21 @@ def test_the_review_history_cannot_be_rewritten_in_the_database(console, inspect
 
 def test_bad_reviews_get_one_clear_422(console, inspector):
     finding = findings_of(inspector, console[1], sort="id")[3]
-    for body in ({"version": finding["version"], "disposition": "looks fine"},
-                 {"version": finding["version"], "severity": "apocalyptic"},
-                 {"version": finding["version"], "status": "confirmed"}, {"disposition": "dent"}):
+    for body in (
+        {"version": finding["version"], "disposition": "looks fine"},
+        {"version": finding["version"], "severity": "apocalyptic"},
+        {"version": finding["version"], "status": "confirmed"},
+        {"disposition": "dent"},
+    ):
         response = inspector.patch(f"/api/findings/{finding['id']}/review", json=body)
         assert response.status_code == 422, body
     assert inspector.patch("/api/findings/999999/review", json={"version": 1, "notes": "x"}).status_code == 404
 
 
-def test_the_queue_filters_and_sorts(console, inspector, ):
+def test_the_queue_filters_and_sorts(
+    console,
+    inspector,
+):
     settings, flight_id = console
     everything = findings_of(inspector, flight_id)
     engine = make_engine(settings.resolved_database_url)
@@ -149,16 +181,19 @@ def test_the_queue_filters_and_sorts(console, inspector, ):
     engine.dispose()
     assert len(everything) == len(rows) >= 4
     threshold = float(np.median([r.confidence for r in rows]))
-    assert {f["id"] for f in findings_of(inspector, flight_id, min_confidence=threshold)} == \
-        {r.id for r in rows if r.confidence >= threshold}
-    assert {f["id"] for f in findings_of(inspector, flight_id, status="confirmed")} == \
-        {r.id for r in rows if r.status == "confirmed"}
+    assert {f["id"] for f in findings_of(inspector, flight_id, min_confidence=threshold)} == {
+        r.id for r in rows if r.confidence >= threshold
+    }
+    assert {f["id"] for f in findings_of(inspector, flight_id, status="confirmed")} == {
+        r.id for r in rows if r.status == "confirmed"
+    }
     kind = rows[0].kind
     assert {f["id"] for f in findings_of(inspector, flight_id, kind=kind)} == {r.id for r in rows if r.kind == kind}
     lengths = sorted(r.length_mm for r in rows if r.length_mm is not None)
     low, high = lengths[len(lengths) // 4], lengths[3 * len(lengths) // 4]
-    assert {f["id"] for f in findings_of(inspector, flight_id, min_length_mm=low, max_length_mm=high)} == \
-        {r.id for r in rows if r.length_mm is not None and low <= r.length_mm <= high}
+    assert {f["id"] for f in findings_of(inspector, flight_id, min_length_mm=low, max_length_mm=high)} == {
+        r.id for r in rows if r.length_mm is not None and low <= r.length_mm <= high
+    }
     by_status = [f["status"] for f in findings_of(inspector, flight_id, sort="status")]
     assert by_status == sorted(by_status)
 
@@ -172,11 +207,16 @@ def test_a_finding_shows_its_frames_spread_detector_and_crops(console, inspector
     if len(positions) >= 2:
         np.testing.assert_allclose(detail["position_spread_mm"], positions.std(axis=0, ddof=1) * 1000, rtol=1e-9)
     observation = detail["observation_list"][0]
-    assert observation["detector"] == "baseline" and observation["params"] == \
-        registry.get("detector", "baseline").validate(observation["params"]).model_dump()
+    assert (
+        observation["detector"] == "baseline"
+        and observation["params"] == registry.get("detector", "baseline").validate(observation["params"]).model_dump()
+    )
     x0, y0, x1, y1 = observation["bbox"]
     width, height = 848, 480
-    expected = (min(height, y1 + MARGIN_PX) - max(0, y0 - MARGIN_PX), min(width, x1 + MARGIN_PX) - max(0, x0 - MARGIN_PX))
+    expected = (
+        min(height, y1 + MARGIN_PX) - max(0, y0 - MARGIN_PX),
+        min(width, x1 + MARGIN_PX) - max(0, x0 - MARGIN_PX),
+    )
     for view in ("raw", "enhanced"):
         response = inspector.get(f"/api/detections/{observation['detection_id']}/crop", params={"view": view})
         assert response.status_code == 200 and response.headers["content-type"] == "image/jpeg"
@@ -192,10 +232,13 @@ def test_a_second_opinion_runs_every_detector_on_every_frame_that_saw_it(console
     assert response.status_code == 201, response.text
     opinion = response.json()
     # A registered detector that cannot run here (its model file missing) is named in the summary instead.
-    detectors = [e.name for e in registry.entries("detector") if not e.inputs and e.name + " (" not in opinion["summary"]]
+    detectors = [
+        e.name for e in registry.entries("detector") if not e.inputs and e.name + " (" not in opinion["summary"]
+    ]
     assert "baseline" in detectors
-    assert sorted((v["detector"], v["frame_index"]) for v in opinion["verdicts"]) == \
-        sorted((d, o["frame_index"]) for d in detectors for o in detail["observation_list"])
+    assert sorted((v["detector"], v["frame_index"]) for v in opinion["verdicts"]) == sorted(
+        (d, o["frame_index"]) for d in detectors for o in detail["observation_list"]
+    )
     # The baseline found it with its default parameters at ingest, so it must flag it again on every one of them.
     baseline = [v for v in opinion["verdicts"] if v["detector"] == "baseline"]
     assert baseline and all(v["found"] for v in baseline)
@@ -209,8 +252,9 @@ def test_a_second_opinion_runs_every_detector_on_every_frame_that_saw_it(console
 def test_a_second_opinion_on_a_region_uses_the_frames_that_saw_it(console, inspector):
     _, flight_id = console
     finding = max(findings_of(inspector, flight_id), key=lambda f: f["observations"])
-    opinion = inspector.post(f"/api/flights/{flight_id}/second-opinions",
-                             json={"center": finding["position"], "radius_m": 0.01})
+    opinion = inspector.post(
+        f"/api/flights/{flight_id}/second-opinions", json={"center": finding["position"], "radius_m": 0.01}
+    )
     assert opinion.status_code == 201, opinion.text
     frames = {v["frame_index"] for v in opinion.json()["verdicts"]}
     seen = set(inspector.get(f"/api/findings/{finding['id']}").json()["frame_indices"])
@@ -243,7 +287,7 @@ def test_reports_hold_every_confirmed_finding_and_the_same_rows(console, tmp_pat
         pdf = lead.get(f"/api/flights/{flight_id}/report.pdf")
     assert pdf.headers["content-type"] == "application/pdf"
     assert [r["id"] for r in as_json["findings"]] == [int(r["id"]) for r in as_csv] == [f["id"] for f in reviewed]
-    for row, line, finding in zip(as_json["findings"], as_csv, reviewed):
+    for row, line, finding in zip(as_json["findings"], as_csv, reviewed, strict=False):
         assert row["disposition"] == line["disposition"] == finding["disposition"]
         assert (row["notes"] or "") == line["notes"] == (finding["notes"] or "")
         assert row["x_m"] == pytest.approx(float(line["x_m"])) == pytest.approx(finding["position"][0], abs=1e-5)
@@ -285,16 +329,34 @@ def test_findings_are_matched_across_flights_of_one_structure(console, inspector
     with transaction(session_factory(engine)) as session:
         flight = session.get(Flight, flight_id)
         current = session.scalars(select(Finding).where(Finding.flight_id == flight_id).order_by(Finding.id)).all()
-        earlier = Flight(name="earlier-inspection", structure_id=flight.structure_id, source_path="/earlier",
-                         source_format="native", status="complete", artefact_dir="flights/earlier", pipeline={},
-                         fusion_gate_m=0.15, created_at=flight.created_at.replace(year=flight.created_at.year - 1))
+        earlier = Flight(
+            name="earlier-inspection",
+            structure_id=flight.structure_id,
+            source_path="/earlier",
+            source_format="native",
+            status="complete",
+            artefact_dir="flights/earlier",
+            pipeline={},
+            fusion_gate_m=0.15,
+            created_at=flight.created_at.replace(year=flight.created_at.year - 1),
+        )
         run = ProcessingRun(number=1, status="complete", pipeline={}, flight=earlier)
         session.add_all([earlier, run])
         # The earlier flight saw all but the last finding, 2 mm off and each 5 mm shorter.
         for finding in current[:-1]:
-            session.add(Finding(flight=earlier, run=run, kind=finding.kind, x=finding.x + 0.002, y=finding.y,
-                                z=finding.z, length_mm=None if finding.length_mm is None else finding.length_mm - 5.0,
-                                confidence=finding.confidence, observation_count=1))
+            session.add(
+                Finding(
+                    flight=earlier,
+                    run=run,
+                    kind=finding.kind,
+                    x=finding.x + 0.002,
+                    y=finding.y,
+                    z=finding.z,
+                    length_mm=None if finding.length_mm is None else finding.length_mm - 5.0,
+                    confidence=finding.confidence,
+                    observation_count=1,
+                )
+            )
         expected_new = current[-1].id
     engine.dispose()
     comparison = inspector.get(f"/api/flights/{flight_id}/comparison").json()
@@ -317,12 +379,21 @@ def test_a_second_opinion_on_a_rivet_looks_where_the_rivet_was_seen(console, ins
     with transaction(session_factory(engine)) as session:
         run = session.scalars(select(ProcessingRun).where(ProcessingRun.flight_id == flight_id)).first()
         frames = {f.index: f for f in session.get(Flight, flight_id).frames}
-        rivet = Rivet(flight_id=flight_id, run_id=run.id, x=finding["position"][0], y=finding["position"][1],
-                      z=finding["position"][2], observation_count=len(detail["observation_list"]))
+        rivet = Rivet(
+            flight_id=flight_id,
+            run_id=run.id,
+            x=finding["position"][0],
+            y=finding["position"][1],
+            z=finding["position"][2],
+            observation_count=len(detail["observation_list"]),
+        )
         for observation in detail["observation_list"]:  # a rivet head where the crack was seen: the crack runs from it
             x0, y0, x1, y1 = observation["bbox"]
-            rivet.sightings.append(RivetSighting(frame_id=frames[observation["frame_index"]].id, u=(x0 + x1) / 2,
-                                                 v=(y0 + y1) / 2, radius_px=6.0))
+            rivet.sightings.append(
+                RivetSighting(
+                    frame_id=frames[observation["frame_index"]].id, u=(x0 + x1) / 2, v=(y0 + y1) / 2, radius_px=6.0
+                )
+            )
         session.add(rivet)
         session.flush()
         rivet_id = rivet.id

@@ -1,5 +1,6 @@
 """The inspector's console in Debian's chromium: sign in, triage every finding from the keyboard, the 3D marker
 follows, a second opinion, the PDF report downloaded; a viewer cannot change a disposition."""
+
 from __future__ import annotations
 
 import io
@@ -8,8 +9,8 @@ import re
 import pytest
 from pypdf import PdfReader
 
-from server.db import upgrade
-from server.scene.service import STATUS_COLOURS
+from iiw.server.db import upgrade
+from iiw.server.scene.service import STATUS_COLOURS
 from tests.support import (
     LiveServer,
     account_name,
@@ -26,7 +27,7 @@ pytest.importorskip("playwright.sync_api")
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory, sample_recording, database_backend):
-    from server.config import Settings
+    from iiw.server.config import Settings
 
     if database_backend != "sqlite":
         pytest.skip("the browser tests run on SQLite")
@@ -67,19 +68,26 @@ def test_an_inspector_triages_every_finding_from_the_keyboard(console, browser):
             page.keyboard.press(keys[disposition])
             page.wait_for_function(
                 "([id, label]) => document.querySelector(`#findings tbody tr[data-finding-id='${id}'] .disposition`)"
-                ".innerText.startsWith(label)", arg=[finding["id"], disposition_label(disposition)], **PATIENT)
+                ".innerText.startsWith(label)",
+                arg=[finding["id"], disposition_label(disposition)],
+                **PATIENT,
+            )
         with live.http("inspector") as http:
             after = {f["id"]: f for f in http.get(f"/api/flights/{flight_id}/findings").json()}
             for finding_id, disposition in chosen.items():
                 assert after[finding_id]["disposition"] == disposition
                 history = http.get(f"/api/findings/{finding_id}/history").json()
-                assert [(e["field"], e["after"], e["actor"]) for e in history if e["field"] == "disposition"] == \
-                    [("disposition", disposition, account_name("inspector"))]
+                assert [(e["field"], e["after"], e["actor"]) for e in history if e["field"] == "disposition"] == [
+                    ("disposition", disposition, account_name("inspector"))
+                ]
 
         first = queue[0]
         scene = wait_for(lambda: live.app.state.scenes.running(flight_id), timeout_s=30, what="the 3D scene")
-        wait_for(lambda: tuple(scene.markers[first["id"]].color) == STATUS_COLOURS["confirmed"], timeout_s=10,
-                 what="the confirmed finding's marker to turn red")
+        wait_for(
+            lambda: tuple(scene.markers[first["id"]].color) == STATUS_COLOURS["confirmed"],
+            timeout_s=10,
+            what="the confirmed finding's marker to turn red",
+        )
         assert tuple(scene.markers[queue[1]["id"]].color) == STATUS_COLOURS["dismissed"]
 
         scene.pick(queue[2]["id"])  # what clicking the marker in the 3D view does
@@ -88,14 +96,19 @@ def test_an_inspector_triages_every_finding_from_the_keyboard(console, browser):
         page.locator(f"#findings tbody tr[data-finding-id='{first['id']}']").click()
         page.wait_for_function(SELECTED, arg=first["id"], **PATIENT)
         page.keyboard.press("a")  # severity minor
-        page.wait_for_function("() => document.querySelector(\"#review-severities button.chosen\")?.dataset.severity === 'minor'", **PATIENT)
+        page.wait_for_function(
+            "() => document.querySelector(\"#review-severities button.chosen\")?.dataset.severity === 'minor'",
+            **PATIENT,
+        )
         page.keyboard.press("o")
         page.locator("#second-opinions .opinion tr[data-detector='baseline']").first.wait_for(timeout=240000)
         assert "baseline" in page.locator("#second-opinions .opinion strong").first.inner_text()
 
         with page.expect_download() as download:
             page.click("#report-pdf")
-        text = "\n".join(p.extract_text() for p in PdfReader(io.BytesIO(open(download.value.path(), "rb").read())).pages)
+        text = "\n".join(
+            p.extract_text() for p in PdfReader(io.BytesIO(open(download.value.path(), "rb").read())).pages
+        )
         confirmed = [i for i, d in chosen.items() if d == "confirmed_crack"]
         assert confirmed and all("Confirmed finding" in text and f"F{i}" in text for i in confirmed)
         assert "Second opinions" in text and "baseline" in text
@@ -103,7 +116,7 @@ def test_an_inspector_triages_every_finding_from_the_keyboard(console, browser):
 
 
 def disposition_label(name: str) -> str:
-    from server.reviews.service import DISPOSITIONS as LABELS
+    from iiw.server.reviews.service import DISPOSITIONS as LABELS
 
     return LABELS[name][0]
 
@@ -123,10 +136,13 @@ def test_a_viewer_cannot_change_a_disposition(console, browser):
         assert page.locator("#review-dispositions button").first.is_disabled()
         assert "viewer" in page.locator("#review-message").inner_text()
         page.keyboard.press("6")
-        status = page.evaluate("""async ([id, version]) => (await fetch(`/api/findings/${id}/review`, {
+        status = page.evaluate(
+            """async ([id, version]) => (await fetch(`/api/findings/${id}/review`, {
             method: 'PATCH', headers: {'Content-Type': 'application/json',
             'X-CSRF-Token': document.cookie.split('; ').find(c => c.startsWith('iiw_csrf=')).slice(9)},
-            body: JSON.stringify({version, disposition: 'false_alarm'})})).status""", [finding_id, before["version"]])
+            body: JSON.stringify({version, disposition: 'false_alarm'})})).status""",
+            [finding_id, before["version"]],
+        )
         assert status == 403
         with live.http("viewer") as http:
             assert http.get(f"/api/findings/{finding_id}").json()["disposition"] == before["disposition"]

@@ -3,6 +3,7 @@ frames are written, while results are fused and committed, at start-up), then re
 flight identical to an uninterrupted ingest (nothing lost, nothing duplicated) and no artefact folder a flight does
 not own. A real `iiw serve` SIGKILLed during a live session: the next start marks the flight failed, and the frames
 committed before are whole and each there once."""
+
 from __future__ import annotations
 
 import os
@@ -16,8 +17,8 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
-from server.db import make_engine, session_factory
-from server.models import Detection, Finding, Flight, Frame
+from iiw.server.db import make_engine, session_factory
+from iiw.server.models import Detection, Finding, Flight, Frame
 from tests.support import console_answers, free_port, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -27,10 +28,17 @@ SEED = 9
 
 def iiw_process(*args: str, settings, extra_env: dict[str, str] | None = None) -> subprocess.Popen:
     env = {k: v for k, v in os.environ.items() if not k.startswith("IIW_")}
-    env.update(IIW_DATA_DIR=str(settings.data_dir), IIW_DATABASE_URL=settings.resolved_database_url,
-               **(extra_env or {}))
-    return subprocess.Popen([sys.executable, "-m", "server.cli", *args], env=env, cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    env.update(
+        IIW_DATA_DIR=str(settings.data_dir), IIW_DATABASE_URL=settings.resolved_database_url, **(extra_env or {})
+    )
+    return subprocess.Popen(
+        [sys.executable, "-m", "iiw.server.cli", *args],
+        env=env,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def contents(session, flight: Flight) -> dict:
@@ -38,15 +46,18 @@ def contents(session, flight: Flight) -> dict:
     frames = session.scalars(select(Frame).where(Frame.flight_id == flight.id).order_by(Frame.index)).all()
     detections = session.execute(
         select(Frame.index, Detection.kind, Detection.x0, Detection.y0, Detection.x1, Detection.y1)
-        .join(Frame, Detection.frame_id == Frame.id).where(Frame.flight_id == flight.id)
+        .join(Frame, Detection.frame_id == Frame.id)
+        .where(Frame.flight_id == flight.id)
     ).all()
     findings = session.scalars(select(Finding).where(Finding.flight_id == flight.id)).all()
     return {
-        "status": flight.status, "frame_count": flight.frame_count,
+        "status": flight.status,
+        "frame_count": flight.frame_count,
         "frames": [(f.index, round(f.timestamp, 6)) for f in frames],
         "detections": sorted(tuple(d) for d in detections),
-        "findings": sorted((f.kind, round(f.x, 6), round(f.y, 6), round(f.z, 6), f.observation_count)
-                           for f in findings),
+        "findings": sorted(
+            (f.kind, round(f.x, 6), round(f.y, 6), round(f.z, 6), f.observation_count) for f in findings
+        ),
     }
 
 
@@ -77,9 +88,9 @@ def wait_for_point(process: subprocess.Popen, flights_dir: Path, phase: str, fra
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory, tiny_recording) -> dict:
     """What an uninterrupted in-process ingest of `tiny_recording` stores (its own SQLite database)."""
-    from pipelines.recordings import open_recording
-    from server.db import upgrade
-    from server.flights.ingest import ingest_recording
+    from iiw.pipelines.recordings import open_recording
+    from iiw.server.db import upgrade
+    from iiw.server.flights.ingest import ingest_recording
 
     root = tmp_path_factory.mktemp("reference")
     url = f"sqlite:///{root / 'iiw.sqlite3'}"
@@ -138,7 +149,7 @@ def test_an_ingest_killed_anywhere_restarts_to_one_identical_flight(migrated_set
 
 @pytest.mark.parametrize("database_backend", ["sqlite"], indirect=True)
 def test_killed_staging_folders_are_swept_once_stale(migrated_settings, tiny_recording):
-    from server.flights.ingest import STALE_PARTIAL_S, _sweep_partial_folders
+    from iiw.server.flights.ingest import STALE_PARTIAL_S, _sweep_partial_folders
 
     settings = migrated_settings
     flights_dir = settings.data_dir / "flights"
@@ -157,8 +168,9 @@ def test_killed_staging_folders_are_swept_once_stale(migrated_settings, tiny_rec
     assert not partial[0].exists()
 
 
-def test_a_console_killed_during_a_live_session_keeps_whole_frames_and_marks_it_failed(migrated_settings,
-                                                                                        tiny_recording, reference):
+def test_a_console_killed_during_a_live_session_keeps_whole_frames_and_marks_it_failed(
+    migrated_settings, tiny_recording, reference
+):
     """`iiw stream` feeds a real `iiw serve`, which is SIGKILLed after a seeded number of committed frames; the next
     server start marks the flight failed, and every frame committed before is whole (files, detections exactly as an
     ingest of that frame finds them), none twice."""
@@ -166,8 +178,16 @@ def test_a_console_killed_during_a_live_session_keeps_whole_frames_and_marks_it_
     rng = random.Random(SEED + 1)
     committed_before_kill, delay = rng.randint(1, reference["frame_count"] - 1), rng.uniform(0, 0.4)
     env_user = {"IIW_USER": "vehicle-live", "IIW_PASSWORD": "a long vehicle password"}
-    added = iiw_process("user", "add", env_user["IIW_USER"], "--role", "inspector", "--password",
-                        env_user["IIW_PASSWORD"], settings=settings)
+    added = iiw_process(
+        "user",
+        "add",
+        env_user["IIW_USER"],
+        "--role",
+        "inspector",
+        "--password",
+        env_user["IIW_PASSWORD"],
+        settings=settings,
+    )
     assert added.wait(timeout=120) == 0, added.stderr.read()
     port = free_port()
     base = f"http://127.0.0.1:{port}"
@@ -183,10 +203,14 @@ def test_a_console_killed_during_a_live_session_keeps_whole_frames_and_marks_it_
 
     try:
         wait_for(lambda: console_answers(base), timeout_s=120, what="iiw serve to answer")
-        stream = iiw_process("stream", str(tiny_recording), "--url", base, "--speed", "0.05", settings=settings,
-                             extra_env=env_user)
-        wait_for(lambda: (live_frames() or 0) >= committed_before_kill or (live_frames() == -1),
-                 timeout_s=180, what=f"{committed_before_kill} live frames committed")
+        stream = iiw_process(
+            "stream", str(tiny_recording), "--url", base, "--speed", "0.05", settings=settings, extra_env=env_user
+        )
+        wait_for(
+            lambda: (live_frames() or 0) >= committed_before_kill or (live_frames() == -1),
+            timeout_s=180,
+            what=f"{committed_before_kill} live frames committed",
+        )
         assert live_frames() != -1, "the live session ended before the kill point"
         time.sleep(delay)
         server.send_signal(signal.SIGKILL)

@@ -1,5 +1,6 @@
 """Processing a flight's stored frames on a 2-worker Dask LocalCluster gives the same detections and findings as
 processing them in-process, on SQLite and PostgreSQL; frames are read through shared storage (an fsspec URL)."""
+
 from __future__ import annotations
 
 import pickle
@@ -7,26 +8,29 @@ import pickle
 import pytest
 from sqlalchemy import select
 
-from server.config import Settings
-from server.db import make_engine, session_factory
-from server.executor.service import DaskExecutor, InProcessExecutor, executor_for, process_chunk
-from server.executor.storage import FrameStorage, StoredFrame
-from server.models import Detection, Finding, Flight, ProcessingRun
-from server.runs.pipeline import PipelineChoice
-from server.runs.process import camera_model, execute_run, start_run
+from iiw.server.config import Settings
+from iiw.server.db import make_engine, session_factory
+from iiw.server.executor.service import DaskExecutor, InProcessExecutor, executor_for, process_chunk
+from iiw.server.executor.storage import FrameStorage, StoredFrame
+from iiw.server.models import Detection, Finding, Flight, ProcessingRun
+from iiw.server.runs.pipeline import PipelineChoice
+from iiw.server.runs.process import camera_model, execute_run, start_run
 
 CHOICE = PipelineChoice(chain=({"name": "clahe", "params": {}},))
 
 
 def run_contents(session, flight_id: int, number: int) -> dict:
-    run = session.scalars(select(ProcessingRun).where(ProcessingRun.flight_id == flight_id,
-                                                      ProcessingRun.number == number)).one()
+    run = session.scalars(
+        select(ProcessingRun).where(ProcessingRun.flight_id == flight_id, ProcessingRun.number == number)
+    ).one()
     detections = session.scalars(select(Detection).where(Detection.run_id == run.id)).all()
     findings = session.scalars(select(Finding).where(Finding.run_id == run.id)).all()
     return {
-        "status": run.status, "frames_done": run.frames_done,
-        "detections": sorted((d.frame.index, d.kind, d.x0, d.y0, d.x1, d.y1, d.confidence, d.x, d.y, d.z,
-                              d.mask_png) for d in detections),
+        "status": run.status,
+        "frames_done": run.frames_done,
+        "detections": sorted(
+            (d.frame.index, d.kind, d.x0, d.y0, d.x1, d.y1, d.confidence, d.x, d.y, d.z, d.mask_png) for d in detections
+        ),
         "findings": sorted((f.kind, f.x, f.y, f.z, f.length_mm, f.confidence, f.observation_count) for f in findings),
     }
 
@@ -35,8 +39,10 @@ def run_contents(session, flight_id: int, number: int) -> dict:
 def cluster():
     from distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as local, \
-            Client(local) as client:
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as local,
+        Client(local) as client,
+    ):
         yield client
 
 
@@ -52,12 +58,18 @@ def test_a_two_worker_cluster_finds_the_same_as_in_process(own_flight, cluster):
     storage = FrameStorage(f"file://{settings.data_dir.resolve()}")
     there = start_run(factory, flight_ref=flight_id, choice=CHOICE)
     with get_task_stream(cluster) as tasks:
-        execute_run(factory, started=there, data_dir=settings.data_dir,
-                    executor=DaskExecutor(storage, client=cluster, chunk_frames=1))
+        execute_run(
+            factory,
+            started=there,
+            data_dir=settings.data_dir,
+            executor=DaskExecutor(storage, client=cluster, chunk_frames=1),
+        )
     with factory() as session:
         frame_count = session.get(Flight, flight_id).frame_count
-        in_process, on_cluster = run_contents(session, flight_id, here.number), run_contents(session, flight_id,
-                                                                                              there.number)
+        in_process, on_cluster = (
+            run_contents(session, flight_id, here.number),
+            run_contents(session, flight_id, there.number),
+        )
     engine.dispose()
     assert in_process["status"] == on_cluster["status"] == "complete"
     assert in_process["frames_done"] == on_cluster["frames_done"] == frame_count
@@ -85,8 +97,9 @@ def test_what_travels_to_a_worker_survives_pickling(own_flight):
     arguments = dict(pipeline=CHOICE.resolve(), camera=camera, storage=FrameStorage(str(settings.data_dir)))
     travelled = pickle.loads(pickle.dumps((frames, arguments)))
     results = process_chunk(travelled[0], **travelled[1])
-    expected = list(InProcessExecutor(arguments["storage"]).process(frames, pipeline=arguments["pipeline"],
-                                                                     camera=camera))
+    expected = list(
+        InProcessExecutor(arguments["storage"]).process(frames, pipeline=arguments["pipeline"], camera=camera)
+    )
     back = pickle.loads(pickle.dumps(results))
     assert [r.index for r in back] == [f.index for f in frames]
     assert [len(r.detections) for r in back] == [len(r.detections) for r in expected]
@@ -106,8 +119,9 @@ def test_frames_are_read_from_any_fsspec_url(own_flight):
             with memory.open(f"{root}/{relative}", "wb") as sink:
                 sink.write((settings.data_dir / relative).read_bytes())
     pipeline = CHOICE.resolve()
-    local = list(InProcessExecutor(FrameStorage(str(settings.data_dir))).process(frames, pipeline=pipeline,
-                                                                                  camera=camera))
+    local = list(
+        InProcessExecutor(FrameStorage(str(settings.data_dir))).process(frames, pipeline=pipeline, camera=camera)
+    )
     remote = list(InProcessExecutor(FrameStorage(root)).process(frames, pipeline=pipeline, camera=camera))
     assert [[d.bbox for d in r.detections] for r in remote] == [[d.bbox for d in r.detections] for r in local]
     memory.rm(root, recursive=True)
@@ -117,8 +131,9 @@ def test_the_executor_setting_picks_in_process_or_a_scheduler(tmp_path):
     from pydantic import ValidationError
 
     assert isinstance(executor_for(Settings(data_dir=tmp_path)), InProcessExecutor)
-    remote = executor_for(Settings(data_dir=tmp_path, executor="dask://scheduler.example:8786",
-                                   frames_url="s3://inspections/iiw-data"))
+    remote = executor_for(
+        Settings(data_dir=tmp_path, executor="dask://scheduler.example:8786", frames_url="s3://inspections/iiw-data")
+    )
     assert isinstance(remote, DaskExecutor)
     assert (remote.address, remote.storage.root) == ("scheduler.example:8786", "s3://inspections/iiw-data")
     with pytest.raises(ValidationError, match="executor"):

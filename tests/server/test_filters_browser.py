@@ -1,5 +1,6 @@
 """The enhancement panel in Debian's headless chromium: sliders from the schemas change the preview; a run started
 from the console is compared with the ingest run."""
+
 from __future__ import annotations
 
 import json
@@ -36,8 +37,10 @@ def _open_flight(live: LiveServer, browser, flight_id: int):
 
 
 def _settled_digest(page, after_version: int):
-    page.wait_for_function(f"() => Number(document.getElementById('filter-after').dataset.version || 0) > {after_version}"
-                           " && document.getElementById('filter-after').complete")
+    page.wait_for_function(
+        f"() => Number(document.getElementById('filter-after').dataset.version || 0) > {after_version}"
+        " && document.getElementById('filter-after').complete"
+    )
     return page.evaluate(AFTER_DIGEST)
 
 
@@ -74,7 +77,8 @@ def test_dragging_a_generated_slider_changes_the_preview(ingested, browser):
         page.mouse.up()
         assert float(gain.input_value()) == 10.0
         page.wait_for_function(
-            "() => document.getElementById('filter-status').textContent.includes('high frequency emphasis')")
+            "() => document.getElementById('filter-status').textContent.includes('high frequency emphasis')"
+        )
         page.wait_for_function(f"() => Number(document.getElementById('filter-after').dataset.version) > {version}")
         page.wait_for_timeout(300)
         dragged = bodies[sent_before:]
@@ -100,7 +104,8 @@ def test_dragging_a_generated_slider_changes_the_preview(ingested, browser):
         # A stereo filter on a mono flight says why.
         page.select_option("#filter-add", "stereo_emphasis")
         page.wait_for_function(
-            "() => document.getElementById('filter-status').textContent.includes('needs a stereo pair')")
+            "() => document.getElementById('filter-status').textContent.includes('needs a stereo pair')"
+        )
         assert "error" in page.get_attribute("#filter-status", "class")
 
         # Every filter's card has one control per parameter of its schema: a slider with the schema's range and
@@ -115,15 +120,18 @@ def test_dragging_a_generated_slider_changes_the_preview(ingested, browser):
                     assert options == field["enum"], (name, key)
                 else:
                     bounds = [control.get_attribute(a) for a in ("min", "max", "step")]
-                    assert [float(b) for b in bounds] == [field["minimum"], field["maximum"], field["step"]], (name, key)
+                    assert [float(b) for b in bounds] == [field["minimum"], field["maximum"], field["step"]], (
+                        name,
+                        key,
+                    )
             assert card.locator("[data-param]").count() == len(entry["params"]["properties"])
 
 
 def test_two_runs_are_compared_in_the_console(migrated_settings, tmp_path, browser):
-    from pipelines.recordings import open_recording
-    from server.cli_commands import write_sample_flight
-    from server.db import make_engine, session_factory
-    from server.flights.ingest import ingest_recording
+    from iiw.pipelines.recordings import open_recording
+    from iiw.server.cli_commands import write_sample_flight
+    from iiw.server.db import make_engine, session_factory
+    from iiw.server.flights.ingest import ingest_recording
 
     recording = write_sample_flight(tmp_path / "rec", trajectory="line", seed=0, frames=3, layout="native")
     factory = session_factory(make_engine(migrated_settings.resolved_database_url))
@@ -133,8 +141,9 @@ def test_two_runs_are_compared_in_the_console(migrated_settings, tmp_path, brows
         page.select_option("#filter-add", "high_frequency_emphasis")
         page.select_option("#filter-detector", "baseline")
         page.click("#filter-process")
-        page.wait_for_function("() => /Run 2 complete/.test(document.getElementById('run-message').textContent)",
-                               timeout=120_000)
+        page.wait_for_function(
+            "() => /Run 2 complete/.test(document.getElementById('run-message').textContent)", timeout=120_000
+        )
         page.wait_for_function("() => document.querySelectorAll('#runs tbody tr').length === 2")
         page.click("#runs-compare")
         page.wait_for_selector("#run-comparison:not([hidden])")
@@ -142,8 +151,10 @@ def test_two_runs_are_compared_in_the_console(migrated_settings, tmp_path, brows
             expected = http.get(f"/api/flights/{flight_id}/runs/compare", params={"base": 1, "other": 2}).json()
             run = http.get(f"/api/flights/{flight_id}/runs/2").json()
         summary = page.inner_text("#run-comparison-summary")
-        assert (f"{len(expected['matched'])} kept, {len(expected['gained'])} gained, {len(expected['lost'])} lost"
-                in summary)
+        assert (
+            f"{len(expected['matched'])} kept, {len(expected['gained'])} gained, {len(expected['lost'])} lost"
+            in summary
+        )
         rows = page.locator("#run-comparison tbody tr")
         assert rows.count() == len(expected["gained"]) + len(expected["lost"])
         assert [s["name"] for s in run["pipeline"]["filters"]] == ["high_frequency_emphasis"]

@@ -1,5 +1,6 @@
 """schemathesis against the real console's own OpenAPI, signed in as an admin, on SQLite and PostgreSQL: whatever
 it sends, no 5xx and no response outside the schema (documented bodies and content types)."""
+
 from __future__ import annotations
 
 import hypothesis
@@ -41,16 +42,24 @@ def test_fuzzed_requests_get_no_server_error_and_match_the_schema(own_flight):
                 continue
             tried += 1
 
-            @hypothesis.settings(max_examples=EXAMPLES_PER_OPERATION, deadline=None, database=None,
-                                 derandomize=True, suppress_health_check=list(HealthCheck),
-                                 phases=[hypothesis.Phase.explicit, hypothesis.Phase.generate])
+            @hypothesis.settings(
+                max_examples=EXAMPLES_PER_OPERATION,
+                deadline=None,
+                database=None,
+                derandomize=True,
+                suppress_health_check=list(HealthCheck),
+                phases=[hypothesis.Phase.explicit, hypothesis.Phase.generate],
+            )
             @hypothesis.given(case=operation.as_strategy())
             def fuzz(case) -> None:
                 case.call_and_validate(base_url=live.url, session=session, checks=CHECKS, timeout=60)
 
             try:
                 fuzz()
-            except (Exception, BaseExceptionGroup) as error:  # collect every operation's failure, then report them together
+            except (
+                Exception,
+                BaseExceptionGroup,
+            ) as error:  # collect every operation's failure, then report them together
                 failures.append(f"{operation.method.upper()} {operation.path}: {str(error)[:1500]}")
         # The session is still an admin's after everything the fuzzer did.
         assert session.get(f"{live.url}/api/auth/me").status_code == 200

@@ -1,4 +1,5 @@
 """Ingest through the service on both databases, TUM layouts (rendered and real), and atomicity."""
+
 from __future__ import annotations
 
 import json
@@ -7,13 +8,13 @@ import numpy as np
 import pytest
 from sqlalchemy import func, inspect, select
 
-from pipelines.geometry.evaluation import score_localization, visible_defects
-from pipelines.recordings import open_recording
-from server.db import current_revision, downgrade, head_revision, make_engine, session_factory, upgrade
-from server.findings.service import export_json
-from server.flights.ingest import PipelineChoice, ingest_recording
-from server.flights.service import get_flight
-from server.models import Detection, Finding, FindingDetection, Flight, Frame
+from iiw.pipelines.geometry.evaluation import score_localization, visible_defects
+from iiw.pipelines.recordings import open_recording
+from iiw.server.db import current_revision, downgrade, head_revision, make_engine, session_factory, upgrade
+from iiw.server.findings.service import export_json
+from iiw.server.flights.ingest import PipelineChoice, ingest_recording
+from iiw.server.flights.service import get_flight
+from iiw.server.models import Detection, Finding, FindingDetection, Flight, Frame
 from tests.conftest import DATABASES, shared_data
 
 
@@ -80,7 +81,7 @@ def test_failed_ingest_leaves_nothing(migrated_settings, sample_recording, tmp_p
     last = sorted((broken / "depth").iterdir())[-1]
     last.write_bytes(last.read_bytes()[: len(last.read_bytes()) // 3])
     factory = _factory(migrated_settings)
-    from pipelines.errors import RecordingError
+    from iiw.pipelines.errors import RecordingError
 
     with pytest.raises(RecordingError, match=last.name):
         ingest_recording(factory, recording=open_recording(broken), data_dir=migrated_settings.data_dir)
@@ -93,12 +94,13 @@ def test_failed_ingest_leaves_nothing(migrated_settings, sample_recording, tmp_p
 
 def test_rendered_tum_layout_with_intrinsics_flag_is_located(migrated_settings, tmp_path):
     """The TUM layout (camera poses, depth scale 5000) gives the same quality as the native one."""
-    from server.cli_commands import write_sample_flight
+    from iiw.server.cli_commands import write_sample_flight
 
     out = write_sample_flight(tmp_path / "tum", trajectory="zigzag", seed=7, frames=16, layout="tum")
     (out / "intrinsics.json").unlink()  # force the --intrinsics path a user of a bare TUM folder takes
-    native_camera = open_recording(write_sample_flight(tmp_path / "nat", trajectory="zigzag", seed=7, frames=1,
-                                                       layout="native")).camera
+    native_camera = open_recording(
+        write_sample_flight(tmp_path / "nat", trajectory="zigzag", seed=7, frames=1, layout="native")
+    ).camera
     intrinsics = (native_camera.fx, native_camera.fy, native_camera.cx, native_camera.cy)
     recording = open_recording(out, format="tum", intrinsics=intrinsics)
     assert recording.format == "tum" and recording.camera.depth_scale == 5000
@@ -108,8 +110,9 @@ def test_rendered_tum_layout_with_intrinsics_flag_is_located(migrated_settings, 
         findings = export_json(session, flight=get_flight(session, flight_id))["findings"]
     poses = [f.camera_to_world(recording.camera) for f in recording.frames()]
     truth = json.loads((out / "ground_truth.json").read_text())
-    shown = visible_defects([d for d in truth["defects"] if d["kind"] == "crack"], camera=recording.camera,
-                            camera_to_world=poses)
+    shown = visible_defects(
+        [d for d in truth["defects"] if d["kind"] == "crack"], camera=recording.camera, camera_to_world=poses
+    )
     score = score_localization([f["position"] for f in findings], [d["position"] for d in shown])
     assert score.recall >= 0.6 and score.mean_error_m <= 0.1, score
 
@@ -119,8 +122,9 @@ def test_rendered_tum_layout_with_intrinsics_flag_is_located(migrated_settings, 
 def test_real_tum_recordings_ingest(migrated_settings, folder, frames):
     recording = open_recording(shared_data(folder), format="tum")
     factory = _factory(migrated_settings)
-    flight_id = ingest_recording(factory, recording=recording, data_dir=migrated_settings.data_dir,
-                                 choice=PipelineChoice())
+    flight_id = ingest_recording(
+        factory, recording=recording, data_dir=migrated_settings.data_dir, choice=PipelineChoice()
+    )
     with factory() as session:
         flight = session.get(Flight, flight_id)
         assert flight.status == "complete" and flight.frame_count == frames

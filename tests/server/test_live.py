@@ -1,6 +1,7 @@
 """Live sessions over the real WebSocket endpoint: a replayed sample flight gives its ingest's findings while it
 plays, back-pressure drops and counts frames, bad messages are refused, and a flight left live by a stopped
 server is marked failed with its frames kept."""
+
 from __future__ import annotations
 
 import json
@@ -9,18 +10,18 @@ import numpy as np
 import pytest
 from sqlalchemy import select
 
-from pipelines.recordings import open_recording
-from pipelines.recordings.writers import write_native
-from pipelines.sample import generate_flight
-from server.db import make_engine, session_factory
-from server.findings.service import export_json
-from server.flights.ingest import ingest_recording
-from server.flights.service import get_flight
-from server.live.cli import stream_recording
-from server.live.protocol import encode_frame
-from server.live.service import start_session
-from server.models import Flight
-from server.runs.pipeline import PipelineChoice
+from iiw.pipelines.recordings import open_recording
+from iiw.pipelines.recordings.writers import write_native
+from iiw.pipelines.sample import generate_flight
+from iiw.server.db import make_engine, session_factory
+from iiw.server.findings.service import export_json
+from iiw.server.flights.ingest import ingest_recording
+from iiw.server.flights.service import get_flight
+from iiw.server.live.cli import stream_recording
+from iiw.server.live.protocol import encode_frame
+from iiw.server.live.service import start_session
+from iiw.server.models import Flight
+from iiw.server.runs.pipeline import PipelineChoice
 from tests.server.test_recording_formats import matched_distances
 from tests.support import LiveServer, api_client, ensure_user, wait_for
 
@@ -30,8 +31,14 @@ VEHICLE, PASSWORD = "vehicle-7", "a long vehicle password"
 @pytest.fixture(scope="module")
 def short_flight(tmp_path_factory):
     flight = generate_flight(trajectory="line", seed=5, frames=4)
-    return write_native(tmp_path_factory.mktemp("live") / "flight", name=flight.name, structure=flight.structure,
-                        camera=flight.camera, frames=flight.frames(), ground_truth=flight.ground_truth)
+    return write_native(
+        tmp_path_factory.mktemp("live") / "flight",
+        name=flight.name,
+        structure=flight.structure,
+        camera=flight.camera,
+        frames=flight.frames(),
+        ground_truth=flight.ground_truth,
+    )
 
 
 def _factory(settings):
@@ -77,9 +84,18 @@ def test_back_pressure_drops_and_counts_frames(short_flight, migrated_settings):
 
 
 def _start(camera) -> dict:
-    return {"type": "start", "name": "ws-test", "camera": {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx,
-                                                          "cy": camera.cy, "width": camera.width,
-                                                          "height": camera.height}}
+    return {
+        "type": "start",
+        "name": "ws-test",
+        "camera": {
+            "fx": camera.fx,
+            "fy": camera.fy,
+            "cx": camera.cx,
+            "cy": camera.cy,
+            "width": camera.width,
+            "height": camera.height,
+        },
+    }
 
 
 def test_bad_start_and_bad_frames_are_refused_and_the_session_goes_on(short_flight, migrated_settings):
@@ -96,7 +112,9 @@ def test_bad_start_and_bad_frames_are_refused_and_the_session_goes_on(short_flig
             assert started["type"] == "started"
             socket.send_bytes(b"\x00\x00\x00\x05{bad}")
             rejected = json.loads(socket.receive_text())
-            assert rejected["type"] == "rejected" and rejected["sequence"] == 0 and "frame header" in rejected["message"]
+            assert (
+                rejected["type"] == "rejected" and rejected["sequence"] == 0 and "frame header" in rejected["message"]
+            )
             socket.send_bytes(encode_frame(frame))
             processed = json.loads(socket.receive_text())
             assert processed["type"] == "processed" and processed["sequence"] == 1 and processed["index"] == 0
@@ -122,8 +140,14 @@ def test_viewers_may_not_push_a_live_session(migrated_settings):
 def test_flight_left_live_by_a_stopped_server_is_marked_failed_with_its_frames(short_flight, migrated_settings):
     recording = open_recording(short_flight)
     factory = _factory(migrated_settings)
-    session = start_session(factory, data_dir=migrated_settings.data_dir, name="crashed", structure=recording.structure,
-                            camera=recording.camera, choice=PipelineChoice())
+    session = start_session(
+        factory,
+        data_dir=migrated_settings.data_dir,
+        name="crashed",
+        structure=recording.structure,
+        camera=recording.camera,
+        choice=PipelineChoice(),
+    )
     session.add_frame(next(recording.frames()))
     with factory() as db:
         assert db.get(Flight, session.flight_id).status == "live"
@@ -153,9 +177,9 @@ def test_live_findings_show_in_the_console_and_the_3d_scene_as_frames_commit(sho
             scene = client.app.state.scenes.running(flight_id)
 
             def markers_show(findings, *, atol=1e-6):
-                return (scene.markers.keys() == {f["id"] for f in findings}
-                        and all(np.allclose(scene.markers[f["id"]].position, f["position"], atol=atol)
-                                for f in findings))
+                return scene.markers.keys() == {f["id"] for f in findings} and all(
+                    np.allclose(scene.markers[f["id"]].position, f["position"], atol=atol) for f in findings
+                )
 
             assert markers_show(first["findings"])
             assert len(scene.point_cloud.points) == 0  # the structure is fused when the session ends
@@ -163,7 +187,11 @@ def test_live_findings_show_in_the_console_and_the_3d_scene_as_frames_commit(sho
                 socket.send_bytes(encode_frame(frame))
                 answer = json.loads(socket.receive_text())
                 assert answer["type"] == "processed"
-                wait_for(lambda: markers_show(answer["findings"]), timeout_s=10, what="the scene's markers to follow")
+                wait_for(
+                    lambda findings=answer["findings"]: markers_show(findings),
+                    timeout_s=10,
+                    what="the scene's markers to follow",
+                )
             # Findings seen again keep their ids while the session goes on.
             assert {f["id"] for f in first["findings"]} & {f["id"] for f in answer["findings"]}
             assert len(scene.camera_to_world) == 3

@@ -1,22 +1,23 @@
 """Issue 6 through ingest: a stereo-only native recording gets its depth from the stereo pair and its findings land
 on the true cracks; IIW's finding geometry reaches the API; a zig-zag flight has no duplicate findings."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from sqlalchemy import select
 
-from pipelines.geometry.evaluation import score_localization, visible_defects
-from pipelines.geometry.fusion import median_distance_to_line
-from pipelines.recordings import open_recording
-from pipelines.recordings.writers import write_native
-from pipelines.sample import generate_flight
-from pipelines.sample.options import RenderOptions
-from server.db import make_engine, session_factory
-from server.findings.service import export_csv, export_json
-from server.flights.ingest import ingest_recording
-from server.frames.storage import FlightStore
-from server.models import Finding, Flight
+from iiw.pipelines.geometry.evaluation import score_localization, visible_defects
+from iiw.pipelines.geometry.fusion import median_distance_to_line
+from iiw.pipelines.recordings import open_recording
+from iiw.pipelines.recordings.writers import write_native
+from iiw.pipelines.sample import generate_flight
+from iiw.pipelines.sample.options import RenderOptions
+from iiw.server.db import make_engine, session_factory
+from iiw.server.findings.service import export_csv, export_json
+from iiw.server.flights.ingest import ingest_recording
+from iiw.server.frames.storage import FlightStore
+from iiw.server.models import Finding, Flight
 from tests.support import api_client
 
 
@@ -32,10 +33,17 @@ def _cracks_in_view(flight, recording):
 
 
 def test_a_stereo_only_recording_ingests_with_findings_on_the_cracks(migrated_settings, tmp_path):
-    flight = generate_flight(trajectory="line", seed=7, frames=6,
-                             options=RenderOptions(stereo_baseline_m=0.095, depth=False))
-    folder = write_native(tmp_path / "stereo", name=flight.name, structure=flight.structure, camera=flight.camera,
-                          frames=flight.frames(), ground_truth=flight.ground_truth)
+    flight = generate_flight(
+        trajectory="line", seed=7, frames=6, options=RenderOptions(stereo_baseline_m=0.095, depth=False)
+    )
+    folder = write_native(
+        tmp_path / "stereo",
+        name=flight.name,
+        structure=flight.structure,
+        camera=flight.camera,
+        frames=flight.frames(),
+        ground_truth=flight.ground_truth,
+    )
     recording = open_recording(folder)
     assert recording.camera.right.baseline_m == pytest.approx(0.095)
     assert all(f.depth is None and f.right is not None for f in recording.frames())
@@ -66,26 +74,41 @@ def test_a_stereo_only_recording_ingests_with_findings_on_the_cracks(migrated_se
     record = next(r for r in exported if r["id"] == finding["id"])
     assert record["position_sigma_mm"] == pytest.approx(sigma_mm)
     assert record["width_max_mm"] == pytest.approx(row.width_max_mm, abs=0.005)
-    columns = dict(zip(table[0].split(","), next(t for t in table[1:] if t.startswith(f"{finding['id']},")).split(",")))
+    columns = dict(
+        zip(
+            table[0].split(","),
+            next(t for t in table[1:] if t.startswith(f"{finding['id']},")).split(","),
+            strict=False,
+        )
+    )
     assert [float(columns[f"sigma_{axis}_mm"]) for axis in "xyz"] == pytest.approx(sigma_mm, abs=0.005)
     assert float(columns["width_mean_mm"]) == pytest.approx(row.width_mean_mm, abs=0.005)
 
 
 def test_zigzag_flight_has_no_duplicate_findings(migrated_settings, tmp_path):
     flight = generate_flight(trajectory="zigzag", seed=101, frames=16)
-    folder = write_native(tmp_path / "zigzag", name=flight.name, structure=flight.structure, camera=flight.camera,
-                          frames=flight.frames(), ground_truth=flight.ground_truth)
+    folder = write_native(
+        tmp_path / "zigzag",
+        name=flight.name,
+        structure=flight.structure,
+        camera=flight.camera,
+        frames=flight.frames(),
+        ground_truth=flight.ground_truth,
+    )
     recording = open_recording(folder)
     factory, flight_id = _ingest(migrated_settings, recording)
     with factory() as session:
         findings = session.scalars(select(Finding).where(Finding.flight_id == flight_id)).all()
         cracks, shown = _cracks_in_view(flight, recording)
         lines = [np.asarray(c["polyline"]) for c in cracks]
-        owners = [int(np.argmin([median_distance_to_line(np.array([[f.x, f.y, f.z]]), line) for line in lines]))
-                  for f in findings]
+        owners = [
+            int(np.argmin([median_distance_to_line(np.array([[f.x, f.y, f.z]]), line) for line in lines]))
+            for f in findings
+        ]
         # Every finding lies on a true crack, and no crack has two findings.
-        assert all(min(median_distance_to_line(np.array([[f.x, f.y, f.z]]), line) for line in lines) < 0.01
-                   for f in findings)
+        assert all(
+            min(median_distance_to_line(np.array([[f.x, f.y, f.z]]), line) for line in lines) < 0.01 for f in findings
+        )
         assert len(owners) == len(set(owners))
         seen_more_than_once = [f for f in findings if f.observation_count > 1]
         assert len(seen_more_than_once) >= len(shown) - 1
@@ -96,19 +119,26 @@ def test_zigzag_flight_has_no_duplicate_findings(migrated_settings, tmp_path):
 def test_scene_draws_crack_lines_and_a_loaded_structure_model(migrated_settings, tmp_path):
     import trimesh
 
-    from pipelines.recordings.structure_model import load_structure_model
-    from server.scene.service import SceneServers
+    from iiw.pipelines.recordings.structure_model import load_structure_model
+    from iiw.server.scene.service import SceneServers
 
     flight = generate_flight(trajectory="line", seed=7, frames=4)
-    folder = write_native(tmp_path / "line", name=flight.name, structure=flight.structure, camera=flight.camera,
-                          frames=flight.frames(), ground_truth=flight.ground_truth)
+    folder = write_native(
+        tmp_path / "line",
+        name=flight.name,
+        structure=flight.structure,
+        camera=flight.camera,
+        frames=flight.frames(),
+        ground_truth=flight.ground_truth,
+    )
     trimesh.creation.box(extents=(0.01, 3.0, 1.3)).export(tmp_path / "panel.stl")
     placed = np.eye(4)
     placed[:3, 3] = [1.005, 0.0, 1.0]  # the panel's skin, 10 mm thick, behind the painted face at x = 1 m
     model = load_structure_model(tmp_path / "panel.stl", model_to_world=placed)
     factory = session_factory(make_engine(migrated_settings.resolved_database_url))
-    flight_id = ingest_recording(factory, recording=open_recording(folder), data_dir=migrated_settings.data_dir,
-                                 structure_model=model)
+    flight_id = ingest_recording(
+        factory, recording=open_recording(folder), data_dir=migrated_settings.data_dir, structure_model=model
+    )
     servers = SceneServers(host="127.0.0.1", first_port=migrated_settings.viser_port + 70)
     try:
         with factory() as session:
@@ -130,17 +160,33 @@ def test_cli_writes_a_stereo_only_flight_and_names_a_bad_structure_model(tmp_pat
     from tests.server.test_cli import run_iiw
 
     url = f"sqlite:///{tmp_path / 'cli.sqlite3'}"
-    written = run_iiw("sample-flight", str(tmp_path / "stereo"), "--frames", "2", "--stereo-baseline", "0.095",
-                      "--no-depth", env_dir=tmp_path / "data", database_url=url)
+    written = run_iiw(
+        "sample-flight",
+        str(tmp_path / "stereo"),
+        "--frames",
+        "2",
+        "--stereo-baseline",
+        "0.095",
+        "--no-depth",
+        env_dir=tmp_path / "data",
+        database_url=url,
+    )
     assert written.returncode == 0, written.stderr
     recording = open_recording(tmp_path / "stereo")
     assert recording.camera.right is not None and all(f.depth is None for f in recording.frames())
-    bad = run_iiw("sample-flight", str(tmp_path / "far"), "--standoff", "9", env_dir=tmp_path / "data",
-                  database_url=url)
+    bad = run_iiw(
+        "sample-flight", str(tmp_path / "far"), "--standoff", "9", env_dir=tmp_path / "data", database_url=url
+    )
     assert bad.returncode != 0 and "standoff_m must be between 0.3 and 3 metres" in bad.stderr
     assert "Traceback" not in bad.stderr and not (tmp_path / "far").exists()
     (tmp_path / "model.obj").write_text("this is not a mesh\n")
-    refused = run_iiw("ingest", str(tmp_path / "stereo"), "--structure-model", str(tmp_path / "model.obj"),
-                      env_dir=tmp_path / "data", database_url=url)
+    refused = run_iiw(
+        "ingest",
+        str(tmp_path / "stereo"),
+        "--structure-model",
+        str(tmp_path / "model.obj"),
+        env_dir=tmp_path / "data",
+        database_url=url,
+    )
     assert refused.returncode != 0 and "model.obj" in refused.stderr and "Traceback" not in refused.stderr
     assert len(refused.stderr.strip().splitlines()) == 1

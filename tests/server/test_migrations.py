@@ -1,5 +1,6 @@
 """The Alembic chain on SQLite and PostgreSQL: every step up and down restores the schema exactly, and the head
 matches the domain model in server/models.py."""
+
 from __future__ import annotations
 
 from alembic.autogenerate import compare_metadata
@@ -7,8 +8,8 @@ from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
 from sqlalchemy import inspect, text
 
-from server.db import alembic_config, current_revision, downgrade, head_revision, make_engine, upgrade
-from server.models import Base
+from iiw.server.db import alembic_config, current_revision, downgrade, head_revision, make_engine, upgrade
+from iiw.server.models import Base
 
 
 def chain() -> list[str]:
@@ -25,20 +26,27 @@ def schema(engine) -> dict:
         tables[table] = {
             "columns": [(c["name"], str(c["type"]), c["nullable"]) for c in inspector.get_columns(table)],
             "primary_key": inspector.get_pk_constraint(table)["constrained_columns"],
-            "foreign_keys": sorted((tuple(fk["constrained_columns"]), fk["referred_table"],
-                                    tuple(fk["referred_columns"]), (fk.get("options") or {}).get("ondelete"))
-                                   for fk in inspector.get_foreign_keys(table)),
-            "indexes": sorted((ix["name"], tuple(ix["column_names"]), bool(ix["unique"]))
-                              for ix in inspector.get_indexes(table)),
+            "foreign_keys": sorted(
+                (
+                    tuple(fk["constrained_columns"]),
+                    fk["referred_table"],
+                    tuple(fk["referred_columns"]),
+                    (fk.get("options") or {}).get("ondelete"),
+                )
+                for fk in inspector.get_foreign_keys(table)
+            ),
+            "indexes": sorted(
+                (ix["name"], tuple(ix["column_names"]), bool(ix["unique"])) for ix in inspector.get_indexes(table)
+            ),
             "unique": sorted(tuple(u["column_names"]) for u in inspector.get_unique_constraints(table)),
         }
     with engine.connect() as connection:
         if engine.dialect.name == "sqlite":
             triggers = connection.scalars(text("SELECT name FROM sqlite_master WHERE type = 'trigger'")).all()
         else:
-            triggers = connection.scalars(text(
-                "SELECT DISTINCT trigger_name FROM information_schema.triggers WHERE trigger_schema = 'public'"
-            )).all()
+            triggers = connection.scalars(
+                text("SELECT DISTINCT trigger_name FROM information_schema.triggers WHERE trigger_schema = 'public'")
+            ).all()
     return {"tables": tables, "triggers": sorted(triggers)}
 
 
@@ -69,4 +77,5 @@ def test_the_migrated_head_matches_the_domain_model(migrated_settings):
         differences = compare_metadata(MigrationContext.configure(connection), Base.metadata)
     engine.dispose()
     assert differences == [], "server/models.py and alembic/versions differ; write the migration for:\n" + "\n".join(
-        map(str, differences))
+        map(str, differences)
+    )

@@ -1,4 +1,5 @@
 """The preview endpoint: a stored frame (or stereo pair) through a chain, its errors, and a saved default chain."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -8,13 +9,13 @@ import cv2
 import numpy as np
 import pytest
 
-from pipelines.enhance.monoscopic import high_frequency_emphasis
-from pipelines.enhance.stereoscopic import stereo_view
-from pipelines.frames import CameraModel, Frame
-from server.db import make_engine, session_factory
-from server.flights.ingest import ingest_recording
-from server.frames.storage import load_colour
-from server.models import Frame as FrameRow
+from iiw.pipelines.enhance.monoscopic import high_frequency_emphasis
+from iiw.pipelines.enhance.stereoscopic import stereo_view
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.server.db import make_engine, session_factory
+from iiw.server.flights.ingest import ingest_recording
+from iiw.server.frames.storage import load_colour
+from iiw.server.models import Frame as FrameRow
 from tests.conftest import shared_data
 from tests.support import api_client
 
@@ -33,7 +34,9 @@ def client(ingested):
 
 def test_the_preview_is_the_stored_frame_through_the_chain(client, ingested, db, flight):
     settings, flight_id = ingested
-    stored = load_colour(settings.data_dir, db.query(FrameRow).filter_by(flight_id=flight_id, index=2).one().colour_path)
+    stored = load_colour(
+        settings.data_dir, db.query(FrameRow).filter_by(flight_id=flight_id, index=2).one().colour_path
+    )
     chain = [{"name": "high_frequency_emphasis", "params": {"high_pass_gain": 4.0}}]
     response = client.post(f"/api/flights/{flight_id}/frames/2/preview", json={"chain": chain, "format": "png"})
     assert response.status_code == 200, response.text
@@ -57,15 +60,25 @@ def test_a_preview_with_a_detector_draws_its_detections(client, ingested, flight
     assert (count > 0) == changed.any()
 
 
-@pytest.mark.parametrize("body, status, message", [
-    ({"chain": [{"name": "high_frequency_emphasis", "params": {"high_pass_gain": 12}}]}, 422,
-     "high_pass_gain: Input should be less than or equal to 10 (range 0.0 to 10.0)"),
-    ({"chain": [{"name": "clahe", "params": {"tile_grid": 0}}]}, 422, "tile_grid: Input should be greater than or equal"),
-    ({"chain": [{"name": "unsharp_mask", "params": {"amout": 1}}]}, 422, "amout: Extra inputs are not permitted"),
-    ({"chain": [{"name": "glow"}]}, 422, "no filter named 'glow'"),
-    ({"chain": [{"name": "stereo_emphasis"}]}, 422, "needs a stereo pair"),
-    ({"detector": {"name": "baseline", "params": {"min_confidence": 2}}}, 422, "min_confidence"),
-])
+@pytest.mark.parametrize(
+    "body, status, message",
+    [
+        (
+            {"chain": [{"name": "high_frequency_emphasis", "params": {"high_pass_gain": 12}}]},
+            422,
+            "high_pass_gain: Input should be less than or equal to 10 (range 0.0 to 10.0)",
+        ),
+        (
+            {"chain": [{"name": "clahe", "params": {"tile_grid": 0}}]},
+            422,
+            "tile_grid: Input should be greater than or equal",
+        ),
+        ({"chain": [{"name": "unsharp_mask", "params": {"amout": 1}}]}, 422, "amout: Extra inputs are not permitted"),
+        ({"chain": [{"name": "glow"}]}, 422, "no filter named 'glow'"),
+        ({"chain": [{"name": "stereo_emphasis"}]}, 422, "needs a stereo pair"),
+        ({"detector": {"name": "baseline", "params": {"min_confidence": 2}}}, 422, "min_confidence"),
+    ],
+)
 def test_bad_previews_name_what_is_wrong(client, ingested, body, status, message):
     _, flight_id = ingested
     response = client.post(f"/api/flights/{flight_id}/frames/0/preview", json=body)
@@ -98,8 +111,9 @@ class PairRecording:
 
     def frames(self):
         for index, (left, right) in enumerate(self.pairs):
-            yield Frame(index=index, timestamp=index * 0.1, colour=left, depth=None, body_to_world=np.eye(4),
-                        right=right)
+            yield Frame(
+                index=index, timestamp=index * 0.1, colour=left, depth=None, body_to_world=np.eye(4), right=right
+            )
 
 
 def _stereo_flight(settings, pairs) -> int:
@@ -114,15 +128,18 @@ def test_a_stereo_flight_previews_through_stereo_filters(migrated_settings):
     right = np.roll(left, -4, axis=1)
     flight_id = _stereo_flight(migrated_settings, [(left, right)])
     with api_client(migrated_settings) as app:
-        chain = [{"name": "disparity_adjust", "params": {"horizontal_px": 4}},
-                 {"name": "stereo_view", "params": {"mode": "side_by_side"}}]
+        chain = [
+            {"name": "disparity_adjust", "params": {"horizontal_px": 4}},
+            {"name": "stereo_view", "params": {"mode": "side_by_side"}},
+        ]
         response = app.post(f"/api/flights/{flight_id}/frames/0/preview", json={"chain": chain, "format": "png"})
         assert response.status_code == 200, response.text
         view = decode(response.content)
         stored_left = load_colour(migrated_settings.data_dir, f"flights/{_folder(migrated_settings)}/frames/000000.jpg")
         assert view.shape == (48, 128, 3) and np.array_equal(view[:, :64], stored_left)
-        overlay = app.post(f"/api/flights/{flight_id}/frames/0/preview",
-                           json={"chain": chain, "detector": {"name": "baseline"}})
+        overlay = app.post(
+            f"/api/flights/{flight_id}/frames/0/preview", json={"chain": chain, "detector": {"name": "baseline"}}
+        )
         assert overlay.status_code == 422 and "stereo view" in overlay.json()["detail"]
 
 
@@ -137,17 +154,27 @@ def test_middlebury_cones_as_an_anaglyph(migrated_settings):
     left, right = (cv2.cvtColor(cv2.imread(str(folder / n)), cv2.COLOR_BGR2RGB) for n in ("im2.png", "im6.png"))
     flight_id = _stereo_flight(migrated_settings, [(left, right)])
     with api_client(migrated_settings) as app:
-        chain = [{"name": "augmented_stereo_emphasis", "params": {"depth_offset_px": 5}},
-                 {"name": "stereo_view", "params": {"mode": "anaglyph"}}]
+        chain = [
+            {"name": "augmented_stereo_emphasis", "params": {"depth_offset_px": 5}},
+            {"name": "stereo_view", "params": {"mode": "anaglyph"}},
+        ]
         response = app.post(f"/api/flights/{flight_id}/frames/0/preview", json={"chain": chain, "format": "png"})
         assert response.status_code == 200, response.text
     root = migrated_settings.data_dir / "flights" / _folder(migrated_settings) / "frames"
-    stored = [load_colour(root.parent.parent, f"{root.parent.name}/frames/{n}") for n in ("000000.jpg",
-                                                                                        "000000_right.jpg")]
-    from pipelines.enhance.stereoscopic import augmented_stereo_emphasis
+    stored = [
+        load_colour(root.parent.parent, f"{root.parent.name}/frames/{n}") for n in ("000000.jpg", "000000_right.jpg")
+    ]
+    from iiw.pipelines.enhance.stereoscopic import augmented_stereo_emphasis
 
-    pair = augmented_stereo_emphasis(stored[0], right=stored[1], high_pass_gain=2.0, low_pass_fraction=0.8,
-                                     kernel_sigma_px=3.0, threshold_sigmas=2.5, depth_offset_px=5)
+    pair = augmented_stereo_emphasis(
+        stored[0],
+        right=stored[1],
+        high_pass_gain=2.0,
+        low_pass_fraction=0.8,
+        kernel_sigma_px=3.0,
+        threshold_sigmas=2.5,
+        depth_offset_px=5,
+    )
     assert np.array_equal(decode(response.content), stereo_view(pair.left, right=pair.right, mode="anaglyph"))
 
 
@@ -157,14 +184,16 @@ def test_the_default_chain_is_validated_and_saved(migrated_settings):
     flight_id = _stereo_flight(migrated_settings, [(image, image)])
     with api_client(migrated_settings) as app:
         assert app.get(f"/api/flights/{flight_id}/default-chain").json() == {"chain": []}
-        bad = app.put(f"/api/flights/{flight_id}/default-chain", json={"chain": [{"name": "clahe",
-                                                                                   "params": {"clip_limit": 50}}]})
+        bad = app.put(
+            f"/api/flights/{flight_id}/default-chain", json={"chain": [{"name": "clahe", "params": {"clip_limit": 50}}]}
+        )
         assert bad.status_code == 422 and "clip_limit" in bad.json()["detail"]
         assert app.get(f"/api/flights/{flight_id}/default-chain").json() == {"chain": []}
         good = app.put(f"/api/flights/{flight_id}/default-chain", json={"chain": [{"name": "clahe"}]})
         assert good.status_code == 200
         assert app.get(f"/api/flights/{flight_id}/default-chain").json() == {
-            "chain": [{"name": "clahe", "params": {"clip_limit": 2.0, "tile_grid": 8}}]}
+            "chain": [{"name": "clahe", "params": {"clip_limit": 2.0, "tile_grid": 8}}]
+        }
 
 
 def test_kept_image_buffers_spare_a_preview_its_page_faults():
@@ -172,7 +201,7 @@ def test_kept_image_buffers_spare_a_preview_its_page_faults():
     previous one instead of faulting in some 3,500 fresh pages each time."""
     import resource
 
-    from server.enhance.buffers import keep_freed_image_buffers
+    from iiw.server.enhance.buffers import keep_freed_image_buffers
 
     if not keep_freed_image_buffers():
         pytest.skip("not glibc")

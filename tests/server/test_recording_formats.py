@@ -1,28 +1,38 @@
 """One sample flight written as every format IIW reads gives the same findings; corrupt inputs exit non-zero with
 one line and leave the database as it was; a second ingest of the same recording is reported."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from sqlalchemy import func, select
 
-from pipelines.recordings import open_recording
-from pipelines.recordings.file_writers import write_file_recording
-from pipelines.recordings.writers import write_native, write_tum
-from pipelines.sample import generate_flight
-from pipelines.sample.options import RenderOptions
-from server import cli
-from server.config import get_settings
-from server.db import make_engine, session_factory
-from server.findings.service import export_json
-from server.flights.ingest import ingest_recording
-from server.flights.service import get_flight
-from server.models import Flight, Frame
+from iiw.pipelines.recordings import open_recording
+from iiw.pipelines.recordings.file_writers import write_file_recording
+from iiw.pipelines.recordings.writers import write_native, write_tum
+from iiw.pipelines.sample import generate_flight
+from iiw.pipelines.sample.options import RenderOptions
+from iiw.server import cli
+from iiw.server.config import get_settings
+from iiw.server.db import make_engine, session_factory
+from iiw.server.findings.service import export_json
+from iiw.server.flights.ingest import ingest_recording
+from iiw.server.flights.service import get_flight
+from iiw.server.models import Flight, Frame
 
 FRAMES = 3
 FORMATS = ["tum", "ros1", "ros2", "ros2-mcap", "realsense-bag", "realsense-db3"]
-NAMES = {"native": "native", "tum": "tum", "ros1": "flight.bag", "ros2": "ros2", "ros2-mcap": "mcap",
-         "realsense-bag": "d455.bag", "realsense-db3": "d455.db3", "video": "clip.mp4", "stereo": "stereo"}
+NAMES = {
+    "native": "native",
+    "tum": "tum",
+    "ros1": "flight.bag",
+    "ros2": "ros2",
+    "ros2-mcap": "mcap",
+    "realsense-bag": "d455.bag",
+    "realsense-db3": "d455.db3",
+    "video": "clip.mp4",
+    "stereo": "stereo",
+}
 
 
 @pytest.fixture(scope="module")
@@ -31,12 +41,21 @@ def recordings(tmp_path_factory):
     # With a right camera rendered too; colour and depth are those of the plain RGB-D flight of this seed.
     flight = generate_flight(trajectory="line", seed=3, frames=FRAMES, options=RenderOptions(stereo_baseline_m=0.1))
     root = tmp_path_factory.mktemp("formats")
-    paths = {"native": write_native(root / NAMES["native"], name=flight.name, structure=flight.structure,
-                                    camera=flight.camera, frames=flight.frames(), ground_truth=flight.ground_truth),
-             "tum": write_tum(root / NAMES["tum"], camera=flight.camera, frames=flight.frames(), ground_truth=None)}
+    paths = {
+        "native": write_native(
+            root / NAMES["native"],
+            name=flight.name,
+            structure=flight.structure,
+            camera=flight.camera,
+            frames=flight.frames(),
+            ground_truth=flight.ground_truth,
+        ),
+        "tum": write_tum(root / NAMES["tum"], camera=flight.camera, frames=flight.frames(), ground_truth=None),
+    }
     for layout in [*FORMATS[1:], "video", "stereo"]:
-        paths[layout] = write_file_recording(root / NAMES[layout], layout=layout, camera=flight.camera,
-                                             frames=flight.frames())
+        paths[layout] = write_file_recording(
+            root / NAMES[layout], layout=layout, camera=flight.camera, frames=flight.frames()
+        )
     return paths
 
 
@@ -49,8 +68,8 @@ def _findings(settings, path) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def native_findings(recordings, tmp_path_factory):
-    from server.config import Settings
-    from server.db import upgrade
+    from iiw.server.config import Settings
+    from iiw.server.db import upgrade
 
     root = tmp_path_factory.mktemp("native-db")
     url = f"sqlite:///{root / 'iiw.sqlite3'}"
@@ -73,8 +92,11 @@ def matched_distances(found: list[dict], reference: list[dict]) -> list[float]:
     finding may be the nearest of one reference finding only."""
     distances, used = [], set()
     for finding in reference:
-        candidates = [(np.linalg.norm(np.subtract(f["position"], finding["position"])), i)
-                      for i, f in enumerate(found) if f["kind"] == finding["kind"]]
+        candidates = [
+            (np.linalg.norm(np.subtract(f["position"], finding["position"])), i)
+            for i, f in enumerate(found)
+            if f["kind"] == finding["kind"]
+        ]
         distance, nearest = min(candidates)
         assert nearest not in used, "two reference findings share one nearest finding"
         used.add(nearest)
@@ -93,8 +115,9 @@ def test_stereo_sequence_gives_the_native_findings_within_50_mm(recordings, nati
 
 def test_video_gives_detections_on_frames_but_no_3d_findings(recordings, migrated_settings):
     factory = session_factory(make_engine(migrated_settings.resolved_database_url))
-    flight_id = ingest_recording(factory, recording=open_recording(recordings["video"]),
-                                 data_dir=migrated_settings.data_dir)
+    flight_id = ingest_recording(
+        factory, recording=open_recording(recordings["video"]), data_dir=migrated_settings.data_dir
+    )
     with factory() as session:
         flight = get_flight(session, flight_id)
         assert flight.status == "complete" and flight.frame_count == FRAMES and flight.source_format == "video"
@@ -123,8 +146,10 @@ def iiw(migrated_settings, monkeypatch, capsys):
 
 def _database_rows(settings) -> tuple[int, int]:
     with make_engine(settings.resolved_database_url).connect() as connection:
-        return (connection.scalar(select(func.count()).select_from(Flight)),
-                connection.scalar(select(func.count()).select_from(Frame)))
+        return (
+            connection.scalar(select(func.count()).select_from(Flight)),
+            connection.scalar(select(func.count()).select_from(Frame)),
+        )
 
 
 def _truncate(path):
@@ -142,8 +167,9 @@ CORRUPT_CASES = {
 
 
 @pytest.mark.parametrize("case", list(CORRUPT_CASES))
-def test_corrupt_recordings_exit_non_zero_with_one_line_and_leave_the_database(case, recordings, iiw,
-                                                                               migrated_settings, tmp_path):
+def test_corrupt_recordings_exit_non_zero_with_one_line_and_leave_the_database(
+    case, recordings, iiw, migrated_settings, tmp_path
+):
     import shutil
 
     layout, damage, message = CORRUPT_CASES[case]

@@ -1,13 +1,14 @@
 """The review history is append-only in the database itself (migrations 0005 and 0007), on SQLite and PostgreSQL:
 whatever client connects, an event cannot be changed or deleted; it goes only with its finding."""
+
 from __future__ import annotations
 
 import pytest
 from sqlalchemy import func, select, text
 from sqlalchemy.exc import DBAPIError
 
-from server.db import make_engine, session_factory, transaction
-from server.models import Finding, ReviewEvent
+from iiw.server.db import make_engine, session_factory, transaction
+from iiw.server.models import Finding, ReviewEvent
 from tests.conftest import DATABASES
 
 
@@ -18,15 +19,19 @@ def history(own_flight):
     engine = make_engine(settings.resolved_database_url)
     factory = session_factory(engine)
     with transaction(factory) as session:
-        findings = session.scalars(select(Finding).where(Finding.flight_id == flight_id).order_by(Finding.id)
-                                   .limit(2)).all()
+        findings = session.scalars(
+            select(Finding).where(Finding.flight_id == flight_id).order_by(Finding.id).limit(2)
+        ).all()
         assert len(findings) == 2, "the tiny sample flight has at least two findings"
         for finding in findings:
-            session.add_all([
-                ReviewEvent(finding_id=finding.id, actor="inspector-a", field="status", before="new",
-                            after="confirmed"),
-                ReviewEvent(finding_id=finding.id, actor="inspector-b", field="notes", before=None, after="seen"),
-            ])
+            session.add_all(
+                [
+                    ReviewEvent(
+                        finding_id=finding.id, actor="inspector-a", field="status", before="new", after="confirmed"
+                    ),
+                    ReviewEvent(finding_id=finding.id, actor="inspector-b", field="notes", before=None, after="seen"),
+                ]
+            )
         ids = [finding.id for finding in findings]
     yield engine, flight_id, ids
     engine.dispose()
@@ -34,8 +39,9 @@ def history(own_flight):
 
 def events(engine) -> list[tuple]:
     with engine.connect() as connection:
-        return connection.execute(text(
-            "SELECT finding_id, actor, field, before, after FROM review_events ORDER BY id")).all()
+        return connection.execute(
+            text("SELECT finding_id, actor, field, before, after FROM review_events ORDER BY id")
+        ).all()
 
 
 REWRITES = [
@@ -68,8 +74,8 @@ def test_truncate_is_refused_on_postgresql(history):
 
 def test_the_orm_cannot_change_an_event_either(history):
     """The review service refuses an ORM update before it reaches the database; the database refuses the rest."""
-    import server.reviews.service  # noqa: F401  (registers the ORM guard, as the app does)
-    from server.errors import BadInput
+    import iiw.server.reviews.service  # noqa: F401  (registers the ORM guard, as the app does)
+    from iiw.server.errors import BadInput
 
     engine, _, _ = history
     with pytest.raises(BadInput, match="append-only"):

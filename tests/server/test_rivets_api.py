@@ -1,15 +1,16 @@
 """Rivets as entities: an ingest with the IIW detector stores the rivets it sees, localized in the world, and
 the API lists them per flight and run and serves one with its sightings."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from sqlalchemy import func, select
 
-from pipelines.sample import generate_flight
-from server.db import make_engine, session_factory
-from server.models import Rivet, RivetSighting
-from server.runs.pipeline import PipelineChoice
+from iiw.pipelines.sample import generate_flight
+from iiw.server.db import make_engine, session_factory
+from iiw.server.models import Rivet, RivetSighting
+from iiw.server.runs.pipeline import PipelineChoice
 from tests.support import api_client, ingest_into
 
 
@@ -23,8 +24,9 @@ def iiw_flight(migrated_settings, tiny_recording):
 
 def test_ingest_stores_rivets_at_their_ground_truth_positions_and_the_api_serves_them(iiw_flight):
     settings, flight_id, engine = iiw_flight
-    truth = np.array([r["position"] for r in generate_flight(trajectory="line", seed=1, frames=3)
-                      .ground_truth["rivets"]])
+    truth = np.array(
+        [r["position"] for r in generate_flight(trajectory="line", seed=1, frames=3).ground_truth["rivets"]]
+    )
     with session_factory(engine)() as session:
         stored = session.scalar(select(func.count(Rivet.id)).where(Rivet.flight_id == flight_id))
         sightings = session.scalar(select(func.count(RivetSighting.id)))
@@ -60,7 +62,7 @@ def test_a_baseline_ingest_has_no_rivets(own_flight):
 def test_the_rivets_migration_goes_down_and_up_again(migrated_settings):
     from sqlalchemy import inspect
 
-    from server.db import current_revision, downgrade, upgrade
+    from iiw.server.db import current_revision, downgrade, upgrade
 
     url = migrated_settings.resolved_database_url
     downgrade(url, "0002")

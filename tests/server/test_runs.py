@@ -1,4 +1,5 @@
 """Processing runs: the migration that gives existing flights their run 1, and runs through the services."""
+
 from __future__ import annotations
 
 import json
@@ -11,17 +12,17 @@ import numpy as np
 import pytest
 from sqlalchemy import func, inspect, select, text
 
-from pipelines.recordings import open_recording
-from server.config import Settings
-from server.db import downgrade, make_engine, session_factory, upgrade
-from server.errors import BadInput, NotFound
-from server.findings.service import list_findings
-from server.flights.ingest import ingest_recording
-from server.models import Detection, Finding, Flight, ProcessingRun
-from server.models import Frame as FrameRow
-from server.runs.compare import compare_runs
-from server.runs.pipeline import PipelineChoice
-from server.runs.process import execute_run, start_run
+from iiw.pipelines.recordings import open_recording
+from iiw.server.config import Settings
+from iiw.server.db import downgrade, make_engine, session_factory, upgrade
+from iiw.server.errors import BadInput, NotFound
+from iiw.server.findings.service import list_findings
+from iiw.server.flights.ingest import ingest_recording
+from iiw.server.models import Detection, Finding, Flight, ProcessingRun
+from iiw.server.models import Frame as FrameRow
+from iiw.server.runs.compare import compare_runs
+from iiw.server.runs.pipeline import PipelineChoice
+from iiw.server.runs.process import execute_run, start_run
 from tests.conftest import DATABASES
 from tests.support import api_client, wait_for
 
@@ -29,8 +30,8 @@ _ROWS = [
     "INSERT INTO structures (id, kind, identifier, created_at) VALUES (1, 'aircraft', 'N1', '2026-12-13 00:00:00')",
     "INSERT INTO flights (id, name, structure_id, source_path, source_format, status, frame_count, artefact_dir, "
     "pipeline, fusion_gate_m, created_at) VALUES (7, 'old', 1, '/r', 'native', 'complete', 1, 'flights/x', "
-    "'{\"detector\": {\"name\": \"baseline\"}}', 0.15, '2026-12-13 00:00:00')",
-    "INSERT INTO frames (id, flight_id, \"index\", timestamp, body_to_world, colour_path) "
+    '\'{"detector": {"name": "baseline"}}\', 0.15, \'2026-12-13 00:00:00\')',
+    'INSERT INTO frames (id, flight_id, "index", timestamp, body_to_world, colour_path) '
     "VALUES (3, 7, 0, 0.0, '[]', 'f.jpg')",
     "INSERT INTO detections (id, frame_id, detector, params, kind, confidence, x0, y0, x1, y1, mask_png, truncated) "
     "VALUES (5, 3, 'baseline', '{}', 'crack', 0.9, 0, 0, 2, 2, :png, false)",
@@ -71,7 +72,7 @@ EMPHASIS = ({"name": "high_frequency_emphasis", "params": {"high_pass_gain": 3.0
 @pytest.fixture(scope="module")
 def small_flight(tmp_path_factory) -> tuple[Settings, int]:
     """(settings, flight id): a 3-frame sample flight ingested into its own database, which these tests change."""
-    from server.cli_commands import write_sample_flight
+    from iiw.server.cli_commands import write_sample_flight
 
     root = tmp_path_factory.mktemp("runs")
     recording = write_sample_flight(root / "rec", trajectory="line", seed=0, frames=3, layout="native")
@@ -101,8 +102,9 @@ def test_a_run_keeps_its_provenance_and_becomes_the_flights_default_findings(sma
     settings, flight_id = small_flight
     number = _reprocess(settings, flight_id, PipelineChoice(chain=EMPHASIS, params={"min_confidence": 0.4}))
     with _factory(settings)() as session:
-        run = session.scalar(select(ProcessingRun).where(ProcessingRun.flight_id == flight_id,
-                                                         ProcessingRun.number == number))
+        run = session.scalar(
+            select(ProcessingRun).where(ProcessingRun.flight_id == flight_id, ProcessingRun.number == number)
+        )
         assert number >= 2 and run.status == "complete" and run.frames_done == run.frame_count == 3
         (step,) = run.pipeline["filters"]
         assert step["name"] == "high_frequency_emphasis" and step["params"]["high_pass_gain"] == 3.0
@@ -116,7 +118,8 @@ def test_a_run_keeps_its_provenance_and_becomes_the_flights_default_findings(sma
         first = list_findings(session, flight_id=flight_id, run=1)
         assert first and {f.run.number for f in first} == {1}
         assert session.scalar(select(func.count(Finding.id)).where(Finding.flight_id == flight_id)) >= len(first) + len(
-            latest)
+            latest
+        )
 
 
 def test_a_stereo_chain_on_a_mono_flight_is_refused_before_a_run_starts(small_flight):
@@ -133,7 +136,9 @@ def test_a_failing_run_is_marked_failed_and_keeps_nothing(small_flight):
     settings, flight_id = small_flight
     with _factory(settings)() as session:
         before = list_findings(session, flight_id=flight_id)
-        frame = session.scalars(select(FrameRow).where(FrameRow.flight_id == flight_id).order_by(FrameRow.index)).all()[-1]
+        frame = session.scalars(select(FrameRow).where(FrameRow.flight_id == flight_id).order_by(FrameRow.index)).all()[
+            -1
+        ]
         stored = settings.data_dir / frame.colour_path
     original = stored.read_bytes()
     stored.unlink()  # the last stored image goes missing: the run fails after processing the others
@@ -143,8 +148,9 @@ def test_a_failing_run_is_marked_failed_and_keeps_nothing(small_flight):
     finally:
         stored.write_bytes(original)
     with _factory(settings)() as session:
-        failed = session.scalars(select(ProcessingRun).where(ProcessingRun.flight_id == flight_id)
-                                 .order_by(ProcessingRun.number.desc())).first()
+        failed = session.scalars(
+            select(ProcessingRun).where(ProcessingRun.flight_id == flight_id).order_by(ProcessingRun.number.desc())
+        ).first()
         assert failed.status == "failed" and "stored image is missing" in failed.error
         assert failed.frames_done == 2 and not failed.detections and not failed.findings
         assert [f.id for f in list_findings(session, flight_id=flight_id)] == [f.id for f in before]
@@ -172,7 +178,7 @@ def test_comparing_runs_matches_findings_by_position(small_flight):
         # Checked by brute force: a finding with no stricter finding within the gate is lost, and no lost and
         # gained findings were left apart that could have been paired.
         distances = np.linalg.norm(_positions(baseline)[:, None] - _positions(stricter)[None], axis=2)
-        alone = {f.id for f, row in zip(baseline, distances) if not (row <= gate).any()}
+        alone = {f.id for f, row in zip(baseline, distances, strict=False) if not (row <= gate).any()}
         assert alone and alone <= {f.id for f in result.lost}
         for lost in result.lost:
             assert all(np.linalg.norm(_positions([lost]) - _positions([g])) > gate for g in result.gained)
@@ -184,17 +190,25 @@ def test_comparing_runs_matches_findings_by_position(small_flight):
 def test_the_api_starts_a_run_shows_its_progress_and_compares_it(small_flight):
     settings, flight_id = small_flight
     with api_client(settings) as client:
-        saved = client.put(f"/api/flights/{flight_id}/default-chain",
-                           json={"chain": [{"name": "unsharp_mask", "params": {"amount": 2}}]})
+        saved = client.put(
+            f"/api/flights/{flight_id}/default-chain",
+            json={"chain": [{"name": "unsharp_mask", "params": {"amount": 2}}]},
+        )
         assert saved.status_code == 200, saved.text
-        assert saved.json()["chain"] == [{"name": "unsharp_mask",
-                                          "params": {"amount": 2.0, "radius_px": 2.0, "threshold": 0.0}}]
+        assert saved.json()["chain"] == [
+            {"name": "unsharp_mask", "params": {"amount": 2.0, "radius_px": 2.0, "threshold": 0.0}}
+        ]
         started = client.post(f"/api/flights/{flight_id}/runs", json={"params": {"min_confidence": 0.5}})
         assert started.status_code == 202, started.text
         number = started.json()["number"]
         assert started.json()["frame_count"] == 3
-        done = wait_for(lambda: (lambda r: r if r["status"] != "running" else None)(
-            client.get(f"/api/flights/{flight_id}/runs/{number}").json()), timeout_s=120, what="the run to finish")
+        done = wait_for(
+            lambda: (lambda r: r if r["status"] != "running" else None)(
+                client.get(f"/api/flights/{flight_id}/runs/{number}").json()
+            ),
+            timeout_s=120,
+            what="the run to finish",
+        )
         assert done["status"] == "complete" and done["frames_done"] == 3, done
         # No chain in the request: the flight's saved default was used.
         assert [s["name"] for s in done["pipeline"]["filters"]] == ["unsharp_mask"]
@@ -209,32 +223,59 @@ def test_the_api_starts_a_run_shows_its_progress_and_compares_it(small_flight):
         assert len(body["matched"]) + len(body["lost"]) == len(first)
         assert len(body["matched"]) + len(body["gained"]) == len(latest)
         assert client.get(f"/api/flights/{flight_id}/runs/99").status_code == 404
-        bad = client.post(f"/api/flights/{flight_id}/runs",
-                          json={"chain": [{"name": "clahe", "params": {"clip_limit": 0}}]})
-        assert bad.status_code == 422 and "clip_limit" in bad.json()["detail"] and "range 1.0 to 40.0" in bad.json()[
-            "detail"]
+        bad = client.post(
+            f"/api/flights/{flight_id}/runs", json={"chain": [{"name": "clahe", "params": {"clip_limit": 0}}]}
+        )
+        assert (
+            bad.status_code == 422
+            and "clip_limit" in bad.json()["detail"]
+            and "range 1.0 to 40.0" in bad.json()["detail"]
+        )
 
 
 def _run_iiw(*args: str, settings: Settings) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if not k.startswith("IIW_")}
     env["IIW_DATA_DIR"] = str(settings.data_dir)
     env["IIW_DATABASE_URL"] = settings.resolved_database_url
-    return subprocess.run([sys.executable, "-m", "server.cli", *args], capture_output=True, text=True, env=env,
-                          timeout=600, cwd=Path(__file__).resolve().parents[2])
+    return subprocess.run(
+        [sys.executable, "-m", "iiw.server.cli", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+        cwd=Path(__file__).resolve().parents[2],
+    )
 
 
 def test_cli_process_and_compare(small_flight):
     settings, flight_id = small_flight
-    processed = _run_iiw("process", str(flight_id), "--filter", "clahe", "--param", "clip_limit=3",
-                         "--filter", "high_frequency_emphasis", "--param", "high_pass_gain=2.5",
-                         "--detector", "baseline", "--param", "min_confidence=0.45", settings=settings)
+    processed = _run_iiw(
+        "process",
+        str(flight_id),
+        "--filter",
+        "clahe",
+        "--param",
+        "clip_limit=3",
+        "--filter",
+        "high_frequency_emphasis",
+        "--param",
+        "high_pass_gain=2.5",
+        "--detector",
+        "baseline",
+        "--param",
+        "min_confidence=0.45",
+        settings=settings,
+    )
     assert processed.returncode == 0, processed.stderr
     number = int(processed.stdout.strip())
     with _factory(settings)() as session:
-        run = session.scalar(select(ProcessingRun).where(ProcessingRun.flight_id == flight_id,
-                                                         ProcessingRun.number == number))
-        assert [(s["name"], s["params"].get("clip_limit", s["params"].get("high_pass_gain")))
-                for s in run.pipeline["filters"]] == [("clahe", 3.0), ("high_frequency_emphasis", 2.5)]
+        run = session.scalar(
+            select(ProcessingRun).where(ProcessingRun.flight_id == flight_id, ProcessingRun.number == number)
+        )
+        assert [
+            (s["name"], s["params"].get("clip_limit", s["params"].get("high_pass_gain")))
+            for s in run.pipeline["filters"]
+        ] == [("clahe", 3.0), ("high_frequency_emphasis", 2.5)]
         assert run.pipeline["detector"]["params"]["min_confidence"] == 0.45
         expected = compare_runs(session, flight=run.flight, base=1, other=number)
     compared = _run_iiw("compare", str(flight_id), "1", str(number), "--format", "json", settings=settings)
@@ -247,12 +288,15 @@ def test_cli_process_and_compare(small_flight):
     assert "clahe > high_frequency_emphasis | baseline" in listed.stdout
 
 
-@pytest.mark.parametrize("args, message", [
-    (("--param", "x=1"), "--param x=1 must follow the --filter or --detector"),
-    (("--filter", "clahe", "--param", "clip_limit=99"), "clip_limit: Input should be less than or equal to 40"),
-    (("--filter", "sharpen"), "no filter named 'sharpen'"),
-    (("--detector", "baseline", "--param", "nonsense"), "--param expects key=value"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("--param", "x=1"), "--param x=1 must follow the --filter or --detector"),
+        (("--filter", "clahe", "--param", "clip_limit=99"), "clip_limit: Input should be less than or equal to 40"),
+        (("--filter", "sharpen"), "no filter named 'sharpen'"),
+        (("--detector", "baseline", "--param", "nonsense"), "--param expects key=value"),
+    ],
+)
 def test_cli_process_errors_are_one_line(small_flight, args, message):
     settings, flight_id = small_flight
     result = _run_iiw("process", str(flight_id), *args, settings=settings)
@@ -261,7 +305,7 @@ def test_cli_process_errors_are_one_line(small_flight, args, message):
 
 
 def test_matching_by_position_is_one_to_one_closest_first_and_within_class():
-    from server.runs.compare import match_by_position
+    from iiw.server.runs.compare import match_by_position
 
     def finding(x: float, kind: str = "crack") -> Finding:
         return Finding(kind=kind, x=x, y=0.0, z=0.0)

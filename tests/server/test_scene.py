@@ -1,4 +1,5 @@
 """The per-flight viser scene: what it holds, and that a client reaches it directly and through the app's proxy."""
+
 from __future__ import annotations
 
 import math
@@ -9,10 +10,10 @@ import pytest
 import viser
 from websockets.sync.client import connect
 
-from server.errors import Conflict, NotFound
-from server.frames.storage import FlightStore
-from server.models import Flight
-from server.scene.service import FRUSTUM_COUNT, SceneServers, load_scene_content
+from iiw.server.errors import Conflict, NotFound
+from iiw.server.frames.storage import FlightStore
+from iiw.server.models import Flight
+from iiw.server.scene.service import FRUSTUM_COUNT, SceneServers, load_scene_content
 from tests.support import api_client
 
 VISER_PROTOCOL = f"viser-v{viser.__version__}"
@@ -48,7 +49,7 @@ def test_frustums_sit_on_the_camera_poses(flight, scene):
     shown = flight.frames[::step]
     assert len(opened.frustums) == len(shown)
     camera_to_body = np.array(flight.camera.camera_to_body)
-    for handle, frame in zip(opened.frustums, shown):
+    for handle, frame in zip(opened.frustums, shown, strict=False):
         camera_to_world = np.array(frame.body_to_world) @ camera_to_body
         np.testing.assert_allclose(handle.position, camera_to_world[:3, 3], atol=1e-9)
         rotation = viser.transforms.SO3(np.asarray(handle.wxyz)).as_matrix()
@@ -112,7 +113,7 @@ def test_a_flight_that_is_not_complete_has_no_scene(tmp_path):
 
 
 def test_a_review_recolours_its_marker_and_the_filters_hide_markers(flight, scene):
-    from server.scene.service import STATUS_COLOURS
+    from iiw.server.scene.service import STATUS_COLOURS
 
     _, opened = scene
     finding = max(flight.findings, key=lambda f: f.confidence)
@@ -126,7 +127,9 @@ def test_a_review_recolours_its_marker_and_the_filters_hide_markers(flight, scen
     opened.shown.min_confidence = finding.confidence + 1e-9
     opened.apply_filter()
     assert not opened.markers[finding.id].visible
-    assert all(opened.markers[i].visible == (m.confidence >= finding.confidence + 1e-9) for i, m in opened.facts.items())
+    assert all(
+        opened.markers[i].visible == (m.confidence >= finding.confidence + 1e-9) for i, m in opened.facts.items()
+    )
     opened.shown.min_confidence = 0.0
     opened.apply_filter()
     opened.restyle(finding.id, status=finding.status)

@@ -1,6 +1,7 @@
 """Secrets never reach the logs: a real `iiw serve` process (its uvicorn and application logs, stdout and stderr)
 and the CLI, driven through sign-in, failed sign-in, API use, sign-out and errors, on SQLite and PostgreSQL (with a
 password in the database URL). None of the passwords, session tokens, CSRF tokens or the database password appear."""
+
 from __future__ import annotations
 
 import logging
@@ -31,8 +32,14 @@ def test_no_secret_appears_in_any_log(migrated_settings, tmp_path):
     env.update(IIW_DATA_DIR=str(migrated_settings.data_dir), IIW_DATABASE_URL=url, PYTHONUNBUFFERED="1")
 
     def cli(*args: str) -> str:
-        done = subprocess.run([sys.executable, "-m", "server.cli", *args], env=env, cwd=ROOT, capture_output=True,
-                              text=True, timeout=120)
+        done = subprocess.run(
+            [sys.executable, "-m", "iiw.server.cli", *args],
+            env=env,
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert done.returncode == 0, done.stderr
         return done.stdout + done.stderr
 
@@ -40,8 +47,13 @@ def test_no_secret_appears_in_any_log(migrated_settings, tmp_path):
     port = free_port()
     server_log = tmp_path / "serve.log"
     with open(server_log, "w") as sink:
-        server = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--port", str(port)], env=env, cwd=ROOT,
-                                  stdout=sink, stderr=subprocess.STDOUT)
+        server = subprocess.Popen(
+            [sys.executable, "-m", "iiw.server.cli", "serve", "--port", str(port)],
+            env=env,
+            cwd=ROOT,
+            stdout=sink,
+            stderr=subprocess.STDOUT,
+        )
     try:
         base = f"http://127.0.0.1:{port}"
         wait_for(lambda: console_answers(base), timeout_s=120, what="iiw serve to answer")
@@ -76,8 +88,11 @@ def test_no_secret_appears_even_in_debug_logs(migrated_settings, caplog):
         for logger in uvicorn_loggers:
             logger.removeHandler(caplog.handler)
     # httpx/httpcore are this test's own client, tracing its requests; everything else is the server.
-    logged = "\n".join(f"{record.name}: {record.getMessage()}" for record in caplog.records
-                       if not record.name.startswith(("httpx", "httpcore")))
+    logged = "\n".join(
+        f"{record.name}: {record.getMessage()}"
+        for record in caplog.records
+        if not record.name.startswith(("httpx", "httpcore"))
+    )
     assert "/api/auth/login" in logged, "uvicorn's access log was captured"
     leaked = [secret for secret in secrets if secret in logged]
     assert not leaked, f"secrets in the logs: {leaked}"

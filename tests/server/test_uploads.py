@@ -1,5 +1,6 @@
 """POST /api/uploads with real archives of a rendered recording, and with hostile archives built here: each trick is
 refused with one clear 4xx naming it, and nothing is left behind (no flight, no staging folder, no file outside)."""
+
 from __future__ import annotations
 
 import io
@@ -14,9 +15,9 @@ from pathlib import Path
 import pytest
 from sqlalchemy import func, select
 
-from server.config import Settings
-from server.db import make_engine, upgrade
-from server.models import Flight, Frame
+from iiw.server.config import Settings
+from iiw.server.db import make_engine, upgrade
+from iiw.server.models import Flight, Frame
 from tests.support import api_client
 
 UPLOAD_LIMIT = 8 << 20
@@ -24,10 +25,11 @@ UPLOAD_LIMIT = 8 << 20
 
 @pytest.fixture(scope="module")
 def small_recording(tmp_path_factory) -> Path:
-    from server.cli_commands import write_sample_flight
+    from iiw.server.cli_commands import write_sample_flight
 
-    return write_sample_flight(tmp_path_factory.mktemp("upload") / "panel-upload", trajectory="line", seed=3,
-                               frames=3, layout="native")
+    return write_sample_flight(
+        tmp_path_factory.mktemp("upload") / "panel-upload", trajectory="line", seed=3, frames=3, layout="native"
+    )
 
 
 def zip_of(folder: Path) -> bytes:
@@ -79,8 +81,9 @@ def zip_symlink(name: str, target: str) -> bytes:
 
 
 def post(client, body: bytes, **params):
-    return client.post("/api/uploads", content=body, params=params,
-                       headers={"Content-Type": "application/octet-stream"})
+    return client.post(
+        "/api/uploads", content=body, params=params, headers={"Content-Type": "application/octet-stream"}
+    )
 
 
 def leftovers(settings: Settings) -> list[Path]:
@@ -109,8 +112,9 @@ def test_an_uploaded_archive_becomes_a_flight_with_every_frame(migrated_settings
         assert detail["status"] == "complete"
     engine = make_engine(migrated_settings.resolved_database_url)
     with engine.connect() as connection:
-        frames = connection.scalar(select(func.count()).select_from(Frame).where(
-            Frame.flight_id == uploaded["flight_id"]))
+        frames = connection.scalar(
+            select(func.count()).select_from(Frame).where(Frame.flight_id == uploaded["flight_id"])
+        )
         source = connection.scalar(select(Flight.source_path).where(Flight.id == uploaded["flight_id"]))
     engine.dispose()
     assert frames == 3
@@ -129,8 +133,14 @@ def hostile_settings(tmp_path_factory) -> Settings:
     root = tmp_path_factory.mktemp("hostile")
     url = f"sqlite:///{root / 'iiw.sqlite3'}"
     upgrade(url)
-    return Settings(data_dir=root / "data", database_url=url, upload_max_bytes=UPLOAD_LIMIT,
-                    upload_max_extracted_bytes=64 << 20, upload_max_files=50, upload_max_ratio=5.0)
+    return Settings(
+        data_dir=root / "data",
+        database_url=url,
+        upload_max_bytes=UPLOAD_LIMIT,
+        upload_max_extracted_bytes=64 << 20,
+        upload_max_files=50,
+        upload_max_ratio=5.0,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -141,31 +151,52 @@ def hostile_client(hostile_settings):
 
 ZERO_BLOCK = bytes(6 << 20)
 HOSTILE = {
-    "parent traversal": (lambda: tar_with(tar_member("rec/../../escaped.txt"), data={"rec/../../escaped.txt": b"x"}),
-                         422, "climbs out of the archive"),
+    "parent traversal": (
+        lambda: tar_with(tar_member("rec/../../escaped.txt"), data={"rec/../../escaped.txt": b"x"}),
+        422,
+        "climbs out of the archive",
+    ),
     "zip traversal": (lambda: zip_with([("../escaped.txt", b"x")]), 422, "climbs out of the archive"),
-    "absolute path": (lambda: tar_with(tar_member("/tmp/iiw-escaped.txt"), data={"/tmp/iiw-escaped.txt": b"x"}),
-                      422, "absolute path"),
+    "absolute path": (
+        lambda: tar_with(tar_member("/tmp/iiw-escaped.txt"), data={"/tmp/iiw-escaped.txt": b"x"}),
+        422,
+        "absolute path",
+    ),
     "zip absolute path": (lambda: zip_with([(zipfile.ZipInfo("/tmp/iiw-escaped.txt"), b"x")]), 422, "absolute path"),
     "windows path": (lambda: zip_with([(zipfile.ZipInfo("rec\\..\\escaped.txt"), b"x")]), 422, "Windows path"),
-    "tar symlink": (lambda: tar_with(tar_member("rec/link", tarfile.SYMTYPE, linkname="/etc/passwd")),
-                    422, "is a symbolic link"),
+    "tar symlink": (
+        lambda: tar_with(tar_member("rec/link", tarfile.SYMTYPE, linkname="/etc/passwd")),
+        422,
+        "is a symbolic link",
+    ),
     "zip symlink": (lambda: zip_symlink("rec/link", "/etc/passwd"), 422, "is a symbolic link"),
-    "hard link": (lambda: tar_with(tar_member("rec/link", tarfile.LNKTYPE, linkname="/etc/passwd")),
-                  422, "is a hard link"),
-    "device file": (lambda: tar_with(tar_member("rec/null", tarfile.CHRTYPE, devmajor=1, devminor=3)),
-                    422, "is a device file"),
+    "hard link": (
+        lambda: tar_with(tar_member("rec/link", tarfile.LNKTYPE, linkname="/etc/passwd")),
+        422,
+        "is a hard link",
+    ),
+    "device file": (
+        lambda: tar_with(tar_member("rec/null", tarfile.CHRTYPE, devmajor=1, devminor=3)),
+        422,
+        "is a device file",
+    ),
     "fifo": (lambda: tar_with(tar_member("rec/pipe", tarfile.FIFOTYPE)), 422, "is a FIFO"),
-    "duplicate member": (lambda: tar_with(tar_member("rec/a.txt"), tar_member("rec/a.txt"),
-                                          data={"rec/a.txt": b"x"}), 422, "twice"),
+    "duplicate member": (
+        lambda: tar_with(tar_member("rec/a.txt"), tar_member("rec/a.txt"), data={"rec/a.txt": b"x"}),
+        422,
+        "twice",
+    ),
     "zip bomb": (lambda: zip_with([("rec/zeros.bin", ZERO_BLOCK)]), 413, "decompression bomb"),
     "tar.gz bomb": (lambda: _gz_tar_of_zeros(), 413, "decompression bomb"),
     "too many files": (lambda: zip_with([(f"rec/{i}.txt", b"x") for i in range(60)]), 413, "more than 50 files"),
     "not an archive": (lambda: b"this is not an archive, just text" * 10, 422, "not a zip or tar archive"),
     "truncated zip": (lambda: zip_with([("rec/a.bin", bytes(range(256)) * 400)])[:-200], 422, "not a zip or tar"),
     "empty body": (lambda: b"", 422, "the upload is empty"),
-    "archive without a recording": (lambda: zip_with([("notes/readme.txt", b"hello")]), 422,
-                                    "the archive's notes: is not a recognisable recording"),
+    "archive without a recording": (
+        lambda: zip_with([("notes/readme.txt", b"hello")]),
+        422,
+        "the archive's notes: is not a recognisable recording",
+    ),
 }
 
 
@@ -199,8 +230,9 @@ def test_a_body_over_the_size_limit_is_refused_before_it_is_read(hostile_client,
     assert leftovers(hostile_settings) == []
 
 
-def test_a_damaged_frame_inside_a_good_archive_names_it_and_keeps_nothing(hostile_client, hostile_settings,
-                                                                          small_recording, tmp_path):
+def test_a_damaged_frame_inside_a_good_archive_names_it_and_keeps_nothing(
+    hostile_client, hostile_settings, small_recording, tmp_path
+):
     damaged = tmp_path / small_recording.name
     shutil.copytree(small_recording, damaged)
     last = sorted((damaged / "depth").iterdir())[-1]
@@ -218,12 +250,14 @@ def test_a_damaged_frame_inside_a_good_archive_names_it_and_keeps_nothing(hostil
 
 def test_a_chunked_body_is_counted_as_it_arrives(hostile_client, hostile_settings):
     """Without a Content-Length the limit still holds: the body is counted while it streams in."""
+
     def chunks():
         for _ in range(UPLOAD_LIMIT // (1 << 20) + 2):
             yield bytes(1 << 20)
 
-    response = hostile_client.post("/api/uploads", content=chunks(),
-                                   headers={"Content-Type": "application/octet-stream"})
+    response = hostile_client.post(
+        "/api/uploads", content=chunks(), headers={"Content-Type": "application/octet-stream"}
+    )
     assert response.status_code == 413 and "passed the limit" in response.json()["detail"], response.text
     assert leftovers(hostile_settings) == []
 
@@ -238,7 +272,7 @@ def test_only_a_lead_may_upload(hostile_settings, small_recording):
 
 
 def test_staging_folders_of_killed_uploads_are_swept_once_stale(hostile_client, hostile_settings):
-    from server.flights.ingest import STALE_PARTIAL_S
+    from iiw.server.flights.ingest import STALE_PARTIAL_S
 
     uploads = hostile_settings.data_dir / "uploads"
     stale, recent = uploads / "killed-long-ago.partial", uploads / "still-arriving.partial"

@@ -1,2 +1,3 @@
 """The IIW surface crack detector of Siegel and Gunatilake (1997), section V.C; importing it registers 'iiw'."""
-from pipelines.detect.iiw import detector  # noqa: F401
+
+from iiw.pipelines.detect.iiw import detector  # noqa: F401

@@ -4,6 +4,7 @@ The paper's net has 6 inputs, one hidden layer of 4 sigmoid units and one sigmoi
 trains the extended net (more inputs, a hidden layer of 12) on the extended features. Inputs are standardised
 with the training set's mean and spread, kept with the weights. Numpy only: a training run takes a minute or two.
 """
+
 from __future__ import annotations
 
 import json
@@ -12,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipelines.errors import PipelineError
+from iiw.pipelines.errors import PipelineError
 
 WEIGHTS_PATH = Path(__file__).with_name("classifier_weights.json")
 
@@ -39,18 +40,40 @@ class Net:
         return _sigmoid(hidden @ self.w2 + self.b2)
 
     def to_json(self) -> dict:
-        return {"features": list(self.features), "w1": self.w1.tolist(), "b1": self.b1.tolist(),
-                "w2": self.w2.tolist(), "b2": float(self.b2), "mean": self.mean.tolist(), "scale": self.scale.tolist()}
+        return {
+            "features": list(self.features),
+            "w1": self.w1.tolist(),
+            "b1": self.b1.tolist(),
+            "w2": self.w2.tolist(),
+            "b2": float(self.b2),
+            "mean": self.mean.tolist(),
+            "scale": self.scale.tolist(),
+        }
 
     @classmethod
     def from_json(cls, data: dict) -> Net:
-        return cls(tuple(data["features"]), np.array(data["w1"]), np.array(data["b1"]), np.array(data["w2"]),
-                   float(data["b2"]), np.array(data["mean"]), np.array(data["scale"]))
+        return cls(
+            tuple(data["features"]),
+            np.array(data["w1"]),
+            np.array(data["b1"]),
+            np.array(data["w2"]),
+            float(data["b2"]),
+            np.array(data["mean"]),
+            np.array(data["scale"]),
+        )
 
 
 def train(
-    x: np.ndarray, y: np.ndarray, *, features: tuple[str, ...], hidden: int, epochs: int = 1000,
-    learning_rate: float = 0.5, momentum: float = 0.9, seed: int = 0, sample_weight: np.ndarray | None = None,
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    features: tuple[str, ...],
+    hidden: int,
+    epochs: int = 1000,
+    learning_rate: float = 0.5,
+    momentum: float = 0.9,
+    seed: int = 0,
+    sample_weight: np.ndarray | None = None,
 ) -> Net:
     """Backpropagation with momentum, full batch, on the cross-entropy of (N, F) rows `x` and (N,) 0/1 labels `y`.
 

@@ -6,6 +6,7 @@ classifier -> crack edges, filled across to the crack's dark pixels and grouped 
 sweep (a stack of images of one spot), the edges are found on the sweep's median image and lines that glint in
 some image of the sweep are scratches, not cracks.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,16 +17,16 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.ndimage import find_objects
 
-from pipelines.detect.iiw import sweep
-from pipelines.detect.iiw.classifier import load_net
-from pipelines.detect.iiw.features import EdgeSet, edge_features, surface_brightness
-from pipelines.detect.iiw.propagation import propagation_depth
-from pipelines.detect.iiw.rivets import Rivet, find_rivets, regions_of_interest
-from pipelines.detect.iiw.wavelets import WaveletScale, scale_edges, wavelet_transform
-from pipelines.detect.types import Detection
-from pipelines.errors import ParameterError, PipelineError
-from pipelines.params import slider
-from pipelines.registry import register
+from iiw.pipelines.detect.iiw import sweep
+from iiw.pipelines.detect.iiw.classifier import load_net
+from iiw.pipelines.detect.iiw.features import EdgeSet, edge_features, surface_brightness
+from iiw.pipelines.detect.iiw.propagation import propagation_depth
+from iiw.pipelines.detect.iiw.rivets import Rivet, find_rivets, regions_of_interest
+from iiw.pipelines.detect.iiw.wavelets import WaveletScale, scale_edges, wavelet_transform
+from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.errors import ParameterError, PipelineError
+from iiw.pipelines.params import slider
+from iiw.pipelines.registry import register
 
 # h0 and g0 have even length, so every scale from 2 on samples the image half a pixel right of and below each
 # pixel's centre; rivet centres, found at scale 2, are moved back by this much.
@@ -40,15 +41,20 @@ class IIWParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     scope: Literal["rivets", "image"] = Field(
-        "rivets", description="Search the regions around rivets (the paper's method, for riveted skins) or the "
+        "rivets",
+        description="Search the regions around rivets (the paper's method, for riveted skins) or the "
         "whole image (concrete, roads, unriveted skin)",
     )
     min_edge_length_px: float = slider(
         10.0, ge=2.0, le=200.0, step=1.0, unit="px", help="Edges with fewer pixels are dropped (rivet arcs and cracks)"
     )
     max_arc_fit_error_px: float = slider(
-        0.6, ge=0.05, le=5.0, step=0.05, unit="px", help="An edge is a rivet arc when its RMS distance from its "
-        "fitted circle is at most this",
+        0.6,
+        ge=0.05,
+        le=5.0,
+        step=0.05,
+        unit="px",
+        help="An edge is a rivet arc when its RMS distance from its fitted circle is at most this",
     )
     min_rivet_radius_px: float = slider(1.0, ge=0.5, le=100.0, step=0.5, unit="px", help="Smallest rivet head radius")
     max_rivet_radius_px: float = slider(15.0, ge=1.0, le=300.0, step=0.5, unit="px", help="Largest rivet head radius")
@@ -56,15 +62,27 @@ class IIWParams(BaseModel):
         80.0, ge=5.0, le=1000.0, step=5.0, unit="px", help="Each region of interest spans +- this around a rivet centre"
     )
     max_link_angle_deg: float = slider(
-        60.0, ge=1.0, le=90.0, step=1.0, unit="deg", help="Neighbouring edge points join one edge when their "
-        "gradient angles differ by less than this",
+        60.0,
+        ge=1.0,
+        le=90.0,
+        step=1.0,
+        unit="deg",
+        help="Neighbouring edge points join one edge when their gradient angles differ by less than this",
     )
     threshold_percentile: float = slider(
-        90.0, ge=50.0, le=99.9, step=0.5, unit="%", help="Edge points are the wavelet modulus maxima above this "
-        "percentile of each scale's magnitude histogram",
+        90.0,
+        ge=50.0,
+        le=99.9,
+        step=0.5,
+        unit="%",
+        help="Edge points are the wavelet modulus maxima above this percentile of each scale's magnitude histogram",
     )
     hysteresis_fraction: float = slider(
-        0.5, ge=0.1, le=1.0, step=0.05, help="Weaker modulus maxima down to this fraction of the threshold extend "
+        0.5,
+        ge=0.1,
+        le=1.0,
+        step=0.05,
+        help="Weaker modulus maxima down to this fraction of the threshold extend "
         "an edge that reaches the threshold (1: no hysteresis, as in the paper)",
     )
     classifier: Literal["paper", "extended"] = Field(
@@ -74,11 +92,19 @@ class IIWParams(BaseModel):
         0.5, ge=0.0, le=1.0, step=0.01, help="Edges the classifier rates at least this likely to be cracks are cracks"
     )
     max_crack_width_px: float = slider(
-        7.0, ge=1.0, le=40.0, step=1.0, unit="px", help="Dark pixels between a crack's two edges up to this far "
-        "apart are filled in as crack",
+        7.0,
+        ge=1.0,
+        le=40.0,
+        step=1.0,
+        unit="px",
+        help="Dark pixels between a crack's two edges up to this far apart are filled in as crack",
     )
     glint_ratio: float = slider(
-        1.2, ge=1.0, le=5.0, step=0.05, help="With a light sweep: a line whose pixels shine this many times their "
+        1.2,
+        ge=1.0,
+        le=5.0,
+        step=0.05,
+        help="With a light sweep: a line whose pixels shine this many times their "
         "median brightness in the brightest image glints, so it is a scratch",
     )
 
@@ -114,7 +140,8 @@ def grey_stack(image: np.ndarray) -> np.ndarray:
         image = image[None]
     if not (image.ndim == 3 or (image.ndim == 4 and image.shape[3] == 3)):
         raise ParameterError(
-            f"detector 'iiw': image must be (H, W), (H, W, 3) or a sweep (N, H, W[, 3]), not {image.shape}")
+            f"detector 'iiw': image must be (H, W), (H, W, 3) or a sweep (N, H, W[, 3]), not {image.shape}"
+        )
     scale = np.float32(1.0 if image.dtype == np.uint8 else 255.0 / 65535.0)
     stack = image.astype(np.float32) * scale
     if stack.ndim == 4:
@@ -125,9 +152,13 @@ def grey_stack(image: np.ndarray) -> np.ndarray:
 def rivets_in(scales: list[WaveletScale], params: IIWParams) -> list[Rivet]:
     """Rivets found on scale 2 of a wavelet transform, centres in image pixels."""
     found = find_rivets(
-        scales[1], min_edge_length_px=params.min_edge_length_px, max_arc_fit_error_px=params.max_arc_fit_error_px,
-        min_radius_px=params.min_rivet_radius_px, max_radius_px=params.max_rivet_radius_px,
-        percentile=params.threshold_percentile, max_link_angle_deg=params.max_link_angle_deg,
+        scales[1],
+        min_edge_length_px=params.min_edge_length_px,
+        max_arc_fit_error_px=params.max_arc_fit_error_px,
+        min_radius_px=params.min_rivet_radius_px,
+        max_radius_px=params.max_rivet_radius_px,
+        percentile=params.threshold_percentile,
+        max_link_angle_deg=params.max_link_angle_deg,
     )
     return [Rivet(r.x - _SCALE_2_SHIFT_PX, r.y - _SCALE_2_SHIFT_PX, r.radius, r.arcs, r.pixels) for r in found]
 
@@ -157,7 +188,10 @@ def analyse(image: np.ndarray, params: IIWParams, *, classify: bool = True) -> A
     labels, counts, thresholds = [], [], []
     for scale in scales:
         scale_labels, count, threshold = scale_edges(
-            scale, percentile=params.threshold_percentile, max_angle_deg=params.max_link_angle_deg, region=region,
+            scale,
+            percentile=params.threshold_percentile,
+            max_angle_deg=params.max_link_angle_deg,
+            region=region,
             low_fraction=params.hysteresis_fraction,
         )
         labels.append(scale_labels)
@@ -170,16 +204,22 @@ def analyse(image: np.ndarray, params: IIWParams, *, classify: bool = True) -> A
     renumber = np.zeros(counts[0] + 1, dtype=np.int32)
     renumber[long_enough] = np.arange(1, int(long_enough.sum()) + 1)
     edges = EdgeSet(renumber[labels[0]], int(long_enough.sum()))
-    propagation = propagation_depth([edges.labels, labels[1], labels[2]], [edges.count, counts[1], counts[2]],
-                                    [s.angle for s in scales], max_angle_deg=params.max_link_angle_deg)
+    propagation = propagation_depth(
+        [edges.labels, labels[1], labels[2]],
+        [edges.count, counts[1], counts[2]],
+        [s.angle for s in scales],
+        max_angle_deg=params.max_link_angle_deg,
+    )
     extended = params.classifier == "extended"
     features = edge_features(edges, scales, thresholds, propagation, labels[1:], grey=grey, extended=extended)
     probability = np.zeros(edges.count)
     if classify and edges.count:
         net = load_net(params.classifier)
         if len(net.features) != features.shape[1]:
-            raise PipelineError(f"the shipped '{params.classifier}' IIW classifier takes {len(net.features)} "
-                                f"features, not {features.shape[1]}: retrain it (training/train_iiw_classifier.py)")
+            raise PipelineError(
+                f"the shipped '{params.classifier}' IIW classifier takes {len(net.features)} "
+                f"features, not {features.shape[1]}: retrain it (training/train_iiw_classifier.py)"
+            )
         probability = net.probability(features)
     return Analysis(grey, stack, rivets, region, edges, features, probability)
 
@@ -230,12 +270,19 @@ def detect_iiw(
     confidence, highest first.
     """
     params = IIWParams(
-        scope=scope, min_edge_length_px=min_edge_length_px, max_arc_fit_error_px=max_arc_fit_error_px,
-        min_rivet_radius_px=min_rivet_radius_px, max_rivet_radius_px=max_rivet_radius_px,
-        roi_offset_px=roi_offset_px, max_link_angle_deg=max_link_angle_deg,
-        threshold_percentile=threshold_percentile, hysteresis_fraction=hysteresis_fraction, classifier=classifier,
+        scope=scope,
+        min_edge_length_px=min_edge_length_px,
+        max_arc_fit_error_px=max_arc_fit_error_px,
+        min_rivet_radius_px=min_rivet_radius_px,
+        max_rivet_radius_px=max_rivet_radius_px,
+        roi_offset_px=roi_offset_px,
+        max_link_angle_deg=max_link_angle_deg,
+        threshold_percentile=threshold_percentile,
+        hysteresis_fraction=hysteresis_fraction,
+        classifier=classifier,
         classifier_threshold=classifier_threshold,
-        max_crack_width_px=max_crack_width_px, glint_ratio=glint_ratio,
+        max_crack_width_px=max_crack_width_px,
+        glint_ratio=glint_ratio,
     )
     stack = grey_stack(image)
     if stack.shape[1] < 2 or stack.shape[2] < 2:
@@ -255,6 +302,5 @@ def detect_iiw(
         if glints[line - 1]:
             continue
         x0, y0, x1, y1 = columns.start, rows.start, columns.stop, rows.stop
-        detections.append(Detection("crack", float(confidence[line]), (x0, y0, x1, y1),
-                                    lines[y0:y1, x0:x1] == line))
+        detections.append(Detection("crack", float(confidence[line]), (x0, y0, x1, y1), lines[y0:y1, x0:x1] == line))
     return sorted(detections, key=lambda d: d.confidence, reverse=True)

@@ -3,6 +3,7 @@
 Magnitudes are divided by their scale's histogram threshold, so a feature reads the same whatever the
 exposure and contrast of the photo (the paper worked on one camera under one light and needed no such care).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -10,15 +11,26 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pipelines.detect.iiw.propagation import Propagation
-from pipelines.detect.iiw.wavelets import WaveletScale
+from iiw.pipelines.detect.iiw.propagation import Propagation
+from iiw.pipelines.detect.iiw.wavelets import WaveletScale
 
 PAPER_FEATURES = (
-    "mean_magnitude", "propagation_depth", "linked_magnitude", "sign_sum_wx", "sign_sum_wy", "pixel_count",
+    "mean_magnitude",
+    "propagation_depth",
+    "linked_magnitude",
+    "sign_sum_wx",
+    "sign_sum_wy",
+    "pixel_count",
 )
 EXTENDED_FEATURES = PAPER_FEATURES + (
-    "line_depth", "coarse_to_fine_ratio", "log_pixel_count", "log_extent", "fill_ratio", "surface_level",
-    "dark_side_level", "orientation_coherence",
+    "line_depth",
+    "coarse_to_fine_ratio",
+    "log_pixel_count",
+    "log_extent",
+    "fill_ratio",
+    "surface_level",
+    "dark_side_level",
+    "orientation_coherence",
 )
 
 # Across the edge, the dark side is sampled this far in (inside a crack) and this far out (beyond it), and the
@@ -58,16 +70,23 @@ def line_depth_map(grey: np.ndarray, scale: WaveletScale, surface: np.ndarray) -
     columns, rows = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
 
     def sample(distance: float) -> np.ndarray:
-        return cv2.remap(smooth, columns + distance * nx, rows + distance * ny, cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REFLECT)
+        return cv2.remap(
+            smooth, columns + distance * nx, rows + distance * ny, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
+        )
 
     inside, beyond, bright = sample(-_INSIDE_PX), sample(-_BEYOND_PX), sample(_BRIGHT_PX)
     return (np.minimum(beyond, bright) - inside) / surface, inside / surface
 
 
 def edge_features(
-    edges: EdgeSet, scales: list[WaveletScale], thresholds: list[float], propagation: Propagation,
-    coarse_labels: list[np.ndarray], *, grey: np.ndarray, extended: bool,
+    edges: EdgeSet,
+    scales: list[WaveletScale],
+    thresholds: list[float],
+    propagation: Propagation,
+    coarse_labels: list[np.ndarray],
+    *,
+    grey: np.ndarray,
+    extended: bool,
 ) -> np.ndarray:
     """(count, F) float64 feature vectors, row i for edge label i + 1, columns PAPER_FEATURES (or EXTENDED_FEATURES).
 
@@ -81,8 +100,10 @@ def edge_features(
     mean_m1 = _per_edge_mean(labels, count, one.magnitude[labels > 0])[1:] / thresholds[0]
     linked = np.zeros(count)
     linked_scales = np.zeros(count)
-    for scale, threshold, coarse, link in ((two, thresholds[1], coarse_labels[0], propagation.at_scale_2),
-                                           (four, thresholds[2], coarse_labels[1], propagation.at_scale_4)):
+    for scale, threshold, coarse, link in (
+        (two, thresholds[1], coarse_labels[0], propagation.at_scale_2),
+        (four, thresholds[2], coarse_labels[1], propagation.at_scale_4),
+    ):
         coarse_count = int(coarse.max())
         coarse_mean = _per_edge_mean(coarse, coarse_count, scale.magnitude[coarse > 0]) / threshold
         has = link[1:] > 0
@@ -102,10 +123,12 @@ def edge_features(
         dark = _per_edge_mean(labels, count, dark_map[on])[1:]
         # |mean of e^(2i angle)|: 1 for an edge that keeps one orientation, near 0 for a tangle of texture.
         doubled = 2.0 * one.angle[on]
-        coherence = np.hypot(_per_edge_mean(labels, count, np.cos(doubled))[1:],
-                             _per_edge_mean(labels, count, np.sin(doubled))[1:])
+        coherence = np.hypot(
+            _per_edge_mean(labels, count, np.cos(doubled))[1:], _per_edge_mean(labels, count, np.sin(doubled))[1:]
+        )
         ratio = _per_edge_mean(labels, count, four.magnitude[on])[1:] / np.maximum(
-            _per_edge_mean(labels, count, one.magnitude[on])[1:], 1e-6)
+            _per_edge_mean(labels, count, one.magnitude[on])[1:], 1e-6
+        )
         ys, xs = np.nonzero(on)
         order = np.argsort(ids, kind="stable")
         starts = np.searchsorted(ids[order], np.arange(1, count + 1))

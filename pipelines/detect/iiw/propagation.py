@@ -5,13 +5,14 @@ coarser scales. Each edge is traced across scales: an edge at one scale is linke
 coarser scale that lies within a search neighbourhood of most of its pixels with a compatible angle. The
 propagation depth of a scale-1 edge is the number of scales its chain of links reaches (1 to 3).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from pipelines.detect.iiw.wavelets import angle_difference
+from iiw.pipelines.detect.iiw.wavelets import angle_difference
 
 # An edge is linked to a coarser one when at least this fraction of its pixels find that edge nearby.
 _MIN_SUPPORT = 0.5
@@ -45,8 +46,9 @@ def link_to_coarser(
             inside = (cy >= 0) & (cy < height) & (cx >= 0) & (cx < width)
             pixel = np.flatnonzero(inside)
             label = coarse_labels[cy[inside], cx[inside]]
-            ok = (label > 0) & (angle_difference(fine_angle[ys[pixel], xs[pixel]], coarse_angle[cy[inside], cx[inside]])
-                                < limit)
+            ok = (label > 0) & (
+                angle_difference(fine_angle[ys[pixel], xs[pixel]], coarse_angle[cy[inside], cx[inside]]) < limit
+            )
             pixel_ids.append(pixel[ok])
             seen.append(label[ok])
     pixel_ids, seen = np.concatenate(pixel_ids), np.concatenate(seen).astype(np.int64)
@@ -81,7 +83,11 @@ class Propagation:
 
 
 def propagation_depth(
-    labels: list[np.ndarray], counts: list[int], angles: list[np.ndarray], *, max_angle_deg: float,
+    labels: list[np.ndarray],
+    counts: list[int],
+    angles: list[np.ndarray],
+    *,
+    max_angle_deg: float,
     radius_per_scale: int = 1,
 ) -> Propagation:
     """Trace the edges of scales 1, 2, 4 (`labels`, `counts`, `angles` in that order) into each other.
@@ -89,10 +95,12 @@ def propagation_depth(
     The search neighbourhood between scale 2^n and 2^(n+1) is 2^n * radius_per_scale pixels, since an edge
     moves further as the smoothing doubles.
     """
-    to_2 = link_to_coarser(labels[0], counts[0], angles[0], labels[1], angles[1],
-                           radius=radius_per_scale, max_angle_deg=max_angle_deg)
-    to_4 = link_to_coarser(labels[1], counts[1], angles[1], labels[2], angles[2],
-                           radius=2 * radius_per_scale, max_angle_deg=max_angle_deg)
+    to_2 = link_to_coarser(
+        labels[0], counts[0], angles[0], labels[1], angles[1], radius=radius_per_scale, max_angle_deg=max_angle_deg
+    )
+    to_4 = link_to_coarser(
+        labels[1], counts[1], angles[1], labels[2], angles[2], radius=2 * radius_per_scale, max_angle_deg=max_angle_deg
+    )
     at_4 = np.where(to_2 > 0, to_4[to_2], 0)
     depth = 1 + (to_2 > 0) + (at_4 > 0)
     return Propagation(depth=depth.astype(np.int64), at_scale_2=to_2, at_scale_4=at_4)

@@ -7,6 +7,7 @@ not a rivet's) are dropped; arcs whose centres lie within a radius of each other
 is the pixel-weighted mean of its arcs' fitted centres (unlike the centroid of the pixels themselves, it is not
 pulled toward the side of the head whose arc was seen).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -15,7 +16,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from pipelines.detect.iiw.wavelets import WaveletScale, edge_points, link_edges
+from iiw.pipelines.detect.iiw.wavelets import WaveletScale, edge_points, link_edges
 
 # An arc must span at least this much of its circle: a short gentle curve fits a circle too, any circle.
 _MIN_ARC_SPAN_RAD = np.pi / 2
@@ -91,8 +92,14 @@ def _arc_span(labels: np.ndarray, arcs: Arcs) -> np.ndarray:
 
 
 def find_rivets(
-    scale: WaveletScale, *, min_edge_length_px: float, max_arc_fit_error_px: float, min_radius_px: float,
-    max_radius_px: float, percentile: float, max_link_angle_deg: float,
+    scale: WaveletScale,
+    *,
+    min_edge_length_px: float,
+    max_arc_fit_error_px: float,
+    min_radius_px: float,
+    max_radius_px: float,
+    percentile: float,
+    max_link_angle_deg: float,
 ) -> list[Rivet]:
     """Rivets in one wavelet scale of an image (scale 2 in the detector), sorted by centre (y, then x).
 
@@ -143,8 +150,9 @@ def group_arcs(arcs: Arcs) -> list[Rivet]:
     cy = np.bincount(groups, weight * arcs.y, minlength=group_count) / total
     radius = np.bincount(groups, weight * arcs.radius, minlength=group_count) / total
     members = np.bincount(groups, minlength=group_count)
-    rivets = [Rivet(float(cx[g]), float(cy[g]), float(radius[g]), int(members[g]), int(total[g]))
-              for g in range(group_count)]
+    rivets = [
+        Rivet(float(cx[g]), float(cy[g]), float(radius[g]), int(members[g]), int(total[g])) for g in range(group_count)
+    ]
     return sorted(rivets, key=lambda r: (r.y, r.x))
 
 

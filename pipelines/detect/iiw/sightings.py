@@ -1,4 +1,5 @@
 """Rivets seen in a frame, located in the world the way detections are (ACIS back-projection from depth)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -6,10 +7,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pipelines.detect.iiw.detector import IIWParams, find_image_rivets
-from pipelines.detect.types import Detection
-from pipelines.frames import CameraModel
-from pipelines.geometry.backproject import Observation, locate_detection
+from iiw.pipelines.detect.iiw.detector import IIWParams, find_image_rivets
+from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.geometry.backproject import Observation, locate_detection
 
 
 @dataclass(frozen=True)
@@ -24,7 +25,12 @@ class RivetSighting:
 
 
 def rivet_sightings(
-    image: np.ndarray, *, params: IIWParams, depth: np.ndarray | None, camera: CameraModel, body_to_world: np.ndarray,
+    image: np.ndarray,
+    *,
+    params: IIWParams,
+    depth: np.ndarray | None,
+    camera: CameraModel,
+    body_to_world: np.ndarray,
 ) -> tuple[RivetSighting, ...]:
     """The rivets of an (H, W[, 3]) image, each located from the (H, W) float32 depth in metres (if any)."""
     height, width = image.shape[:2]

@@ -6,6 +6,7 @@ as its median, give or take the lamp's fall-off. A scratch's polished walls mirr
 from across the scratch: in some image its pixels shine several times brighter than their median. So a line is
 a scratch when, close to it, the brightest image outshines the median image by more than a glint ratio.
 """
+
 from __future__ import annotations
 
 import cv2

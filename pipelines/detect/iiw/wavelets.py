@@ -8,6 +8,7 @@ with g, the next smoothed image by h along both; magnitude and angle; a threshol
 image's histogram; the modulus maxima above it are edge points, linked through 8-neighbours whose angles
 differ by less than a maximum angle.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -150,7 +151,11 @@ def link_edges(points: np.ndarray, angle: np.ndarray, *, max_angle_deg: float) -
 
 
 def scale_edges(
-    scale: WaveletScale, *, percentile: float, max_angle_deg: float, region: np.ndarray | None = None,
+    scale: WaveletScale,
+    *,
+    percentile: float,
+    max_angle_deg: float,
+    region: np.ndarray | None = None,
     low_fraction: float = 1.0,
 ) -> tuple[np.ndarray, int, float]:
     """Linked edges of one scale: labels (H, W) int32 1..count, their count and the histogram threshold.
