@@ -17,7 +17,8 @@ def list_flights(session: Session) -> list[Flight]:
 def get_flight(session: Session, ref: int | str) -> Flight:
     """The flight with id `ref` (an int or a string of digits) or, failing that, the name `ref`."""
     flight = None
-    if isinstance(ref, int) or str(ref).isdigit():
+    # str.isdigit also accepts superscripts and other scripts' digits, which int() refuses.
+    if isinstance(ref, int) or (str(ref).isascii() and str(ref).isdigit()):
         flight = session.get(Flight, int(ref))
     if flight is None:
         flight = session.scalar(select(Flight).where(Flight.name == str(ref)))
