@@ -1,10 +1,10 @@
-# The two commands a new user needs: `make demo` and `make test`.
+# The two commands a new user needs: `make demo` and `make test`. For the inner loop: `make lint`, `make test-fast`.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bootstrap system-packages clean
+.PHONY: demo test test-fast lint bootstrap system-packages clean
 
 # Debian's own python3 needs python3-venv for `-m venv`; install it when the first try fails.
 $(BIN)/python:
@@ -35,8 +35,25 @@ demo: bootstrap
 test: bootstrap system-packages
 	$(BIN)/python -m pytest -q
 
+# Everything but the tests marked slow (crash loops, fuzzers, browsers, Dask, live sessions, the wheel).
+test-fast: bootstrap system-packages
+	$(BIN)/python -m pytest -q -m "not slow"
+
+# mypy cannot read setup.py's package_dir: it sees the checked folders under their import names (iiw.server,
+# iiw.pipelines) through these links, so that cross-module types are the real ones (config in pyproject.toml).
+TYPECHECK_TREE := build/typecheck/iiw
+$(TYPECHECK_TREE):
+	mkdir -p $@
+	ln -sfn ../../../server $@/server
+	ln -sfn ../../../pipelines $@/pipelines
+
+lint: bootstrap | $(TYPECHECK_TREE)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+
 clean:
-	rm -rf iiw-data .pytest_cache
+	rm -rf iiw-data .pytest_cache build
 
 # Retrain the shipped neural models (pipelines/models/*.md) on the CPU; torch comes from the `train` extra and
 # the data from ../shared/data. Checkpoints (.pt) land beside the ONNX files; they are not shipped.

@@ -36,15 +36,15 @@ def main() -> None:
 
     from distributed import Client, LocalCluster
 
+    from iiw.pipelines.flight import PipelineChoice
     from iiw.pipelines.recordings import open_recording
     from iiw.server.cli_commands import write_sample_flight
     from iiw.server.db import make_engine, session_factory, upgrade
     from iiw.server.executor.service import DaskExecutor, InProcessExecutor
     from iiw.server.executor.storage import FrameStorage, StoredFrame
+    from iiw.server.flights.cameras import camera_model
     from iiw.server.flights.ingest import ingest_recording
     from iiw.server.models import Flight
-    from iiw.server.runs.pipeline import PipelineChoice
-    from iiw.server.runs.process import camera_model
 
     work = Path(tempfile.mkdtemp(prefix="iiw-dask-bench-"))
     recording = write_sample_flight(work / "flight", trajectory="zigzag", seed=5, frames=args.frames, layout="native")

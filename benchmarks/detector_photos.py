@@ -33,7 +33,7 @@ def score_set(folder: Path, pattern: str, params: dict) -> PixelScore:
         image = load_still(path)
         expected = cv2.imread(str(folder / "masks" / f"{path.stem}.png"), cv2.IMREAD_GRAYSCALE) > 127
         predicted = np.zeros(expected.shape, dtype=bool)
-        for detection in detector.run(image, params):
+        for detection in detector.run(image, params).detections:
             predicted |= detection.full_mask(*expected.shape)
         score.add(predicted, expected, tolerance_px=2)
     return score

@@ -47,7 +47,7 @@ IIW_SETTINGS = {
 def predicted_mask(detector: registry.Entry, params: dict, image: np.ndarray) -> np.ndarray:
     shape = image.shape[-3:-1] if image.ndim == 4 or (image.ndim == 3 and image.shape[2] == 3) else image.shape[-2:]
     mask = np.zeros(shape, dtype=bool)
-    for detection in detector.run(image, params):
+    for detection in detector.run(image, params).detections:
         mask |= detection.full_mask(*shape)
     return mask
 

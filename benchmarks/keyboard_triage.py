@@ -18,6 +18,7 @@ from pathlib import Path
 from sqlalchemy import select
 
 from benchmarks.machine import machine_description
+from iiw.pipelines.flight import PipelineChoice
 from iiw.pipelines.recordings import open_recording
 from iiw.server.cli_commands import write_sample_flight
 from iiw.server.config import Settings
@@ -25,7 +26,6 @@ from iiw.server.db import make_engine, session_factory, upgrade
 from iiw.server.flights.ingest import ingest_recording
 from iiw.server.models import Finding, ReviewEvent
 from iiw.server.reviews.service import DISPOSITIONS
-from iiw.server.runs.pipeline import PipelineChoice
 from tests.support import LiveServer, account_name, ensure_user, launched_chromium, sign_in_page
 
 RESULTS = Path(__file__).parent / "results" / "keyboard_triage.json"

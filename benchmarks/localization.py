@@ -30,9 +30,11 @@ import numpy as np
 from machine import machine_description
 
 from iiw.pipelines import registry
+from iiw.pipelines.fusion.acis import fuse_observations
+from iiw.pipelines.fusion.lines import median_distance_to_line
+from iiw.pipelines.fusion.multiview import fuse_cracks
 from iiw.pipelines.geometry.backproject import locate_crack, locate_detection
 from iiw.pipelines.geometry.evaluation import score_localization, visible_defects
-from iiw.pipelines.geometry.fusion import fuse_cracks, fuse_observations, median_distance_to_line
 from iiw.pipelines.geometry.stereo import stereo_depth
 from iiw.pipelines.sample import generate_flight
 from iiw.pipelines.sample.noise import DEPTH_NOISE_PER_M2
@@ -60,7 +62,7 @@ def run_flight(*, trajectory: str, seed: int, frames: int, options: RenderOption
     for frame in flight.frames():
         poses.append(frame.camera_to_world(camera))
         started = time.perf_counter()
-        detections = detector.run(frame.colour, params)
+        detections = detector.run(frame.colour, params).detections
         seconds["detect"] += time.perf_counter() - started
         depth = frame.depth
         if depth is None:

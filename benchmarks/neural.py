@@ -109,7 +109,7 @@ def defects(valid: Path, sizes: list[int], variants: list[str]) -> list[dict]:
             for path, labels in zip(paths, truths, strict=False):
                 image = load_still(path)
                 height, width = image.shape[:2]
-                detections = yolo.run(image, params)
+                detections = yolo.run(image, params).detections
                 boxes = np.array([d.bbox for d in detections], dtype=np.float64).reshape(-1, 4)
                 scores = np.array([d.confidence for d in detections])
                 classes = np.array([CLASS_NAMES.index(d.kind) for d in detections], dtype=np.int64)
@@ -160,7 +160,7 @@ def masks(shared_data: Path) -> list[dict]:
             try:
                 for image, expected in loaded:
                     predicted = np.zeros(expected.shape, dtype=bool)
-                    for detection in entry.run(image, validated):
+                    for detection in entry.run(image, validated).detections:
                         predicted |= detection.full_mask(*expected.shape)
                     score.add(predicted, expected, tolerance_px=2)
             except Exception as error:  # another issue's detector still in the making must not stop the rest

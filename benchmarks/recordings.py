@@ -1,4 +1,4 @@
-"""Recording readers and live sessions, measured (issue 7).
+"""Recording readers and live sessions, measured.
 
 1. Same findings in every format: the sample flight written as native, TUM, ROS 1, ROS 2 (SQLite and MCAP),
    RealSense .bag and .db3 and a stereo sequence is ingested; each finding's distance to the native flight's.
@@ -34,8 +34,8 @@ from console_process import serve  # noqa: E402
 from machine import machine_description  # noqa: E402
 
 from iiw.pipelines.frames import CameraModel, Frame  # noqa: E402
-from iiw.pipelines.recordings import open_recording  # noqa: E402
-from iiw.pipelines.recordings.file_writers import write_file_recording, write_ros_bag  # noqa: E402
+from iiw.pipelines.recordings import open_recording, write_recording  # noqa: E402
+from iiw.pipelines.recordings.file_writers import write_ros_bag  # noqa: E402
 from iiw.pipelines.recordings.writers import write_native, write_tum  # noqa: E402
 from iiw.pipelines.sample import generate_flight  # noqa: E402
 from iiw.pipelines.sample.options import RenderOptions  # noqa: E402
@@ -91,7 +91,7 @@ def same_findings(root: Path, frames: int) -> dict:
         path = (
             write_tum(root / name, camera=flight.camera, frames=flight.frames(), ground_truth=None)
             if layout == "tum"
-            else write_file_recording(root / name, layout=layout, camera=flight.camera, frames=flight.frames())
+            else write_recording(root / name, layout=layout, camera=flight.camera, frames=flight.frames())
         )
         started = time.perf_counter()
         found = _ingest(_settings(root / f"db-{layout}"), path)
@@ -144,9 +144,9 @@ def live_frame_cost(root: Path, frames: int) -> dict:
     import cProfile
     import pstats
 
+    from iiw.pipelines.flight import PipelineChoice
     from iiw.server.live.protocol import decode_message, encode_frame
     from iiw.server.live.service import start_session
-    from iiw.server.runs.pipeline import PipelineChoice
 
     flight = generate_flight(trajectory="line", seed=0, frames=frames)
     messages = [encode_frame(frame) for frame in flight.frames()]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -17,8 +18,9 @@ Kind = Literal["filter", "detector"]
 class Entry:
     """A registered pipeline function with its parameter model.
 
-    The function takes the image first and its parameters keyword-only, exactly the model's fields.
-    `inputs` names further keyword-only images it needs besides the first (a stereo filter's "right").
+    The function takes the image first, then keyword-only `params`, an instance of `params_model` (validated,
+    so the function never re-checks ranges), and any further images it needs besides the first, named in
+    `inputs` (a stereo filter's "right"). A filter returns an image; a detector a DetectorOutput.
     """
 
     kind: Kind
@@ -52,9 +54,16 @@ class Entry:
         return f" (range {field['minimum']} to {field['maximum']}{unit})"
 
     def run(self, image: Any, params: dict[str, Any] | BaseModel | None = None, **inputs: Any) -> Any:
-        """Validate `params` and call the function on `image` (plus any extra keyword inputs)."""
+        """Call the function on `image` with `params` (a dict is validated first) and any extra keyword inputs.
+
+        A model of another type than `params_model` raises ParameterError.
+        """
+        if isinstance(params, BaseModel) and type(params) is not self.params_model:
+            raise ParameterError(
+                f"{self.kind} {self.name!r} takes {self.params_model.__name__}, not {type(params).__name__}"
+            )
         model = params if isinstance(params, BaseModel) else self.validate(params)
-        return self.function(image, **inputs, **model.model_dump())
+        return self.function(image, params=model, **inputs)
 
 
 _ENTRIES: dict[tuple[str, str], Entry] = {}
@@ -71,6 +80,11 @@ def register(
         # A misspelt parameter must be an error, not silently ignored: the model itself has to forbid extras.
         if params_model.model_config.get("extra") != "forbid":
             raise ValueError(f"{params_model.__name__} must set model_config = ConfigDict(extra='forbid')")
+        keywords = [p.name for p in inspect.signature(function).parameters.values() if p.kind is p.KEYWORD_ONLY]
+        if sorted(keywords) != sorted(("params", *inputs)):
+            raise ValueError(
+                f"{function.__name__} must take keyword-only params and the inputs {list(inputs)}, not {keywords}"
+            )
         summary = (function.__doc__ or "").strip().splitlines()[0] if function.__doc__ else name
         _ENTRIES[(kind, name)] = Entry(kind, name, params_model, function, summary, tuple(inputs))
         return function

@@ -9,6 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from iiw.pipelines.errors import PipelineError
+from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
+from iiw.server.cli_support import parse_json_object
 from iiw.server.errors import DomainError
 
 EXIT_BAD_INPUT = 2
@@ -43,6 +45,14 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _help_of(parser: argparse.ArgumentParser) -> Callable[[argparse.Namespace], int]:
+    def run(_args: argparse.Namespace) -> int:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+
+    return run
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="iiw",
@@ -50,9 +60,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(title="commands", metavar="COMMAND")
 
-    def command(name: str, run: Callable, help: str, *, group=commands) -> argparse.ArgumentParser:
+    def command(name: str, run: Callable | None, help: str, *, group=commands) -> argparse.ArgumentParser:
+        """A sub-command; `run` None makes a group that, given none of its own sub-commands, prints its help."""
         sub = group.add_parser(name, help=help, description=help)
-        sub.set_defaults(run=run)
+        sub.set_defaults(run=run or _help_of(sub))
         return sub
 
     from iiw.server import cli_commands as c
@@ -72,12 +83,22 @@ def _parser() -> argparse.ArgumentParser:
     sample.add_argument("--trajectory", choices=["line", "zigzag"], default="line", help="camera path (default line)")
     sample.add_argument("--seed", type=int, default=0, help="random seed: the same seed writes the same flight")
     sample.add_argument("--frames", type=int, help="number of frames (default: the trajectory's own)")
+    sample.add_argument(
+        "--randomise",
+        action="store_true",
+        help="vary lighting, paint, dirt, glare, seams, scratches, rivets, the panel's edge, motion blur, depth "
+        "bias, noise and dropouts and the recorded pose's error, all drawn from --seed",
+    )
+    sample.add_argument("--frame-rate", type=float, metavar="HZ", help="frame clock, 1-60 Hz (default 10)")
+    sample.add_argument("--image-size", choices=["848x480", "640x480"], help="image size (default 848x480)")
     from iiw.server.localization.cli import add_render_arguments
 
     add_render_arguments(sample)
+    from iiw.pipelines.recordings.formats import LAYOUTS
+
     sample.add_argument(
         "--format",
-        choices=["native", "tum", "ros1", "ros2", "ros2-mcap", "realsense-bag", "realsense-db3", "video", "stereo"],
+        choices=list(LAYOUTS),
         default="native",
         help="layout to write (default native; bags and video carry no ground truth)",
     )
@@ -85,22 +106,18 @@ def _parser() -> argparse.ArgumentParser:
     ingest = command(
         "ingest", c.ingest, "Ingest a recording folder: detect, locate and fuse cracks; prints the flight id."
     )
-    from iiw.server.recordings.cli import FORMATS, add_recording_arguments
+    from iiw.server.recordings.cli import add_recording_arguments
 
-    ingest.add_argument(
-        "path", type=Path, help="recording: native or TUM folder, ROS/RealSense bag, stereo folder, video"
-    )
-    ingest.add_argument("--format", choices=FORMATS, default="auto", help="layout (default auto)")
-    ingest.add_argument("--allow-duplicate", action="store_true", help="ingest even if this recording already was")
     add_recording_arguments(ingest)
-    ingest.add_argument(
-        "--intrinsics", type=c.parse_intrinsics, metavar="FX,FY,CX,CY", help="camera intrinsics in pixels"
-    )
+    ingest.add_argument("--allow-duplicate", action="store_true", help="ingest even if this recording already was")
     ingest.add_argument("--name", help="flight name (default: the recording's)")
     ingest.add_argument("--detector", default="baseline", help="registered detector to run (default baseline)")
-    ingest.add_argument("--params", type=c.parse_json_object, default={}, metavar="JSON", help="detector parameters")
+    ingest.add_argument("--params", type=parse_json_object, default={}, metavar="JSON", help="detector parameters")
     ingest.add_argument("--model", type=Path, metavar="PATH", help="ONNX model for a neural detector (yolo, crackseg)")
-    ingest.add_argument("--gate-mm", type=float, default=150.0, help="duplicate-rejection distance in mm (default 150)")
+    gate_mm = DEFAULT_LOCALIZATION.gate_m * 1000.0
+    ingest.add_argument(
+        "--gate-mm", type=float, default=gate_mm, help=f"duplicate-rejection distance in mm (default {gate_mm:g})"
+    )
     from iiw.server.localization.cli import add_localization_arguments
 
     add_localization_arguments(ingest)
@@ -112,11 +129,17 @@ def _parser() -> argparse.ArgumentParser:
     findings = command("findings", c.findings, "Export a flight's findings as JSON or CSV.")
     findings.add_argument("flight", help="flight id or name")
     findings.add_argument("--format", choices=["json", "csv"], default="json", help="output format (default json)")
+    findings.add_argument(
+        "--all",
+        dest="include_weak",
+        action="store_true",
+        help="also the weak-evidence findings, below the run's reporting threshold (marked weak_evidence)",
+    )
 
     detect = command("detect", c.detect, "Run a registered detector on still images.")
     detect.add_argument("images", type=Path, nargs="+", metavar="IMAGE", help="image files (PNG, JPEG, ...)")
     detect.add_argument("--detector", default="baseline", help="registered detector (default baseline)")
-    detect.add_argument("--params", type=c.parse_json_object, default={}, metavar="JSON", help="detector parameters")
+    detect.add_argument("--params", type=parse_json_object, default={}, metavar="JSON", help="detector parameters")
     detect.add_argument("--format", choices=["json", "text"], default="json", help="output format (default json)")
     detect.add_argument("--masks", type=Path, metavar="DIR", help="write one binary PNG mask per image here")
     detect.add_argument(
@@ -140,7 +163,7 @@ def _parser() -> argparse.ArgumentParser:
     add_account_commands(command)
     add_report_commands(command)
 
-    db = command("db", lambda _args: db.print_help() or EXIT_BAD_INPUT, "Database migrations.")
+    db = command("db", None, "Database migrations.")
     db_commands = db.add_subparsers(title="db commands", metavar="DB_COMMAND")
     upgrade = command("upgrade", c.db_upgrade, "Upgrade the database to the latest schema.", group=db_commands)
     upgrade.add_argument("--revision", default="head", help="target revision (default head)")

@@ -3,56 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
+from iiw.server.cli_support import open_database, progress_bar
 from iiw.server.config import Settings, get_settings
 from iiw.server.errors import BadInput
 
+if TYPE_CHECKING:
+    from iiw.pipelines.sample.trajectory import Trajectory
+
 DEMO_FLIGHT = "sample-line-s0"
-
-
-def parse_intrinsics(text: str) -> tuple[float, float, float, float]:
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 4:
-        raise argparse.ArgumentTypeError(f"expected four numbers fx,fy,cx,cy, got {text!r}")
-    return values  # type: ignore[return-value]
-
-
-def parse_json_object(text: str) -> dict[str, Any]:
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise argparse.ArgumentTypeError(f"not valid JSON ({error.msg} at character {error.pos}): {text!r}") from None
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"threshold\": 0.5}}', got {text!r}")
-    return value
-
-
-def _progress(description: str) -> Progress:
-    """A progress bar on stderr, so that stdout carries only the result (a path, a flight id).
-
-    It is transient, so a failure leaves just its one error line; off a terminal it draws nothing.
-    """
-    console = Console(stderr=True)
-    return Progress(
-        TextColumn(description),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=console,
-        transient=True,
-        redirect_stdout=False,
-        disable=not console.is_terminal,
-    )
 
 
 def _report_flight(factory, flight_id: int) -> None:
@@ -68,32 +32,38 @@ def _report_flight(factory, flight_id: int) -> None:
         )
 
 
-def _session_factory(settings: Settings):
-    from iiw.server.db import prepare_database, session_factory
-
-    return session_factory(prepare_database(settings))
-
-
 def sample_flight(args: argparse.Namespace) -> int:
+    from iiw.pipelines.sample.options import RenderOptions
+    from iiw.pipelines.sample.variation import Variation
     from iiw.server.localization.cli import render_options_from
 
+    options = render_options_from(args)
+    clock_and_size = {}
+    if args.frame_rate is not None:
+        clock_and_size["frame_rate_hz"] = args.frame_rate
+    if args.image_size is not None:
+        clock_and_size["image_size"] = tuple(int(v) for v in args.image_size.split("x"))
+    if clock_and_size:
+        options = dataclasses.replace(options or RenderOptions(), **clock_and_size)
     path = write_sample_flight(
         args.out,
         trajectory=args.trajectory,
         seed=args.seed,
         frames=args.frames,
         layout=args.format,
-        options=render_options_from(args),
+        options=options,
+        variation=Variation.draw(args.seed) if args.randomise else None,
     )
     print(path)
     return 0
 
 
 def write_sample_flight(
-    out: Path, *, trajectory: str, seed: int, frames: int | None, layout: str, options=None
+    out: Path, *, trajectory: Trajectory, seed: int, frames: int | None, layout: str, options=None, variation=None
 ) -> Path:
-    """options: pipelines.sample.options.RenderOptions (standoff, depth noise, stereo), None for the defaults."""
-    from iiw.pipelines.recordings.writers import write_native, write_tum
+    """options: pipelines.sample.options.RenderOptions (standoff, depth noise, stereo, frame rate, image size),
+    None for the defaults. variation: pipelines.sample.variation.Variation, None for the default flight."""
+    from iiw.pipelines.recordings import write_recording
     from iiw.pipelines.sample import generate_flight
 
     if frames is not None and frames < 1:
@@ -103,28 +73,18 @@ def write_sample_flight(
 
     if options is None and layout == "stereo":
         options = RenderOptions(stereo_baseline_m=0.1)
-    flight = generate_flight(trajectory=trajectory, seed=seed, frames=frames, options=options)
-    with _progress(f"rendering {flight.name}") as bar:
+    flight = generate_flight(trajectory=trajectory, seed=seed, frames=frames, options=options, variation=variation)
+    with progress_bar(f"rendering {flight.name}") as bar:
         task = bar.add_task("render", total=flight.frame_count)
-        advance = lambda _i: bar.advance(task)  # noqa: E731
-        if layout == "tum":
-            return write_tum(
-                out, camera=flight.camera, frames=flight.frames(), ground_truth=flight.ground_truth, progress=advance
-            )
-        if layout != "native":
-            from iiw.pipelines.recordings.file_writers import write_file_recording
-
-            return write_file_recording(
-                out, layout=layout, camera=flight.camera, frames=flight.frames(), progress=advance
-            )
-        return write_native(
+        return write_recording(
             out,
+            layout=layout,
             name=flight.name,
             structure=flight.structure,
             camera=flight.camera,
             frames=flight.frames(),
             ground_truth=flight.ground_truth,
-            progress=advance,
+            progress=lambda _written: bar.advance(task),
         )
 
 
@@ -150,13 +110,11 @@ def ingest(args: argparse.Namespace) -> int:
     choice = PipelineChoice(
         detector=args.detector,
         params=detector_params(args),
-        gate_m=args.gate_mm / 1000.0,
-        locator=args.locator,
-        localization=args.localization,
+        localization={**args.localization, "gate_m": args.gate_mm / 1000.0, "locator": args.locator},
         stereo=args.stereo,
     )
     structure_model = structure_model_from(args)
-    factory = _session_factory(settings)
+    factory = open_database(settings)
     fingerprint = recording_fingerprint(args.path)
     if not args.allow_duplicate:
         with factory() as session:
@@ -166,7 +124,7 @@ def ingest(args: argparse.Namespace) -> int:
             f"{args.path}: skipped {recording.skipped} listed frame(s) with no image file or no pose", file=sys.stderr
         )
     report_recording(recording, args.path)
-    with _progress(f"ingesting {recording.name}") as bar:
+    with progress_bar(f"ingesting {recording.name}") as bar:
         task = bar.add_task("ingest", total=recording.frame_count)
         flight_id = ingest_recording(
             factory,
@@ -187,20 +145,28 @@ def findings(args: argparse.Namespace) -> int:
     from iiw.server.findings.service import export_csv, export_json
     from iiw.server.flights.service import get_flight
 
-    factory = _session_factory(get_settings())
+    factory = open_database()
     with factory() as session:
         flight = get_flight(session, args.flight)
         if args.format == "csv":
-            sys.stdout.write(export_csv(session, flight=flight))
+            sys.stdout.write(export_csv(session, flight=flight, include_weak=args.include_weak))
         else:
-            print(json.dumps(export_json(session, flight=flight), indent=2))
+            print(json.dumps(export_json(session, flight=flight, include_weak=args.include_weak), indent=2))
     return 0
 
 
 def detector_params(args: argparse.Namespace) -> dict:
-    """--params, with --model PATH (a neural detector's model file) folded in as its `model` parameter."""
+    """--params, with --model PATH (a neural detector's model file) folded in as its `model` parameter: the CLI is
+    the local operator, so the file's folder joins the model folders (before IIW_MODELS_DIR) and the detector gets
+    its name."""
+    from iiw.pipelines.detect.onnx_model import use_model_folders
+
     model = getattr(args, "model", None)
-    return {**args.params, "model": str(model)} if model is not None else args.params
+    if model is not None and not model.is_file():
+        raise BadInput(f"{model}: no such file")
+    own = get_settings().models_dir
+    use_model_folders(*([model.parent] if model is not None else []), *([own] if own else []))
+    return {**args.params, "model": model.name} if model is not None else args.params
 
 
 def detect(args: argparse.Namespace) -> int:
@@ -251,7 +217,7 @@ def demo(args: argparse.Namespace) -> int:
     from iiw.server.flights.service import list_flights
 
     settings = get_settings()
-    factory = _session_factory(settings)
+    factory = open_database(settings)
     with factory() as session:
         existing = [f for f in list_flights(session) if f.name == DEMO_FLIGHT and f.status == "complete"]
     if existing:
@@ -261,7 +227,7 @@ def demo(args: argparse.Namespace) -> int:
         if not (recording_dir / "manifest.json").is_file():
             write_sample_flight(recording_dir, trajectory="line", seed=0, frames=None, layout="native")
         recording = open_recording(recording_dir)
-        with _progress(f"ingesting {recording.name}") as bar:
+        with progress_bar(f"ingesting {recording.name}") as bar:
             task = bar.add_task("ingest", total=recording.frame_count)
             flight_id = ingest_recording(
                 factory,
@@ -292,4 +258,6 @@ def _serve(settings: Settings, *, host: str, port: int) -> None:
 
     prepare_database(settings)  # fail here, with one line, rather than inside uvicorn's startup
     print(f"IIW console: http://{host}:{port}/  (API docs at /docs; Ctrl+C stops)", flush=True)
-    uvicorn.run(create_app(settings), host=host, port=port, log_level="warning")
+    # Forwarded headers are the app's to judge (IIW_TRUSTED_PROXIES, server.main), never uvicorn's loopback default.
+    app = create_app(settings.model_copy(update={"host": host}))  # --host decides the default of Secure cookies
+    uvicorn.run(app, host=host, port=port, log_level="warning", proxy_headers=False)

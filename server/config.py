@@ -18,12 +18,45 @@ class Settings(BaseSettings):
     port: int = Field(8000, description="Port of the console.")
     viser_host: str = Field("127.0.0.1", description="Address the viser 3D scene servers listen on.")
     viser_port: int = Field(8090, description="First port tried for a flight's 3D scene server.")
-    secure_cookies: bool = Field(False, description="Send session cookies over HTTPS only (set it behind TLS).")
+    secure_cookies: bool | None = Field(
+        None,
+        description="Send session cookies over HTTPS only; default: yes unless the console listens on loopback.",
+    )
+    trusted_proxies: list[str] = Field(
+        default_factory=list,
+        description='Addresses of reverse proxies whose X-Forwarded-For/-Proto are believed, JSON: ["10.0.0.5"] '
+        "(default none: the client is the socket's peer).",
+    )
+    max_body_bytes: int = Field(
+        1 << 20, gt=0, description="Largest request body outside uploads and live frames (bytes); more is a 413."
+    )
+    max_image_pixels: int = Field(
+        40_000_000, gt=0, description="Most pixels an incoming image (live frame, uploaded frame) may declare."
+    )
+    max_chain_steps: int = Field(32, gt=0, description="Most filters in one filter chain.")
+    max_runs_per_flight: int = Field(1, gt=0, description="Processing runs one flight may have going at once.")
+    live_max_frames_per_s: float = Field(
+        60.0, gt=0, description="Most WebSocket messages a live vehicle may send per second (averaged over 2 s)."
+    )
+    scene_max_messages_per_s: float = Field(
+        200.0, gt=0, description="Most WebSocket messages one 3D-scene viewer may send per second (over 2 s)."
+    )
+    login_free_failures: int = Field(
+        5, ge=1, description="Failed sign-ins an account (or a client) may have before each next try waits."
+    )
+    login_max_delay_s: float = Field(
+        300.0, gt=0, description="Longest wait between tries after failed sign-ins (the wait doubles up to it)."
+    )
     upload_max_bytes: int = Field(4 << 30, gt=0, description="Largest recording archive POST /api/uploads accepts.")
     upload_max_extracted_bytes: int = Field(16 << 30, gt=0, description="Most bytes an uploaded archive may unpack to.")
     upload_max_files: int = Field(200_000, gt=0, description="Most files and folders an uploaded archive may hold.")
     upload_max_ratio: float = Field(
         50.0, gt=1, description="Most an uploaded archive may expand (unpacked / packed size); more is a zip bomb."
+    )
+    models_dir: Path | None = Field(
+        None,
+        description="A folder of your own ONNX models, which the yolo and crackseg detectors may then name (besides "
+        "the shipped ones in pipelines/models/); a detector never takes a path.",
     )
     executor: str = Field(
         "inprocess",
@@ -51,6 +84,13 @@ class Settings(BaseSettings):
     def embedded_database(self) -> bool:
         """True when no database URL is configured and IIW keeps its own SQLite file."""
         return self.database_url is None
+
+    @property
+    def cookies_secure(self) -> bool:
+        """Whether cookies carry the Secure flag: as set, else on unless the console listens on loopback only."""
+        if self.secure_cookies is not None:
+            return self.secure_cookies
+        return self.host not in ("127.0.0.1", "::1", "localhost")
 
     @property
     def resolved_database_url(self) -> str:

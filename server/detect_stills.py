@@ -34,10 +34,10 @@ def detect_stills(
         shapes = {image.shape for _, image in loaded}
         if len(shapes) != 1:
             raise BadInput(f"the images of a light sweep must all have one size, not {sorted(shapes)}")
-        swept = entry.run(np.stack([image for _, image in loaded]), validated)
+        swept = entry.run(np.stack([image for _, image in loaded]), validated).detections
     results, masks = [], []
     for path, image in loaded:
-        detections = swept if swept is not None else entry.run(image, validated)
+        detections = swept if swept is not None else entry.run(image, validated).detections
         height, width = image.shape[:2]
         mask = np.zeros((height, width), dtype=bool)
         for detection in detections:

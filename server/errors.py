@@ -27,5 +27,11 @@ class TooLarge(DomainError):
     status = 413
 
 
+class TooBusy(DomainError):
+    """More at once than a configured cap allows (runs of one flight): try again when one has finished."""
+
+    status = 429
+
+
 class SchemaOutOfDate(DomainError):
     status = 503

@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import Depends, FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.gzip import GZipMiddleware
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 from sqlalchemy.exc import DataError
 from starlette.concurrency import run_in_threadpool
+from uvicorn.middleware.proxy_headers import ProxyHeadersMiddleware
 
+from iiw.pipelines.detect.onnx_model import use_model_folders
 from iiw.pipelines.errors import PipelineError
 from iiw.server.assets import asset_dir
 from iiw.server.auth.access import authorize, public
@@ -20,6 +26,7 @@ from iiw.server.catalogue.router import router as catalogue_router
 from iiw.server.comparison.router import router as comparison_router
 from iiw.server.config import Settings, get_settings
 from iiw.server.db import prepare_database, session_factory
+from iiw.server.edge import BodyLimit, SecurityHeaders
 from iiw.server.enhance.buffers import keep_freed_image_buffers
 from iiw.server.enhance.router import router as enhance_router
 from iiw.server.errors import DomainError
@@ -34,7 +41,7 @@ from iiw.server.reviews.router import router as reviews_router
 from iiw.server.rivets.router import router as rivets_router
 from iiw.server.runs.router import router as runs_router
 from iiw.server.scene.router import router as scene_router
-from iiw.server.scene.service import SceneServers
+from iiw.server.scene.servers import SceneServers
 from iiw.server.second_opinion.router import router as second_opinion_router
 from iiw.server.uploads.router import router as uploads_router
 
@@ -43,6 +50,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     """The app for `settings` (default: the IIW_ environment). Startup raises SchemaOutOfDate when the database is
     not at the migration head."""
     settings = settings or get_settings()
+    use_model_folders(*([settings.models_dir] if settings.models_dir else []))
     keep_freed_image_buffers()  # previews and detection at frame rate: see server/enhance/buffers.py
 
     @asynccontextmanager
@@ -60,7 +68,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await run_in_threadpool(app.state.scenes.stop_all)
             engine.dispose()
 
-    app = FastAPI(
+    app = _Console(
         title="IIW inspection console",
         summary="Cracks found in RGB-D inspection flights, located in 3D.",
         version="0.1.0",
@@ -74,10 +82,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.add_middleware(GZipMiddleware, minimum_size=2048)
+    app.add_middleware(BodyLimit, limit_for=lambda path: _body_limit(settings, path))
+    app.add_middleware(SecurityHeaders)
+    if settings.trusted_proxies:
+        # Only these peers may say who the client is (X-Forwarded-For) and that it came over HTTPS; from anyone
+        # else the headers are ignored, so a client cannot pick the address its failed sign-ins are counted under.
+        app.add_middleware(ProxyHeadersMiddleware, trusted_hosts=settings.trusted_proxies)
 
     @app.exception_handler(DomainError)
     async def domain_error(_: Request, error: DomainError) -> JSONResponse:
         return JSONResponse({"detail": str(error)}, status_code=error.status)
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid_request(_: Request, error: RequestValidationError) -> JSONResponse:
+        # JSON has no NaN or infinity: a request that sent one (json.loads takes them) gets it back as text.
+        return JSONResponse({"detail": _json_safe(jsonable_encoder(error.errors()))}, status_code=422)
 
     @app.exception_handler(PipelineError)
     async def pipeline_error(_: Request, error: PipelineError) -> JSONResponse:
@@ -97,8 +116,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             },
             status_code=422,
         )
-
-    _document_message_errors(app)
 
     for router in (
         auth_router,
@@ -123,24 +140,40 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     return app
 
 
-def _document_message_errors(app: FastAPI) -> None:
-    """Make the OpenAPI say what a 422 really carries: FastAPI's list of validation errors, or the one-line
+class _Console(FastAPI):
+    """FastAPI whose OpenAPI says what a 422 really carries: FastAPI's list of validation errors, or the one-line
     message of a domain or pipeline error ({"detail": "..."})."""
-    generate = app.openapi
 
-    def openapi() -> dict:
-        if app.openapi_schema is None:
-            schema = generate()
-            validation = schema.get("components", {}).get("schemas", {}).get("HTTPValidationError")
-            if validation is not None:
-                listed = validation["properties"]["detail"]
-                validation["properties"]["detail"] = {
-                    "title": "Detail",
-                    "anyOf": [{k: v for k, v in listed.items() if k != "title"}, {"type": "string"}],
-                }
-        return app.openapi_schema
+    def openapi(self) -> dict[str, Any]:
+        if self.openapi_schema is not None:
+            return self.openapi_schema
+        schema = super().openapi()  # also cached as self.openapi_schema, so the edit below is made once
+        validation = schema.get("components", {}).get("schemas", {}).get("HTTPValidationError")
+        if validation is not None:
+            listed = validation["properties"]["detail"]
+            validation["properties"]["detail"] = {
+                "title": "Detail",
+                "anyOf": [{k: v for k, v in listed.items() if k != "title"}, {"type": "string"}],
+            }
+        return schema
 
-    app.openapi = openapi
+
+def _json_safe(value: Any) -> Any:
+    """`value` with every non-finite float written as text."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    return value
+
+
+def _body_limit(settings: Settings, path: str) -> tuple[int, str]:
+    """The most bytes a request body to `path` may have, and the setting that says so."""
+    if path == "/api/uploads":
+        return settings.upload_max_bytes, "IIW_UPLOAD_MAX_BYTES"
+    return settings.max_body_bytes, "IIW_MAX_BODY_BYTES"
 
 
 def _serve_pages(app: FastAPI) -> None:

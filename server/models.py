@@ -5,7 +5,19 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import JSON, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, String, Text, UniqueConstraint
+from sqlalchemy import (
+    JSON,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    LargeBinary,
+    String,
+    Text,
+    UniqueConstraint,
+    text,
+)
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 from sqlalchemy.types import TypeDecorator
 
@@ -68,7 +80,7 @@ class Flight(Base):
     fusion_gate_m: Mapped[float] = mapped_column(Float)
     created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
     completed_at: Mapped[datetime | None] = mapped_column(UtcDateTime())
-    # Recordings and live sessions (issue 7): the source's content hash (duplicate ingests are reported), and for
+    # Recordings and live sessions: the source's content hash (duplicate ingests are reported), and for
     # a live session (status live -> complete | failed) its last committed frame, the frames dropped by
     # back-pressure and why a session failed.
     source_fingerprint: Mapped[str | None] = mapped_column(String(80), index=True)
@@ -77,6 +89,12 @@ class Flight(Base):
     status_detail: Mapped[str | None] = mapped_column(Text)
     # The filter chain ([{"name", "params"}, ...]) the inspector saved for this flight; new runs start from it.
     default_chain: Mapped[list[Any] | None] = mapped_column(JSON)
+    # The number of the run the flight reports (findings list, exports, report): run 1, the ingest, until a lead
+    # promotes another (server/runs/promotion.py); a run started later is a candidate until then.
+    reported_run: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
+    # Whether the recording looks like a structure surface the detectors were built for (pipelines/domain.py,
+    # DomainCheck.record()), computed at ingest; None when it was not checked.
+    domain_check: Mapped[dict[str, Any] | None] = mapped_column(JSON)
 
     structure: Mapped[Structure] = relationship(back_populates="flights")
     runs: Mapped[list[ProcessingRun]] = relationship(
@@ -116,7 +134,8 @@ class ProcessingRun(Base):
 
 
 class Camera(Base):
-    """Intrinsics (pixels) and the camera-to-body extrinsic of a flight's camera."""
+    """A flight's whole camera (pipelines.frames.CameraModel): intrinsics (pixels), distortion, the camera-to-body
+    extrinsic and, for a stereo rig, the right camera (server.flights.cameras converts)."""
 
     __tablename__ = "cameras"
 
@@ -130,6 +149,16 @@ class Camera(Base):
     height: Mapped[int] = mapped_column(Integer)
     depth_scale: Mapped[float] = mapped_column(Float)
     camera_to_body: Mapped[list[Any]] = mapped_column(JSON)  # 4x4 row-major
+    distortion: Mapped[list[Any]] = mapped_column(JSON, default=list, server_default="[]")  # OpenCV k1 k2 p1 p2...
+    # The right camera of a stereo rig; all NULL for a single camera. right_from_left: 4x4 row-major, NULL for the
+    # ideal rig (right_baseline_m along the left camera's +x).
+    right_fx: Mapped[float | None] = mapped_column(Float, nullable=True)
+    right_fy: Mapped[float | None] = mapped_column(Float, nullable=True)
+    right_cx: Mapped[float | None] = mapped_column(Float, nullable=True)
+    right_cy: Mapped[float | None] = mapped_column(Float, nullable=True)
+    right_baseline_m: Mapped[float | None] = mapped_column(Float, nullable=True)
+    right_distortion: Mapped[list[Any] | None] = mapped_column(JSON, nullable=True)
+    right_from_left: Mapped[list[Any] | None] = mapped_column(JSON, nullable=True)
 
     flight: Mapped[Flight] = relationship(back_populates="camera")
 
@@ -195,9 +224,15 @@ class Finding(Base):
     y: Mapped[float] = mapped_column(Float)
     z: Mapped[float] = mapped_column(Float)
     length_mm: Mapped[float | None] = mapped_column(Float)
+    # The calibrated probability that the finding is real, from its evidence (pipelines.evidence); the most
+    # confident of its detections' own scores beside it.
     confidence: Mapped[float] = mapped_column(Float)
+    detector_confidence: Mapped[float | None] = mapped_column(Float)
     observation_count: Mapped[int] = mapped_column(Integer)
-    # Localization (pipelines.geometry.fusion.fuse_cracks): 3x3 row-major covariance of x, y, z in m^2; widths
+    # pipelines.evidence.Evidence.record(): frames_in_view, frames_detected and the frame index lists (detected,
+    # missed, occluded, unresolved). None for a finding stored before evidence was kept, or fused live.
+    evidence: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    # Localization (pipelines.fusion.multiview.fuse_cracks): 3x3 row-major covariance of x, y, z in m^2; widths
     # across the crack; the crack's line as [[x, y, z], ...] world metres. None from the ACIS method.
     covariance: Mapped[list[Any] | None] = mapped_column(JSON)
     width_max_mm: Mapped[float | None] = mapped_column(Float)
@@ -209,6 +244,12 @@ class Finding(Base):
     severity: Mapped[str | None] = mapped_column(String(20))
     notes: Mapped[str | None] = mapped_column(Text)
     version: Mapped[int] = mapped_column(Integer, default=1)
+    # The reported run (its number) whose list still holds this finding of an earlier reported run, because that
+    # run did not find it again; None while the finding's own run found it.
+    not_found_again_in: Mapped[int | None] = mapped_column(Integer)
+    # Set when a live session merged this reviewed finding into another: kept for its review history (the audit
+    # trail cannot lose events), listed nowhere.
+    archived_at: Mapped[datetime | None] = mapped_column(UtcDateTime())
     created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow, onupdate=utcnow)
 
@@ -246,12 +287,15 @@ class User(Base):
     """A person who signs in to the console. role: viewer < inspector < lead < admin (server/auth)."""
 
     __tablename__ = "users"
+    __table_args__ = (Index("uq_users_lower_name", text("lower(name)"), unique=True),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(80), unique=True)
     password_hash: Mapped[str] = mapped_column(String(200))  # argon2id, never shown or logged
     role: Mapped[str] = mapped_column(String(20))
     created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
+    # Set when an admin disables the account (`iiw user disable`): it cannot sign in, its sessions are gone.
+    disabled_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
 
     def __repr__(self) -> str:
         return f"User(name={self.name!r}, role={self.role!r})"
@@ -287,6 +331,17 @@ class LoginAttempt(Base):
     at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
 
 
+class LoginThrottle(Base):
+    """When the next sign-in may be tried for one account name (key "name:<lower-case name>") or one client
+    address (key "client:<address>"); claimed with a conditional UPDATE, so parallel tries cannot share one."""
+
+    __tablename__ = "login_throttles"
+
+    key: Mapped[str] = mapped_column(String(120), primary_key=True)
+    failures: Mapped[int] = mapped_column(Integer, default=0)  # tries since the last success, or since a quiet spell
+    next_try_at: Mapped[datetime] = mapped_column(UtcDateTime())
+
+
 class Signoff(Base):
     """A lead's sign-off of a flight's inspection, shown in its report."""
 
@@ -296,6 +351,10 @@ class Signoff(Base):
     flight_id: Mapped[int] = mapped_column(ForeignKey("flights.id", ondelete="CASCADE"), index=True)
     signed_by: Mapped[str] = mapped_column(String(80))
     statement: Mapped[str] = mapped_column(Text)
+    # The run signed and the hash of its reviews then (server/reports/signoff.py); None for a sign-off made before
+    # they were kept.
+    run_number: Mapped[int | None] = mapped_column(Integer)
+    signed_state: Mapped[str | None] = mapped_column(String(64))
     at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
 
 

@@ -31,6 +31,7 @@ CHROMIUM_ARGS = [
 
 browser_tests = [
     pytest.mark.browser,
+    pytest.mark.slow,
     pytest.mark.skipif(not CHROMIUM.exists(), reason=f"Debian's chromium is not installed at {CHROMIUM}"),
 ]
 

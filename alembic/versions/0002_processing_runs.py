@@ -1,4 +1,4 @@
-"""enhancement chains and processing runs (issue 3)
+"""enhancement chains and processing runs
 
 Revision ID: 0002
 Revises: 0001

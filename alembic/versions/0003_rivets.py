@@ -1,4 +1,4 @@
-"""rivets found by the IIW detector (issue 4)
+"""rivets found by the IIW detector
 
 Revision ID: 0003
 Revises: 0002

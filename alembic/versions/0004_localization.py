@@ -1,4 +1,4 @@
-"""finding geometry and uncertainty (issue 6)
+"""finding geometry and uncertainty
 
 Revision ID: 0004
 Revises: 0003

@@ -1,4 +1,4 @@
-"""accounts, dispositions, second opinions (issue 8)
+"""accounts, dispositions, second opinions
 
 Revision ID: 0005
 Revises: 0004

@@ -1,4 +1,4 @@
-"""recording sources and live sessions (issue 7)
+"""recording sources and live sessions
 
 Revision ID: 0006
 Revises: 0005

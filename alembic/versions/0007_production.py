@@ -1,4 +1,4 @@
-"""production footing (issue 9): the review history cannot be deleted either
+"""production footing: the review history cannot be deleted either
 
 Revision ID: 0007
 Revises: 0006

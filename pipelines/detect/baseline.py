@@ -5,7 +5,8 @@ the surface on both sides), taken as a fraction of the local surface brightness 
 and contrast do not matter; hysteresis at the larger of a fixed contrast and a multiple of the image's clutter;
 the centre line by non-maximum suppression across the line, keeping only lines no wider than a crack; long
 straight lines (panel seams) erased; fragments closer than a gap merged; groups kept when long enough, thin
-and elongated, and not spanning the image.
+and elongated, not spanning the image, and not a straight stretch of a longer line (a seam, lap joint or rivet
+row whose line goes on dark beyond the group's ends).
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, model_validator
 
-from iiw.pipelines.detect.types import Detection
-from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.detect.types import Detection, DetectorOutput
+from iiw.pipelines.images import require_image, to_grey
 from iiw.pipelines.params import slider
 from iiw.pipelines.registry import register
 
@@ -38,6 +39,14 @@ _SLOPE_PENALTY = 0.5
 # Cracks cover a few per cent of an image at most, so this quantile of the response measures the clutter
 # (noise, texture) rather than the cracks.
 _CLUTTER_QUANTILE = 0.9
+# A line's continuation counts as dark where its response is at least this fraction of the threshold: well under
+# the hysteresis level, so that a seam's faint stretches count, and over the clutter (at most 1 / clutter_multiple
+# of the threshold at the 90th percentile), so that bare paint does not.
+_CONTINUATION_LEVEL = 0.35
+# The continuation is followed from this many pixels beyond a detection's end (its own blurred tip is not
+# evidence); an end with less than this fraction of continuation_px inside the image is not judged.
+_CONTINUATION_GAP_PX = 3.0
+_MIN_CONTINUATION_INSIDE = 0.5
 
 
 class BaselineParams(BaseModel):
@@ -106,6 +115,33 @@ class BaselineParams(BaseModel):
         unit="px",
         help="Straight dark lines at least this long are seams: erased, with their extension across the image",
     )
+    continuation_px: float = slider(
+        200.0,
+        ge=0.0,
+        le=2000.0,
+        step=10.0,
+        unit="px",
+        help="How far beyond the ends of a straight detection its line is followed: a seam, lap joint or rivet row "
+        "goes on past the stretch that was detected, a crack does not. 0 turns the test off",
+    )
+    max_continuation_fraction: float = slider(
+        0.35,
+        ge=0.05,
+        le=1.0,
+        step=0.05,
+        unit="fraction",
+        help="A straight detection whose line stays dark over more than this fraction of continuation_px beyond "
+        "either end is part of a longer line (seam, lap joint, rivet row), not a crack",
+    )
+    max_straight_rms_px: float = slider(
+        2.0,
+        ge=0.1,
+        le=20.0,
+        step=0.1,
+        unit="px",
+        help="A detection is straight, and its continuation is followed, when its pixels lie this close (RMS) to "
+        "their fitted line",
+    )
     merge_gap_px: float = slider(4.0, ge=0.0, le=30.0, step=1.0, unit="px", help="Fragments this close are one crack")
     min_elongation: float = slider(
         4.0, ge=1.0, le=100.0, step=0.5, help="Least skeleton length / mean width; compact blobs fall below"
@@ -123,51 +159,38 @@ class BaselineParams(BaseModel):
 
 
 @register("detector", "baseline", BaselineParams)
-def detect_baseline(
-    image: np.ndarray,
-    *,
-    ridge_sigma_min_px: float,
-    ridge_sigma_max_px: float,
-    scale_count: int,
-    contrast_threshold: float,
-    clutter_multiple: float,
-    hysteresis_ratio: float,
-    max_width_px: float,
-    min_length_px: float,
-    max_length_px: float,
-    max_span_fraction: float,
-    straight_line_px: float,
-    merge_gap_px: float,
-    min_elongation: float,
-    min_confidence: float,
-) -> list[Detection]:
+def detect_baseline(image: np.ndarray, *, params: BaselineParams) -> DetectorOutput:
     """Thin dark lines (cracks) by multi-scale ridge filtering, grouped and filtered by length and shape.
 
-    image: (H, W, 3) uint8/uint16 RGB or (H, W) uint8/uint16 grey; not modified. Parameters: BaselineParams.
+    image: (H, W, 3) uint8/uint16 RGB or (H, W) uint8/uint16 grey; not modified.
     Returns kind 'crack' detections: bbox (x0, y0, x1, y1) pixels with x1, y1 exclusive; mask (y1 - y0, x1 - x0)
     bool on the crack's pixels; confidence in 0..1, rising with the line's depth over the threshold and with
-    its extent over min_length_px. Sorted by confidence, highest first.
+    its extent over min_length_px. Sorted by confidence, highest first. No rivets.
     """
-    grey = _grey(image)
+    require_image(image, owner="detector 'baseline'")
+    grey = to_grey(image)
     height, width = grey.shape
     if height == 0 or width == 0:
-        return []
-    # Called directly (not through the registry) the scales may come in either order.
-    sigmas = np.geomspace(*sorted((ridge_sigma_min_px, ridge_sigma_max_px)), int(scale_count))
+        return DetectorOutput(())
+    sigmas = np.geomspace(params.ridge_sigma_min_px, params.ridge_sigma_max_px, params.scale_count)
     maps = _ridge_response(grey, sigmas)
-    high = max(contrast_threshold, clutter_multiple * float(np.quantile(maps.response, _CLUTTER_QUANTILE)))
-    region = _hysteresis(maps.response, low=hysteresis_ratio * high, high=high)
+    high = max(
+        params.contrast_threshold, params.clutter_multiple * float(np.quantile(maps.response, _CLUTTER_QUANTILE))
+    )
+    region = _hysteresis(maps.response, low=params.hysteresis_ratio * high, high=high)
     centre = region & _ridge_centre(maps.response, maps.across)
-    centre[centre] = _line_width(maps.darkness, maps.across, centre, max_width=max_width_px) <= max_width_px
-    seams = _straight_lines(centre, min_length=straight_line_px, thickness=2 * math.ceil(2 * sigmas[-1]) + 1)
+    centre[centre] = (
+        _line_width(maps.darkness, maps.across, centre, max_width=params.max_width_px) <= params.max_width_px
+    )
+    seams = _straight_lines(centre, min_length=params.straight_line_px, thickness=2 * math.ceil(2 * sigmas[-1]) + 1)
     region &= ~seams
     centre &= ~seams
-    grown = _grow(centre, radius=math.ceil(merge_gap_px / 2.0))
+    grown = _grow(centre, radius=math.ceil(params.merge_gap_px / 2.0))
     # A group owns the small holes it encloses, so a closed ring (a rivet's groove) measures as a disc.
-    enclosed = _fill_small_holes(grown, max_area=(2.0 * min_length_px) ** 2) & ~grown
+    enclosed = _fill_small_holes(grown, max_area=(2.0 * params.min_length_px) ** 2) & ~grown
     group_count, groups = cv2.connectedComponents((grown | enclosed).astype(np.uint8), connectivity=8)
     if group_count <= 1:
-        return []
+        return DetectorOutput(())
 
     length = _skeleton_length(_thin(centre), groups, group_count)
     area = np.bincount(groups[region | enclosed], minlength=group_count).astype(np.float64)
@@ -183,16 +206,20 @@ def detect_baseline(
     # How far a crack reaches, rather than its skeleton length, decides whether it is long enough: the
     # centre points on a rivet head form a tangle whose skeleton is long but which spans only the rivet.
     extent = np.hypot(x1 - x0, y1 - y0)
-    confidence = (1.0 - np.exp(-strength)) * (1.0 - np.exp(-extent / min_length_px))
+    confidence = (1.0 - np.exp(-strength)) * (1.0 - np.exp(-extent / params.min_length_px))
     keep = (
-        (extent >= min_length_px)
-        & (length <= max_length_px)
-        & (elongation >= min_elongation)
-        & (x1 - x0 <= max_span_fraction * width)
-        & (y1 - y0 <= max_span_fraction * height)
-        & (confidence >= min_confidence)
+        (extent >= params.min_length_px)
+        & (length <= params.max_length_px)
+        & (elongation >= params.min_elongation)
+        & (x1 - x0 <= params.max_span_fraction * width)
+        & (y1 - y0 <= params.max_span_fraction * height)
+        & (confidence >= params.min_confidence)
     )
     keep[0] = False
+    ids = groups[ys, xs]
+    for g in np.flatnonzero(keep):
+        if _continues_as_line(maps.response, xs[ids == g], ys[ids == g], high=high, params=params):
+            keep[g] = False
     detections = [
         Detection(
             kind="crack",
@@ -202,24 +229,44 @@ def detect_baseline(
         )
         for g in np.flatnonzero(keep)
     ]
-    return sorted(detections, key=lambda d: d.confidence, reverse=True)
+    return DetectorOutput(tuple(sorted(detections, key=lambda d: d.confidence, reverse=True)))
 
 
-def _grey(image: np.ndarray) -> np.ndarray:
-    """(H, W) float32 grey in 0..255 from (H, W) or (H, W, 3) RGB, uint8 or uint16."""
-    if not isinstance(image, np.ndarray):
-        raise ParameterError(f"detector 'baseline': image must be a numpy array, not {type(image).__name__}")
-    if image.dtype not in (np.uint8, np.uint16):
-        raise ParameterError(f"detector 'baseline': image dtype must be uint8 or uint16, not {image.dtype}")
-    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
-        raise ParameterError(f"detector 'baseline': image must be (H, W) grey or (H, W, 3) RGB, not {image.shape}")
-    scale = 1.0 if image.dtype == np.uint8 else 255.0 / 65535.0
-    grey = image.astype(np.float32) * np.float32(scale)
-    if grey.ndim == 3 and grey.size:
-        grey = cv2.cvtColor(grey, cv2.COLOR_RGB2GRAY)
-    elif grey.ndim == 3:
-        grey = grey[..., 0]
-    return grey
+def _continues_as_line(
+    response: np.ndarray, xs: np.ndarray, ys: np.ndarray, *, high: float, params: BaselineParams
+) -> bool:
+    """Whether the detection with pixels (xs, ys) is a straight stretch of a longer dark line (a seam, lap joint or
+    rivet row broken up by faint stretches, rivets or noise): its pixels lie within max_straight_rms_px of their
+    fitted line, and beyond one of its ends the line's response, the best within a pixel across, stays at least
+    _CONTINUATION_LEVEL x the threshold over more than max_continuation_fraction of continuation_px (of the part
+    inside the image, when that is at least _MIN_CONTINUATION_INSIDE of it). Long enough that another stretch
+    of one crack beyond a gap does not make the line go on. response: (H, W) float32."""
+    if params.continuation_px <= 0 or len(xs) < 3:
+        return False
+    points = np.column_stack([xs, ys]).astype(np.float64)
+    centre = points.mean(axis=0)
+    _, _, axes = np.linalg.svd(points - centre, full_matrices=False)
+    direction, normal = axes[0], axes[1]
+    along = (points - centre) @ direction
+    if np.sqrt(np.mean(((points - centre) @ normal) ** 2)) > params.max_straight_rms_px:
+        return False
+    height, width = response.shape
+    steps = np.arange(_CONTINUATION_GAP_PX, params.continuation_px + _CONTINUATION_GAP_PX, 1.0)
+    for sign, end in ((1.0, along.max()), (-1.0, along.min())):
+        beyond = centre + (end + sign * steps)[:, None] * direction
+        inside = (beyond[:, 0] >= 0) & (beyond[:, 0] <= width - 1) & (beyond[:, 1] >= 0) & (beyond[:, 1] <= height - 1)
+        beyond = beyond[inside]
+        if len(beyond) < _MIN_CONTINUATION_INSIDE * len(steps):
+            continue
+        across = [beyond + offset * normal for offset in (-1.0, 0.0, 1.0)]
+        samples = [
+            cv2.remap(response, p[None, :, 0].astype(np.float32), p[None, :, 1].astype(np.float32), cv2.INTER_LINEAR)[0]
+            for p in across
+        ]
+        dark = np.max(samples, axis=0) >= _CONTINUATION_LEVEL * high
+        if float(np.mean(dark)) > params.max_continuation_fraction:
+            return True
+    return False
 
 
 def _gaussian_kernels(sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -254,7 +301,8 @@ def _ridge_response(grey: np.ndarray, sigmas: np.ndarray) -> _RidgeMaps:
     - the Hessian ridge strength sigma^2 * (larger eigenvalue - |smaller eigenvalue|) - sigma * |gradient| / 2,
       zero on blobs, their rims and bright lines;
     - the two-sided depth: how much darker the smoothed pixel is than both points 2.5 sigma away across the
-      ridge, zero beside edges, on the rims of dark blobs and beside bright scratches.
+      ridge and than the surface brightness, zero beside edges, on the rims of dark blobs, beside bright
+      scratches and inside bright-edged ones.
     """
     height, width = grey.shape
     window = int(2 * round(_BACKGROUND_WINDOW_PER_SIGMA * sigmas[-1]) + 1)
@@ -298,7 +346,9 @@ def _ridge_response(grey: np.ndarray, sigmas: np.ndarray) -> _RidgeMaps:
         side_b = cv2.remap(
             smoothed, columns - step * across_x, rows - step * across_y, cv2.INTER_LINEAR, borderMode=border
         )
-        depth = np.minimum(side_a, side_b) - smoothed
+        # Darker than the surface around it too: a bright-edged scratch is darker than its own raised edges at
+        # 2.5 sigma but no darker than the paint.
+        depth = np.minimum(np.minimum(side_a, side_b), background) - smoothed
 
         scale_response = np.minimum(ridge, depth) * inverse_background
         wins = scale_response > response

@@ -14,8 +14,15 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from iiw.pipelines.detect.onnx_model import LoadedModel, ModelError, load_model, resolve_model_path, rgb_uint8
-from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.detect.onnx_model import (
+    LoadedModel,
+    ModelError,
+    ModelName,
+    load_model,
+    resolve_model_path,
+    rgb_uint8,
+)
+from iiw.pipelines.detect.types import Detection, DetectorOutput
 from iiw.pipelines.params import slider
 from iiw.pipelines.registry import register
 
@@ -32,7 +39,10 @@ class CrackSegParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    model: str = Field("", description="Path of a crack-mask ONNX model; empty for IIW's shipped one")
+    model: ModelName = Field(
+        "",
+        description="Name of a crack-mask ONNX model in the models folder or IIW_MODELS_DIR; empty for IIW's shipped one",
+    )
     threshold: float = slider(
         0.5, ge=0.05, le=0.95, step=0.05, help="Pixels whose crack probability reaches this are crack pixels"
     )
@@ -44,33 +54,31 @@ class CrackSegParams(BaseModel):
 
 
 @register("detector", "crackseg", CrackSegParams)
-def detect_crackseg(
-    image: np.ndarray, *, model: str, threshold: float, min_area_px: int, tile_px: int, threads: int
-) -> list[Detection]:
+def detect_crackseg(image: np.ndarray, *, params: CrackSegParams) -> DetectorOutput:
     """Crack pixels by a small segmentation network, grouped into one detection per connected crack.
 
-    image: (H, W, 3) uint8/uint16 RGB or (H, W) grey; not modified. Parameters: CrackSegParams.
+    image: (H, W, 3) uint8/uint16 RGB or (H, W) grey; not modified.
     Returns kind 'crack' detections: bbox (x0, y0, x1, y1) pixels, x1 and y1 exclusive; mask the crack's pixels
-    in the box; confidence the mean crack probability over them. Sorted by confidence, highest first.
+    in the box; confidence the mean crack probability over them. Sorted by confidence, highest first. No rivets.
     """
     rgb = rgb_uint8(image, "crackseg")
     if rgb.shape[0] == 0 or rgb.shape[1] == 0:
-        return []
-    loaded = load_model(resolve_model_path(model, SHIPPED_MODEL), threads=threads)
-    probability = crack_probability(loaded, rgb, tile_px=tile_px)
-    crack = (probability >= threshold).astype(np.uint8)
+        return DetectorOutput(())
+    loaded = load_model(resolve_model_path(params.model, SHIPPED_MODEL), threads=params.threads)
+    probability = crack_probability(loaded, rgb, tile_px=params.tile_px)
+    crack = (probability >= params.threshold).astype(np.uint8)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(crack, connectivity=8)
     detections = []
     for group in range(1, count):
         x, y, w, h, area = stats[group]
-        if area < min_area_px:
+        if area < params.min_area_px:
             continue
         mask = labels[y : y + h, x : x + w] == group
         confidence = float(probability[y : y + h, x : x + w][mask].mean())
         detections.append(
             Detection(kind="crack", confidence=confidence, bbox=(int(x), int(y), int(x + w), int(y + h)), mask=mask)
         )
-    return sorted(detections, key=lambda d: d.confidence, reverse=True)
+    return DetectorOutput(tuple(sorted(detections, key=lambda d: d.confidence, reverse=True)))
 
 
 def crack_probability(loaded: LoadedModel, rgb: np.ndarray, *, tile_px: int) -> np.ndarray:

@@ -9,16 +9,24 @@ from __future__ import annotations
 
 import ast
 import json
+import re
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 import onnxruntime
+from pydantic import AfterValidator, WithJsonSchema
 
-from iiw.pipelines.errors import ParameterError, PipelineError
+from iiw.pipelines.errors import PipelineError
+from iiw.pipelines.images import require_image, to_rgb_uint8
 
 SHIPPED_MODELS = Path(__file__).resolve().parent.parent / "models"
+# What a detector's `model` parameter may be: '' (the shipped default) or the file name of a model in one of the
+# model folders, never a path; a name is looked up by listing the folders, so nothing outside them is touched.
+MODEL_NAME_PATTERN = r"^([A-Za-z0-9_-][A-Za-z0-9_.-]{0,127}\.onnx)?$"
+_own_folders: tuple[Path, ...] = ()
 
 
 class ModelError(PipelineError):
@@ -53,11 +61,48 @@ class LoadedModel:
             raise ModelError(self.path, f"inference failed on a {tuple(batch.shape)} input: {error}") from None
 
 
+def use_model_folders(*folders: Path) -> None:
+    """The folders of the user's own models, searched (in order) before the shipped ones; the server sets them
+    from its settings (IIW_MODELS_DIR) when it starts, since pipelines/ reads no settings."""
+    global _own_folders
+    _own_folders = tuple(Path(folder) for folder in folders)
+
+
+def known_models() -> dict[str, Path]:
+    """Model name -> file, for every .onnx file directly in the model folders (the first folder holding a name
+    wins); a file that is a symbolic link out of its folder is left out."""
+    found: dict[str, Path] = {}
+    for folder in (*_own_folders, SHIPPED_MODELS):
+        if not folder.is_dir():
+            continue
+        for path in sorted(folder.glob("*.onnx")):
+            if path.is_file() and path.resolve().is_relative_to(folder.resolve()):
+                found.setdefault(path.name, path)
+    return found
+
+
+def check_model_name(model: str) -> str:
+    """`model` when it is '' or a known model's name; ValueError listing the known names otherwise (a path is
+    never looked at: the names come from listing the model folders)."""
+    if model and (re.fullmatch(MODEL_NAME_PATTERN, model) is None or model not in known_models()):
+        raise ValueError(f"no model named {model!r}; known models: {', '.join(known_models()) or 'none'}")
+    return model
+
+
+# A detector's `model` parameter: the schema shows the pattern, validation checks the name against the folders.
+ModelName = Annotated[
+    str, AfterValidator(check_model_name), WithJsonSchema({"type": "string", "pattern": MODEL_NAME_PATTERN})
+]
+
+
 def resolve_model_path(model: str, default_name: str) -> Path:
-    """The model file named by a detector's `model` parameter: a path, or '' for the shipped `default_name`."""
-    path = Path(model).expanduser() if model else SHIPPED_MODELS / default_name
+    """The model file a detector's `model` parameter names: a known model's name, or '' for the shipped
+    `default_name`."""
+    path = known_models().get(model) if model else SHIPPED_MODELS / default_name
+    if path is None:
+        raise ModelError(model, f"is not a known model ({', '.join(known_models()) or 'none'})")
     if not path.is_file():
-        raise ModelError(path, "no such file" if not path.exists() else "not a file")
+        raise ModelError(path, "no such file")
     return path
 
 
@@ -154,12 +199,5 @@ def input_size(model: LoadedModel, requested: int) -> tuple[int, int]:
 
 def rgb_uint8(image: np.ndarray, detector: str) -> np.ndarray:
     """(H, W, 3) uint8 RGB from a (H, W) or (H, W, 3) uint8/uint16 image; anything else is a ParameterError."""
-    if not isinstance(image, np.ndarray):
-        raise ParameterError(f"detector {detector!r}: image must be a numpy array, not {type(image).__name__}")
-    if image.dtype not in (np.uint8, np.uint16):
-        raise ParameterError(f"detector {detector!r}: image dtype must be uint8 or uint16, not {image.dtype}")
-    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
-        raise ParameterError(f"detector {detector!r}: image must be (H, W) grey or (H, W, 3) RGB, not {image.shape}")
-    if image.dtype == np.uint16:
-        image = (image >> 8).astype(np.uint8)
-    return np.repeat(image[..., None], 3, axis=2) if image.ndim == 2 else image
+    require_image(image, owner=f"detector {detector!r}")
+    return to_rgb_uint8(image)

@@ -27,3 +27,26 @@ class Detection:
         x0, y0, x1, y1 = self.bbox
         out[y0:y1, x0:x1] = self.mask
         return out
+
+
+@dataclass(frozen=True)
+class Rivet:
+    """A rivet found in an image: centre (x, y) in pixels, radius in pixels, arcs and edge pixels it was seen by."""
+
+    x: float
+    y: float
+    radius: float
+    arcs: int
+    pixels: int
+
+
+@dataclass(frozen=True)
+class DetectorOutput:
+    """Everything a detector found in one image (or light sweep), in that image's pixels.
+
+    detections: the defects, sorted by confidence, highest first. rivets: the rivet heads the detector found on
+    its way (the IIW detector searches around them), empty for detectors that do not look for rivets.
+    """
+
+    detections: tuple[Detection, ...]
+    rivets: tuple[Rivet, ...] = ()

@@ -25,13 +25,14 @@ from pydantic import BaseModel, ConfigDict, Field
 from iiw.pipelines.detect.onnx_model import (
     LoadedModel,
     ModelError,
+    ModelName,
     class_names,
     input_size,
     load_model,
     resolve_model_path,
     rgb_uint8,
 )
-from iiw.pipelines.detect.types import Detection
+from iiw.pipelines.detect.types import Detection, DetectorOutput
 from iiw.pipelines.params import slider
 from iiw.pipelines.registry import register
 
@@ -46,8 +47,10 @@ class YoloParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    model: str = Field(
-        "", description="Path of an ONNX YOLO export; empty for IIW's shipped aircraft-skin defect model"
+    model: ModelName = Field(
+        "",
+        description="Name of an ONNX YOLO export in the models folder or IIW_MODELS_DIR; empty for IIW's shipped "
+        "aircraft-skin defect model",
     )
     confidence_threshold: float = slider(
         0.25, ge=0.01, le=1.0, step=0.01, help="Detections scoring below this are dropped"
@@ -73,40 +76,30 @@ class YoloParams(BaseModel):
 
 
 @register("detector", "yolo", YoloParams)
-def detect_yolo(
-    image: np.ndarray,
-    *,
-    model: str,
-    confidence_threshold: float,
-    iou_threshold: float,
-    input_size_px: int,
-    threads: int,
-    max_detections: int,
-    layout: Layout,
-) -> list[Detection]:
+def detect_yolo(image: np.ndarray, *, params: YoloParams) -> DetectorOutput:
     """Defects found by a YOLO-style ONNX model (by default the shipped aircraft-skin defect detector).
 
-    image: (H, W, 3) uint8/uint16 RGB or (H, W) grey; not modified. Parameters: YoloParams.
+    image: (H, W, 3) uint8/uint16 RGB or (H, W) grey; not modified.
     Returns detections of the model's class names: bbox (x0, y0, x1, y1) pixels, x1 and y1 exclusive; mask the
     model's mask inside the box for segmentation models, else the whole box; confidence the class score.
-    Sorted by confidence, highest first.
+    Sorted by confidence, highest first. No rivets.
     """
     rgb = rgb_uint8(image, "yolo")
     height, width = rgb.shape[:2]
     if height == 0 or width == 0:
-        return []
-    loaded = load_model(resolve_model_path(model, SHIPPED_MODEL), threads=threads)
+        return DetectorOutput(())
+    loaded = load_model(resolve_model_path(params.model, SHIPPED_MODEL), threads=params.threads)
     names = class_names(loaded)
     if names is None:
         raise ModelError(loaded.path, "names no classes: add metadata 'names' or a sidecar JSON with \"names\"")
-    target = input_size(loaded, input_size_px)
+    target = input_size(loaded, params.input_size_px)
     batch, letterbox = letterbox_image(rgb, target)
     outputs = loaded.run(batch)
-    boxes, scores, classes, coefficients = decode(outputs, num_classes=len(names), layout=layout, model=loaded)
-    keep = scores >= confidence_threshold
+    boxes, scores, classes, coefficients = decode(outputs, num_classes=len(names), layout=params.layout, model=loaded)
+    keep = scores >= params.confidence_threshold
     boxes, scores, classes = boxes[keep], scores[keep], classes[keep]
     coefficients = coefficients[keep] if coefficients is not None else None
-    chosen = nms(boxes, scores, classes, iou_threshold=iou_threshold)[:max_detections]
+    chosen = nms(boxes, scores, classes, iou_threshold=params.iou_threshold)[: params.max_detections]
     masks = None
     if coefficients is not None:
         masks = _instance_masks(outputs[1][0], coefficients[chosen], target)
@@ -121,7 +114,7 @@ def detect_yolo(
             mask = letterbox.mask_to_image(masks[rank], (height, width))[y0:y1, x0:x1]
         kind = names[int(classes[index])] if 0 <= classes[index] < len(names) else f"class {int(classes[index])}"
         detections.append(Detection(kind=kind, confidence=float(scores[index]), bbox=(x0, y0, x1, y1), mask=mask))
-    return sorted(detections, key=lambda d: d.confidence, reverse=True)
+    return DetectorOutput(tuple(sorted(detections, key=lambda d: d.confidence, reverse=True)))
 
 
 class Letterbox:

@@ -14,18 +14,12 @@ import cv2
 import numpy as np
 
 from iiw.pipelines.errors import ParameterError
-
-SUPPORTED_DTYPES = (np.uint8, np.uint16)
+from iiw.pipelines.images import require_image
 
 
 def check_image(image: np.ndarray, *, filter_name: str) -> None:
     """ParameterError unless `image` is (H, W) or (H, W, 3), uint8 or uint16."""
-    if not isinstance(image, np.ndarray):
-        raise ParameterError(f"filter {filter_name!r}: image must be a numpy array, not {type(image).__name__}")
-    if image.dtype not in SUPPORTED_DTYPES:
-        raise ParameterError(f"filter {filter_name!r}: image dtype must be uint8 or uint16, not {image.dtype}")
-    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
-        raise ParameterError(f"filter {filter_name!r}: image must be (H, W) grey or (H, W, 3) RGB, not {image.shape}")
+    require_image(image, owner=f"filter {filter_name!r}")
 
 
 def check_pair(left: np.ndarray, right: np.ndarray, *, filter_name: str) -> None:
@@ -37,11 +31,6 @@ def check_pair(left: np.ndarray, right: np.ndarray, *, filter_name: str) -> None
             f"filter {filter_name!r}: left and right images differ ({left.shape} {left.dtype} vs "
             f"{right.shape} {right.dtype})"
         )
-
-
-def full_scale(dtype: np.dtype) -> float:
-    """The brightest value of `dtype`: 255 or 65535."""
-    return float(np.iinfo(dtype).max)
 
 
 def cv_depth(dtype: np.dtype) -> int:

@@ -10,7 +10,8 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from iiw.pipelines.enhance.images import Luminance, check_image, cv_depth, full_scale, gaussian_blur
+from iiw.pipelines.enhance.images import Luminance, check_image, cv_depth, gaussian_blur
+from iiw.pipelines.images import full_scale
 from iiw.pipelines.params import slider
 from iiw.pipelines.registry import register
 
@@ -45,21 +46,19 @@ class HighFrequencyEmphasisParams(BaseModel):
     )
 
 
-def emphasise(
-    image: np.ndarray, *, high_pass_gain: float, low_pass_fraction: float, kernel_sigma_px: float
-) -> tuple[np.ndarray, Luminance, np.ndarray]:
+def emphasise(image: np.ndarray, *, params: HighFrequencyEmphasisParams) -> tuple[np.ndarray, Luminance, np.ndarray]:
     """(emphasised image in the input dtype, its Luminance, float32 (H, W) low-pass of the luminance).
 
     gain * (Y - low) + fraction * low is computed as gain * Y + (fraction - gain) * low in one saturating,
     rounding OpenCV pass.
     """
     luminance = Luminance(image)
-    low = gaussian_blur(luminance.values, kernel_sigma_px)
+    low = gaussian_blur(luminance.values, params.kernel_sigma_px)
     emphasised = cv2.addWeighted(
         luminance.values,
-        float(high_pass_gain),
+        float(params.high_pass_gain),
         low,
-        float(low_pass_fraction - high_pass_gain),
+        float(params.low_pass_fraction - params.high_pass_gain),
         0.0,
         dtype=cv_depth(image.dtype),
     )
@@ -67,9 +66,7 @@ def emphasise(
 
 
 @register("filter", "high_frequency_emphasis", HighFrequencyEmphasisParams)
-def high_frequency_emphasis(
-    image: np.ndarray, *, high_pass_gain: float, low_pass_fraction: float, kernel_sigma_px: float
-) -> np.ndarray:
+def high_frequency_emphasis(image: np.ndarray, *, params: HighFrequencyEmphasisParams) -> np.ndarray:
     """High-frequency emphasis: gain x high-pass plus a fraction of the low-pass, as in the IIW's flow chart.
 
     low = Gaussian(Y, kernel_sigma_px); Y' = high_pass_gain * (Y - low) + low_pass_fraction * low, rounded and
@@ -77,9 +74,7 @@ def high_frequency_emphasis(
     texture, all fine detail, are amplified while the smooth background (lighting, shading) is attenuated.
     """
     check_image(image, filter_name="high_frequency_emphasis")
-    out, _, _ = emphasise(
-        image, high_pass_gain=high_pass_gain, low_pass_fraction=low_pass_fraction, kernel_sigma_px=kernel_sigma_px
-    )
+    out, _, _ = emphasise(image, params=params)
     return out
 
 
@@ -102,7 +97,7 @@ class UnsharpMaskParams(BaseModel):
 
 
 @register("filter", "unsharp_mask", UnsharpMaskParams)
-def unsharp_mask(image: np.ndarray, *, amount: float, radius_px: float, threshold: float) -> np.ndarray:
+def unsharp_mask(image: np.ndarray, *, params: UnsharpMaskParams) -> np.ndarray:
     """Sharpening by unsharp masking: the detail (image minus its blur) added back, where it exceeds a threshold.
 
     detail = Y - Gaussian(Y, radius_px); Y' = Y + amount * detail where |detail| >= threshold (in levels of
@@ -110,12 +105,12 @@ def unsharp_mask(image: np.ndarray, *, amount: float, radius_px: float, threshol
     """
     check_image(image, filter_name="unsharp_mask")
     luminance = Luminance(image)
-    blurred = gaussian_blur(luminance.values, radius_px)
-    sharpened = cv2.addWeighted(
-        luminance.values, 1.0 + float(amount), blurred, -float(amount), 0.0, dtype=cv_depth(image.dtype)
-    )
-    if threshold > 0:
-        small = cv2.absdiff(luminance.values, blurred) < np.float32(threshold * full_scale(image.dtype) / 255.0)
+    amount = float(params.amount)
+    blurred = gaussian_blur(luminance.values, params.radius_px)
+    sharpened = cv2.addWeighted(luminance.values, 1.0 + amount, blurred, -amount, 0.0, dtype=cv_depth(image.dtype))
+    if params.threshold > 0:
+        limit = np.float32(params.threshold * full_scale(image.dtype) / 255.0)
+        small = cv2.absdiff(luminance.values, blurred) < limit
         sharpened[small] = luminance.original[small]
     return luminance.with_rounded(sharpened)
 
@@ -136,14 +131,15 @@ class ClaheParams(BaseModel):
 
 
 @register("filter", "clahe", ClaheParams)
-def clahe(image: np.ndarray, *, clip_limit: float, tile_grid: int) -> np.ndarray:
+def clahe(image: np.ndarray, *, params: ClaheParams) -> np.ndarray:
     """Adaptive histogram equalisation (CLAHE): compensates for uneven lighting, tile by tile.
 
     OpenCV's CLAHE of the grey image or luminance with a tile_grid x tile_grid grid; 256 bins for uint8,
     65536 for uint16.
     """
     check_image(image, filter_name="clahe")
-    equaliser = cv2.createCLAHE(clipLimit=float(clip_limit), tileGridSize=(int(tile_grid), int(tile_grid)))
+    grid = (int(params.tile_grid), int(params.tile_grid))
+    equaliser = cv2.createCLAHE(clipLimit=float(params.clip_limit), tileGridSize=grid)
     if image.ndim == 2:
         return equaliser.apply(image)
     luminance = Luminance(image)

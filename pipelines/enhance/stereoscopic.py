@@ -24,13 +24,10 @@ RIGHT = ("right",)
 
 
 @register("filter", "stereo_emphasis", HighFrequencyEmphasisParams, inputs=RIGHT)
-def stereo_emphasis(
-    image: np.ndarray, *, right: np.ndarray, high_pass_gain: float, low_pass_fraction: float, kernel_sigma_px: float
-) -> StereoPair:
+def stereo_emphasis(image: np.ndarray, *, right: np.ndarray, params: HighFrequencyEmphasisParams) -> StereoPair:
     """Stereoscopic high-frequency emphasis: the monoscopic emphasis applied to the left and the right image."""
     check_pair(image, right, filter_name="stereo_emphasis")
-    settings = dict(high_pass_gain=high_pass_gain, low_pass_fraction=low_pass_fraction, kernel_sigma_px=kernel_sigma_px)
-    return StereoPair(*(emphasise(side, **settings)[0] for side in (image, right)))
+    return StereoPair(*(emphasise(side, params=params)[0] for side in (image, right)))
 
 
 class AugmentedStereoParams(HighFrequencyEmphasisParams):
@@ -64,16 +61,7 @@ def feature_mask(luminance: np.ndarray, low: np.ndarray, *, threshold_sigmas: fl
 
 
 @register("filter", "augmented_stereo_emphasis", AugmentedStereoParams, inputs=RIGHT)
-def augmented_stereo_emphasis(
-    image: np.ndarray,
-    *,
-    right: np.ndarray,
-    high_pass_gain: float,
-    low_pass_fraction: float,
-    kernel_sigma_px: float,
-    threshold_sigmas: float,
-    depth_offset_px: int,
-) -> StereoPair:
+def augmented_stereo_emphasis(image: np.ndarray, *, right: np.ndarray, params: AugmentedStereoParams) -> StereoPair:
     """Augmented-stereoscopic emphasis: emphasised features overlaid on the originals with extra disparity.
 
     (1) both images are high-frequency emphasised; (2) each is thresholded dynamically (feature_mask) to pick
@@ -83,12 +71,11 @@ def augmented_stereo_emphasis(
     Features shifted past the border are dropped.
     """
     check_pair(image, right, filter_name="augmented_stereo_emphasis")
-    settings = dict(high_pass_gain=high_pass_gain, low_pass_fraction=low_pass_fraction, kernel_sigma_px=kernel_sigma_px)
     out = []
-    for side, shift in ((image, 0), (right, -int(depth_offset_px))):
-        emphasised, luminance, low = emphasise(side, **settings)
+    for side, shift in ((image, 0), (right, -int(params.depth_offset_px))):
+        emphasised, luminance, low = emphasise(side, params=params)
         features = shifted(
-            feature_mask(luminance.values, low, threshold_sigmas=threshold_sigmas), right_px=shift, down_px=0
+            feature_mask(luminance.values, low, threshold_sigmas=params.threshold_sigmas), right_px=shift, down_px=0
         )
         overlaid = side.copy()
         overlaid[features] = shifted(emphasised, right_px=shift, down_px=0)[features]
@@ -129,13 +116,13 @@ def shifted(image: np.ndarray, *, right_px: int, down_px: int) -> np.ndarray:
 
 
 @register("filter", "disparity_adjust", DisparityAdjustParams, inputs=RIGHT)
-def disparity_adjust(image: np.ndarray, *, right: np.ndarray, horizontal_px: int, vertical_px: int) -> StereoPair:
+def disparity_adjust(image: np.ndarray, *, right: np.ndarray, params: DisparityAdjustParams) -> StereoPair:
     """Horizontal and vertical disparity adjustment, so the viewer can fuse the displayed pair comfortably.
 
     The left image is unchanged; the right image moves by (horizontal_px, vertical_px), black where uncovered.
     """
     check_pair(image, right, filter_name="disparity_adjust")
-    return StereoPair(image.copy(), shifted(right, right_px=int(horizontal_px), down_px=int(vertical_px)))
+    return StereoPair(image.copy(), shifted(right, right_px=int(params.horizontal_px), down_px=int(params.vertical_px)))
 
 
 class StereoViewParams(BaseModel):
@@ -151,7 +138,7 @@ class StereoViewParams(BaseModel):
 
 
 @register("filter", "stereo_view", StereoViewParams, inputs=RIGHT)
-def stereo_view(image: np.ndarray, *, right: np.ndarray, mode: str) -> np.ndarray:
+def stereo_view(image: np.ndarray, *, right: np.ndarray, params: StereoViewParams) -> np.ndarray:
     """The pair composed into one image for the browser: side-by-side, red-cyan anaglyph or over-under.
 
     side_by_side: (H, 2W[, 3]); over_under: (2H, W[, 3]); anaglyph: (H, W, 3) RGB, red channel from the left image
@@ -159,9 +146,9 @@ def stereo_view(image: np.ndarray, *, right: np.ndarray, mode: str) -> np.ndarra
     viewing, and a chain that is processed must keep the frame's size.
     """
     check_pair(image, right, filter_name="stereo_view")
-    if mode == "side_by_side":
+    if params.mode == "side_by_side":
         return np.concatenate([image, right], axis=1)
-    if mode == "over_under":
+    if params.mode == "over_under":
         return np.concatenate([image, right], axis=0)
     left_rgb, right_rgb = (side if side.ndim == 3 else np.repeat(side[..., None], 3, axis=2) for side in (image, right))
     return np.concatenate([left_rgb[..., :1], right_rgb[..., 1:]], axis=2)

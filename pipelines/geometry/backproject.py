@@ -170,7 +170,7 @@ def _surface_depth(
     """The depth model of the detection: the surrounding plane, or the crack's own pixels, per params."""
     x0, y0, x1, y1 = detection.bbox
     height, width = depth.shape
-    plane = None
+    plane: _DepthModel | None = None
     if params.depth_method in ("auto", "plane"):
         m = params.surround_px
         wx0, wy0, wx1, wy1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, width), min(y1 + m, height)
@@ -186,10 +186,9 @@ def _surface_depth(
             window[rows, cols].astype(np.float64),
             noise_per_m2=params.depth_noise_per_m2,
         )
-        good = fit is not None and (
+        if fit is not None and (
             params.depth_method == "plane" or fit.inlier_fraction >= params.min_plane_inlier_fraction
-        )
-        if good:
+        ):
             plane = _DepthModel(fit, "plane")
     if plane is None and params.depth_method in ("auto", "mask"):
         box = depth[y0:y1, x0:x1]
@@ -251,6 +250,40 @@ def _grey_window(image: np.ndarray, bbox, *, margin_px: int) -> tuple[np.ndarray
     return window.astype(np.float32), (wx0, wy0)
 
 
+# The frame's typical depth is the median over every this-many-th pixel each way: the same figure to a few mm
+# at a thousandth of the cost of the full median, which every detection of a frame asks for.
+_SCENE_DEPTH_STRIDE = 8
+
+
+def _scene_depth_m(depth: np.ndarray) -> float:
+    """Median valid (> 0) depth of the frame ((H, W) float32 metres) on a sparse grid; inf when none is valid."""
+    sampled = depth[::_SCENE_DEPTH_STRIDE, ::_SCENE_DEPTH_STRIDE]
+    valid = sampled[sampled > 0]
+    return float(np.median(valid)) if valid.size else float("inf")
+
+
+def _depth_step_m(depth: np.ndarray, line_px: np.ndarray, *, offset_px: float) -> float:
+    """How much the depth on one side of a line (N, 2) x, y in image pixels differs from the other, metres: the
+    difference of the medians of the valid depths (> 0; (H, W) float32 metres) offset_px either side of it,
+    across the line; 0.0 when a side has no valid depth (nothing to compare)."""
+    if len(line_px) < 2:
+        return 0.0
+    tangents = np.gradient(line_px, axis=0)
+    tangents /= np.maximum(np.linalg.norm(tangents, axis=1, keepdims=True), 1e-12)
+    normals = np.column_stack([-tangents[:, 1], tangents[:, 0]])
+    height, width = depth.shape
+    sides = []
+    for sign in (1.0, -1.0):
+        x, y = np.round((line_px + sign * offset_px * normals).T).astype(int)
+        inside = (x >= 0) & (x < width) & (y >= 0) & (y < height)
+        values = depth[y[inside], x[inside]]
+        values = values[values > 0]
+        if not values.size:
+            return 0.0
+        sides.append(float(np.median(values)))
+    return abs(sides[0] - sides[1])
+
+
 def _skew(vector: np.ndarray) -> np.ndarray:
     x, y, z = vector
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
@@ -292,6 +325,9 @@ def locate_crack(
     neither the surroundings nor the crack's own pixels have usable depth.
 
     depth: (H, W) float32 metres registered to the colour image, 0 where missing. body_to_world: (4, 4).
+    A line with depth either side of it that differs by more than params.max_depth_step_m is an edge against
+    something at another depth, not a crack; one further away than the frame's median depth by more than
+    params.max_beyond_scene_fraction of it lies on something seen past the structure: None for both.
     params: LocalizationParams (defaults when None). image: the (H, W, 3) RGB or (H, W) grey image the detection
     was made in; with it the line's ends are found in the image (cut at a rivet's rim, moved to the crack's
     tip), without it they are the mask's, corrected for its width.
@@ -306,7 +342,8 @@ def locate_crack(
         return None
     focal = float(np.sqrt(camera.fx * camera.fy))
     mask = detection.mask
-    refined, rivets = False, []
+    refined = False
+    rivets: list[RivetEnd] = []
     if image is not None and len(local_line) >= 3:
         end_rays = pixel_rays(local_line[[0, -1], 0] + x0, local_line[[0, -1], 1] + y0, camera=camera)
         end_z = model.depth(end_rays)
@@ -320,12 +357,21 @@ def locate_crack(
                 mask = mask & (np.hypot(cols - rivet.x, rows - rivet.y) > rivet.radius_px)
             refined = True
     line_px = local_line + [x0, y0]
+    if (
+        params.max_depth_step_m
+        and _depth_step_m(depth, line_px, offset_px=params.surround_px / 2) > params.max_depth_step_m
+    ):
+        return None
     rays = pixel_rays(line_px[:, 0], line_px[:, 1], camera=camera)
     z = model.depth(rays)
     if not np.all(np.isfinite(z) & (z > 0)):
         return None
     in_camera = np.column_stack([rays * z[:, None], z])
     midpoint = point_at_half_length(in_camera)
+    if params.max_beyond_scene_fraction and midpoint[2] > (1 + params.max_beyond_scene_fraction) * _scene_depth_m(
+        depth
+    ):
+        return None
     mid_ray = (midpoint[:2] / midpoint[2])[None]
     depth_sigma = float(model.sigma(mid_ray, noise_per_m2=params.depth_noise_per_m2)[0])
     camera_to_world = body_to_world @ camera.camera_to_body

@@ -110,7 +110,10 @@ def refine_ends(
     line = np.asarray(line_px, dtype=np.float64)
     if len(line) < 3:
         return line, []
-    ends = [None, None]  # rivet at the last end, then at the first (as the line is reversed in turn)
+    ends: list[RivetEnd | None] = [
+        None,
+        None,
+    ]  # rivet at the last end, then at the first (as the line is reversed in turn)
     for end in range(2):
         rivet = rivet_at_end(grey, line[-1], radius_px=float(radius_px[1 - end]), min_contrast=min_contrast)
         if rivet is not None:

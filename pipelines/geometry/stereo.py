@@ -170,6 +170,7 @@ def disparity(left: np.ndarray, right: np.ndarray, *, params: StereoParams | Non
         raise ParameterError(f"stereo images differ in size: {left.shape[:2]} and {right.shape[:2]}")
     left_grey, right_grey = _grey(left), _grey(right)
     block = params.block_size_px
+    matcher: cv2.StereoMatcher
     if params.matcher == "sgbm":
         matcher = cv2.StereoSGBM.create(
             minDisparity=params.min_disparity_px,

@@ -9,10 +9,7 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import uuid
-from collections.abc import Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Iterable
 from pathlib import Path
 
 import cv2
@@ -21,7 +18,8 @@ import numpy as np
 from iiw.pipelines.errors import RecordingError
 from iiw.pipelines.frames import CameraModel, Frame, StereoCalibration
 from iiw.pipelines.geometry.poses import matrix_to_quaternion
-from iiw.pipelines.recordings.writers import Progress
+from iiw.pipelines.recordings.staging import staged
+from iiw.pipelines.recordings.writers import Progress, pose_line
 
 BAG_TIME_ORIGIN_S = 1_700_000_000.0
 ACIS_TOPICS = {
@@ -39,23 +37,6 @@ REALSENSE_DEPTH = "/device_0/sensor_0/Depth_0"
 REALSENSE_COLOUR = "/device_0/sensor_1/Color_0"
 REALSENSE_POSE = "/device_0/sensor_2/Pose_0/pose/transform/data"
 REALSENSE_DEPTH_UNITS = "/device_0/sensor_0/option/Depth_Units/value"
-
-
-@contextmanager
-def _staged_path(out: Path) -> Iterator[Path]:
-    """A path named like `out` (not created) inside a fresh hidden folder beside it, renamed to `out` when the
-    block succeeds; the hidden folder goes either way. (rosbags names a bag's files after its folder, so the
-    staged path keeps the final name.)"""
-    if out.exists():
-        raise RecordingError(out, "already exists; write the recording to a new path")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    holder = out.parent / f".{out.name}.partial-{uuid.uuid4().hex}"
-    holder.mkdir()
-    try:
-        yield holder / out.name
-        os.replace(holder / out.name, out)
-    finally:
-        shutil.rmtree(holder, ignore_errors=True)
 
 
 class _BagWriter:
@@ -193,7 +174,7 @@ def write_ros_bag(
     with a right image add RIGHT_TOPICS (rgb8 and a camera_info whose P carries the baseline).
     Stamps are BAG_TIME_ORIGIN_S + frame.timestamp."""
     out = Path(out)
-    with _staged_path(out) as staging, _BagWriter(staging, version=version, storage=storage) as bag:
+    with staged(out, folder=False) as staging, _BagWriter(staging, version=version, storage=storage) as bag:
         bag.write(
             "/tf_static", bag.tf(BAG_TIME_ORIGIN_S, BODY_FRAME, CAMERA_FRAME, camera.camera_to_body), BAG_TIME_ORIGIN_S
         )
@@ -237,7 +218,7 @@ def write_realsense(
     out = Path(out)
     if layout not in ("bag", "db3"):
         raise RecordingError(out, f"RealSense layout must be 'bag' or 'db3', not {layout!r}")
-    with _staged_path(out) as staging:
+    with staged(out, folder=False) as staging:
         target = staging if layout == "bag" else staging.parent / "rosbag2"
         with _BagWriter(target, version=1 if layout == "bag" else 2) as bag:
             _write_realsense_messages(bag, camera, frames, progress, out)
@@ -273,7 +254,7 @@ def write_video(out: Path, *, frames: Iterable[Frame], fps: float = 10.0, progre
     codec = {".mp4": "mp4v", ".avi": "FFV1", ".mkv": "FFV1"}.get(out.suffix.lower())
     if codec is None:
         raise RecordingError(out, "video files must end in .mp4, .avi or .mkv")
-    with _staged_path(out) as staging:
+    with staged(out, folder=False) as staging:
         writer = None
         count = 0
         try:
@@ -294,33 +275,6 @@ def write_video(out: Path, *, frames: Iterable[Frame], fps: float = 10.0, progre
     return out
 
 
-FILE_LAYOUTS = ("ros1", "ros2", "ros2-mcap", "realsense-bag", "realsense-db3", "video", "stereo")
-
-
-def write_file_recording(
-    out: Path, *, layout: str, camera: CameraModel, frames: Iterable[Frame], progress: Progress | None = None
-) -> Path:
-    """Write `frames` in one of FILE_LAYOUTS (see the writers above); `out` is the file or bag folder made."""
-    if layout == "ros1":
-        return write_ros_bag(out, camera=camera, frames=frames, version=1, progress=progress)
-    if layout in ("ros2", "ros2-mcap"):
-        return write_ros_bag(
-            out,
-            camera=camera,
-            frames=frames,
-            version=2,
-            progress=progress,
-            storage="mcap" if layout == "ros2-mcap" else "sqlite3",
-        )
-    if layout in ("realsense-bag", "realsense-db3"):
-        return write_realsense(out, camera=camera, frames=frames, layout=layout.split("-")[1], progress=progress)
-    if layout == "video":
-        return write_video(out, frames=frames, progress=progress)
-    if layout == "stereo":
-        return write_stereo(out, camera=camera, frames=frames, progress=progress)
-    raise RecordingError(out, f"unknown layout {layout!r}; expected one of {', '.join(FILE_LAYOUTS)}")
-
-
 def write_stereo(
     out: Path,
     *,
@@ -331,12 +285,10 @@ def write_stereo(
 ) -> Path:
     """Write a stereo folder: left/ and right/ PNGs, times.txt, poses.txt (body-to-world TUM lines) and the
     calibration of camera.right as KITTI calib.txt ('kitti') or OpenCV calibration.yaml ('opencv')."""
-    from iiw.pipelines.recordings.writers import _pose_line
-
     out = Path(out)
     if camera.right is None:
         raise RecordingError(out, "a stereo recording needs a camera with a right calibration")
-    with _staged_path(out) as staging:
+    with staged(out, folder=False) as staging:
         (staging / "left").mkdir(parents=True)
         (staging / "right").mkdir()
         times, poses = [], []
@@ -347,7 +299,7 @@ def write_stereo(
             for side, image in (("left", frame.colour), ("right", frame.right)):
                 cv2.imwrite(str(staging / side / f"{count - 1:06d}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
             times.append(f"{frame.timestamp:.6f}\n")
-            poses.append(_pose_line(frame.timestamp, np.asarray(frame.body_to_world, dtype=np.float64)))
+            poses.append(pose_line(frame.timestamp, np.asarray(frame.body_to_world, dtype=np.float64)))
             if progress is not None:
                 progress(count)
         if not count:

@@ -9,8 +9,10 @@ import numpy as np
 from iiw.pipelines.errors import ParameterError, RecordingError
 from iiw.pipelines.frames import CameraModel, StereoCalibration
 from iiw.pipelines.geometry.rigs import RIG_PRESETS, compose_chain
-from iiw.pipelines.recordings import FrameSource, Intrinsics, Recording, is_number, read_ground_truth, read_json_object
+from iiw.pipelines.recordings.metadata import is_number, read_ground_truth, read_json_object
+from iiw.pipelines.recordings.paths import listed_path
 from iiw.pipelines.recordings.tum import POSE_TOLERANCE_S, read_distortion, read_pose_file
+from iiw.pipelines.recordings.types import FrameSource, Intrinsics, Recording
 
 MANIFEST_FORMAT = "iiw-flight"
 MANIFEST_VERSION = 1
@@ -116,10 +118,7 @@ def _camera(path: Path, camera: object, intrinsics: Intrinsics | None) -> Camera
 
 
 def _listed_file(folder: Path, manifest: Path, frame: dict, key: str, number: int) -> Path:
-    name = frame[key]
-    if not isinstance(name, str) or not name:
-        raise RecordingError(manifest, f"frame {number} {key!r} must be a file path, not {name!r}")
-    path = folder / name
+    path = listed_path(folder, frame[key], listed_in=manifest, what=f"frame {number} {key!r}")
     if not path.is_file():
         raise RecordingError(path, f"is listed as frame {number} {key!r} in {manifest.name} but does not exist")
     return path

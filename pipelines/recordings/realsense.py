@@ -20,7 +20,6 @@ import numpy as np
 
 from iiw.pipelines.errors import RecordingError
 from iiw.pipelines.frames import CameraModel
-from iiw.pipelines.recordings import Intrinsics
 from iiw.pipelines.recordings.bagfile import BagSource, open_bag
 from iiw.pipelines.recordings.ros_messages import MessageError, camera_info, transform_matrix
 from iiw.pipelines.recordings.rosbag import (
@@ -32,7 +31,7 @@ from iiw.pipelines.recordings.rosbag import (
     stream_frames,
     track_from,
 )
-from iiw.pipelines.recordings.streamed import RecordingOptions, StreamedRecording
+from iiw.pipelines.recordings.types import Intrinsics, RecordingOptions, StreamedRecording
 
 _STREAM = re.compile(r"^/device_0/sensor_(\d+)/(Color|Depth|Infrared)_(\d+)/image/data$")
 _POSE = re.compile(r"^/device_0/sensor_\d+/Pose_\d+/pose/transform/data$")

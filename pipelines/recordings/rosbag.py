@@ -18,7 +18,6 @@ import numpy as np
 from iiw.pipelines.errors import RecordingError
 from iiw.pipelines.frames import CameraModel, Frame, StereoCalibration
 from iiw.pipelines.geometry.poses import interpolate_pose
-from iiw.pipelines.recordings import Intrinsics
 from iiw.pipelines.recordings.bagfile import BagSource, open_bag
 from iiw.pipelines.recordings.ros_messages import (
     CAMERA_INFO,
@@ -38,7 +37,8 @@ from iiw.pipelines.recordings.ros_messages import (
     stamp_seconds,
     transform_matrix,
 )
-from iiw.pipelines.recordings.streamed import RecordingOptions, StreamedRecording, clock_warnings
+from iiw.pipelines.recordings.streamed import clock_warnings
+from iiw.pipelines.recordings.types import Intrinsics, RecordingOptions, StreamedRecording
 
 DEPTH_TOLERANCE_S = 0.02
 POSE_TOLERANCE_S = 0.05

@@ -26,9 +26,11 @@ import numpy as np
 
 from iiw.pipelines.errors import RecordingError
 from iiw.pipelines.frames import CameraModel, Frame, StereoCalibration
-from iiw.pipelines.recordings import Intrinsics, is_number
 from iiw.pipelines.recordings.images import image_size, load_colour
-from iiw.pipelines.recordings.streamed import RecordingOptions, StreamedRecording, clock_warnings
+from iiw.pipelines.recordings.metadata import is_number
+from iiw.pipelines.recordings.paths import within
+from iiw.pipelines.recordings.streamed import clock_warnings
+from iiw.pipelines.recordings.types import Intrinsics, RecordingOptions, StreamedRecording
 
 CALIBRATION_NAMES = ("calib.txt", "calibration.yaml", "calibration.yml", "calibration.json")
 DEFAULT_RATE_HZ = 10.0
@@ -196,7 +198,9 @@ def _coefficients(path: Path, value, key: str) -> tuple[float, ...]:
 
 
 def _images(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in _IMAGE_SUFFIXES)
+    """The images in left/ or right/ of a stereo folder; one that leads outside the recording is refused."""
+    found = (p for p in folder.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)
+    return sorted(p for p in found if within(folder.parent, p, listed_in=p, what="the image").is_file())
 
 
 def _times(folder: Path, count: int) -> list[float]:

@@ -17,8 +17,10 @@ import numpy as np
 from iiw.pipelines.errors import RecordingError
 from iiw.pipelines.frames import CameraModel
 from iiw.pipelines.geometry.poses import interpolate_pose, pose_matrix
-from iiw.pipelines.recordings import FrameSource, Intrinsics, Recording, is_number, read_ground_truth, read_json_object
 from iiw.pipelines.recordings.images import image_size
+from iiw.pipelines.recordings.metadata import is_number, read_ground_truth, read_json_object
+from iiw.pipelines.recordings.paths import listed_path, within
+from iiw.pipelines.recordings.types import FrameSource, Intrinsics, Recording
 
 DEPTH_TOLERANCE_S = 0.02
 POSE_TOLERANCE_S = 0.05
@@ -196,14 +198,20 @@ def _standard_sources(folder: Path, *, pose_time_offset_s: float = 0.0) -> tuple
     within the tolerance (the motion capture covers less time than the camera); a recording left with no frame
     at all is an error. Poses are interpolated to the frame's time plus pose_time_offset_s (the pose clock's lead).
     """
-    rgb_index = folder / "rgb.txt"
-    listed = _read_index_file(rgb_index)
-    depth_entries = [(t, name) for t, name in _read_index_file(folder / "depth.txt") if (folder / name).is_file()]
+    rgb_index, depth_index = folder / "rgb.txt", folder / "depth.txt"
+    listed = [
+        (t, listed_path(folder, name, listed_in=rgb_index, what=f"colour image at t = {t}"))
+        for t, name in _read_index_file(rgb_index)
+    ]
+    depth_entries = [
+        (t, path)
+        for t, name in _read_index_file(depth_index)
+        if (path := listed_path(folder, name, listed_in=depth_index, what=f"depth image at t = {t}")).is_file()
+    ]
     depth_times = np.array([t for t, _ in depth_entries])
     track = read_pose_file(folder / "groundtruth.txt")
     sources, skipped = [], 0
-    for timestamp, name in listed:
-        colour = folder / name
+    for timestamp, colour in listed:
         if not colour.is_file():
             skipped += 1
             continue
@@ -212,7 +220,7 @@ def _standard_sources(folder: Path, *, pose_time_offset_s: float = 0.0) -> tuple
         if pose is None:
             skipped += 1
             continue
-        depth = None if depth_at is None else folder / depth_entries[depth_at][1]
+        depth = None if depth_at is None else depth_entries[depth_at][1]
         sources.append(FrameSource(timestamp=timestamp, colour=colour, depth=depth, body_to_world=pose))
     if not sources:
         raise RecordingError(
@@ -227,7 +235,7 @@ def _files_by_index(folder: Path) -> dict[int, Path]:
     files: dict[int, Path] = {}
     for path in sorted(folder.iterdir()) if folder.is_dir() else []:
         match = _KEYFRAME_NAME.match(path.name)
-        if match is None or not path.is_file():
+        if match is None or not within(folder.parent, path, listed_in=path, what="the file").is_file():
             continue
         index = int(match.group(1))
         if index in files:

@@ -16,8 +16,7 @@ import numpy as np
 
 from iiw.pipelines.errors import RecordingError
 from iiw.pipelines.frames import CameraModel, Frame
-from iiw.pipelines.recordings import Intrinsics
-from iiw.pipelines.recordings.streamed import StreamedRecording
+from iiw.pipelines.recordings.types import Intrinsics, StreamedRecording
 
 DEFAULT_FPS = 30.0
 NOMINAL_FIELD_OF_VIEW_DEG = 60.0

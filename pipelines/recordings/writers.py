@@ -7,11 +7,7 @@ failed or interrupted write never leaves a half-written recording under the requ
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import uuid
-from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable
 from dataclasses import replace
 from pathlib import Path
 
@@ -22,6 +18,7 @@ from iiw.pipelines.errors import RecordingError
 from iiw.pipelines.frames import CameraModel, Frame
 from iiw.pipelines.geometry.poses import matrix_to_quaternion
 from iiw.pipelines.recordings.native import MANIFEST_FORMAT, MANIFEST_VERSION
+from iiw.pipelines.recordings.staging import staged
 from iiw.pipelines.recordings.tum import TUM_DEPTH_SCALE
 
 TUM_TIME_ORIGIN_S = 1_700_000_000.0
@@ -54,7 +51,7 @@ def write_native(
         and all(isinstance(structure.get(k), str) and structure[k] for k in ("kind", "identifier"))
     ):
         raise RecordingError(out_dir, f"structure must have non-empty 'kind' and 'identifier', not {structure!r}")
-    with _staged(out_dir) as staging:
+    with staged(out_dir, folder=True) as staging:
         (staging / "colour").mkdir()
         (staging / "depth").mkdir()
         listed, pose_lines = [], []
@@ -72,7 +69,7 @@ def write_native(
                 entry["right"] = f"right/{stem}"
                 _write_colour(staging / entry["right"], replace(frame, colour=frame.right), camera)
             listed.append(entry)
-            pose_lines.append(_pose_line(frame.timestamp, _checked_pose(frame, out_dir)))
+            pose_lines.append(pose_line(frame.timestamp, _checked_pose(frame, out_dir)))
             if progress is not None:
                 progress(count)
         if not listed:
@@ -114,7 +111,7 @@ def write_tum(
     Returns out_dir. RecordingError if out_dir is a non-empty folder or a frame does not fit the camera.
     """
     out_dir = Path(out_dir)
-    with _staged(out_dir) as staging:
+    with staged(out_dir, folder=True) as staging:
         (staging / "rgb").mkdir()
         (staging / "depth").mkdir()
         rgb_lines, depth_lines, pose_lines = [], [], []
@@ -133,7 +130,7 @@ def write_tum(
                 _write_depth(staging / depth_name, frame, camera, depth_scale=TUM_DEPTH_SCALE)
                 depth_lines.append(f"{stamp} {depth_name}\n")
             _checked_pose(frame, out_dir)
-            pose_lines.append(_pose_line(seconds, frame.camera_to_world(camera)))
+            pose_lines.append(pose_line(seconds, frame.camera_to_world(camera)))
             if progress is not None:
                 progress(count)
         if not rgb_lines:
@@ -150,26 +147,6 @@ def write_tum(
         if ground_truth is not None:
             _write_json(staging / "ground_truth.json", ground_truth)
     return out_dir
-
-
-@contextmanager
-def _staged(out_dir: Path) -> Iterator[Path]:
-    """A fresh hidden folder beside out_dir, renamed to out_dir when the block succeeds, deleted when it fails."""
-    if out_dir.exists():
-        if not out_dir.is_dir():
-            raise RecordingError(out_dir, "already exists and is not a folder")
-        if any(out_dir.iterdir()):
-            raise RecordingError(out_dir, "already exists and is not empty; write the recording to a new folder")
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = out_dir.parent / f".{out_dir.name}.partial-{uuid.uuid4().hex}"
-    staging.mkdir()
-    try:
-        yield staging
-        # rename(2) replaces an empty folder atomically, so an empty out_dir made by the caller is fine.
-        os.replace(staging, out_dir)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
 
 
 def _write_colour(path: Path, frame: Frame, camera: CameraModel) -> None:
@@ -214,7 +191,7 @@ def _checked_pose(frame: Frame, out_dir: Path) -> np.ndarray:
     return pose
 
 
-def _pose_line(timestamp: float, pose: np.ndarray) -> str:
+def pose_line(timestamp: float, pose: np.ndarray) -> str:
     """TUM pose line 'timestamp tx ty tz qx qy qz qw' for a (4, 4) pose."""
     values = [*pose[:3, 3], *matrix_to_quaternion(pose[:3, :3])]
     return f"{timestamp:.6f} " + " ".join(f"{v:.9f}" for v in values) + "\n"

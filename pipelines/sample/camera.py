@@ -19,7 +19,14 @@ SAMPLE_CAMERA = CameraModel(
 )
 
 
-def stereo_camera(baseline_m: float) -> CameraModel:
-    """SAMPLE_CAMERA with an ideal right camera (same intrinsics, no distortion) baseline_m along its +x."""
-    c = SAMPLE_CAMERA
+def stereo_camera(baseline_m: float, camera: CameraModel = SAMPLE_CAMERA) -> CameraModel:
+    """`camera` with an ideal right camera (same intrinsics, no distortion) baseline_m along its +x."""
+    c = camera
     return replace(c, right=StereoCalibration(fx=c.fx, fy=c.fy, cx=c.cx, cy=c.cy, baseline_m=baseline_m))
+
+
+def sample_camera(width: int, height: int) -> CameraModel:
+    """SAMPLE_CAMERA's lens on a width x height sensor, the principal point at its centre."""
+    if (width, height) == (SAMPLE_CAMERA.width, SAMPLE_CAMERA.height):
+        return SAMPLE_CAMERA
+    return replace(SAMPLE_CAMERA, width=width, height=height, cx=width / 2, cy=height / 2)

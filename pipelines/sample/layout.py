@@ -7,11 +7,15 @@ other, and cracks from rivets and seams, so each defect's midpoint sits on the d
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
 from iiw.pipelines.sample.panel import TEXTURE_HEIGHT, TEXTURE_WIDTH, panel_to_world, world_to_panel
+
+if TYPE_CHECKING:
+    from iiw.pipelines.sample.scene import PanelSurface
+    from iiw.pipelines.sample.variation import Variation
 
 RIVET_RADIUS_MM = 2.75
 
@@ -25,6 +29,12 @@ _CLEARANCE_FROM_RIVETS_MM = 3.0
 _CLEARANCE_FROM_SEAMS_MM = 4.0
 _CLEARANCE_BETWEEN_DEFECTS_MM = 12.0
 _ATTEMPTS_PER_DEFECT = 300
+# The world lines of the default panel's seams and rivet rows (z) and columns (y), metres.
+SEAMS_Z_M = _LAP_SEAMS_Z
+SEAMS_Y_M = _BUTT_SEAMS_Y
+RIVETED_Z_M = tuple(round(z + side * _LAP_ROW_OFFSET_MM / 1000, 6) for z in _LAP_SEAMS_Z for side in (1, -1))
+RIVETED_Z_M += _STRINGER_ROWS_Z
+RIVETED_Y_M = tuple(round(y + side * _LAP_ROW_OFFSET_MM / 1000, 6) for y in _BUTT_SEAMS_Y for side in (1, -1))
 
 CRACK_COLOUR = (38, 36, 35)
 SCRATCH_COLOUR = (226, 229, 233)
@@ -62,11 +72,16 @@ class Defect:
 
 @dataclass(frozen=True)
 class PanelLayout:
-    """rivets_mm: (R, 2) integer-valued rivet centres. seams_mm: each (2, 2) seam end points."""
+    """rivets_mm: (R, 2) integer-valued rivet centres. seams_mm: each (2, 2) seam end points, the default seams
+    first, then the added ones (added_seams, in the same order). scratches: the added bright-edged scratches,
+    which are not defects (a Variation's)."""
 
     rivets_mm: np.ndarray
     seams_mm: tuple[np.ndarray, ...]
     defects: tuple[Defect, ...]
+    rivet_radius_mm: float = RIVET_RADIUS_MM
+    added_seams: tuple = ()
+    scratches: tuple[Defect, ...] = ()
 
 
 def point_along(polyline: np.ndarray, distance: float) -> np.ndarray:
@@ -78,12 +93,22 @@ def point_along(polyline: np.ndarray, distance: float) -> np.ndarray:
     return polyline[i] + (polyline[i + 1] - polyline[i]) * (into / steps[i])
 
 
-def layout_panel(rng: np.random.Generator) -> PanelLayout:
-    """Rivets, seams and 8-13 cracks, 3-5 scratches and 4-7 paint chips placed by `rng`."""
+def layout_panel(rng: np.random.Generator, *, variation: Variation | None = None) -> PanelLayout:
+    """Rivets, seams and 8-13 cracks, 3-5 scratches and 4-7 paint chips placed by `rng`.
+
+    variation: its rivet pattern, added seams (cracks keep clear of them as of the others) and added
+    bright-edged scratches, when set."""
     seams, rows_v, columns_u = _seams_and_rivet_lines()
     pitch = int(rng.integers(25, 31))
+    pattern = variation.rivets if variation is not None else None
+    radius = RIVET_RADIUS_MM
+    if pattern is not None:
+        pitch, radius = pattern.pitch_mm, pattern.radius_mm
+        rows_v += [world_to_panel(0.0, z)[1] for z in pattern.extra_rows_z_m]
     rivets = _rivets(rows_v, columns_u, pitch)
-    placer = _Placer(rng, rivets, seams)
+    added = tuple(variation.seams or ()) if variation is not None else ()
+    seams += [_seam_line(seam) for seam in added]
+    placer = _Placer(rng, rivets, seams, rivet_radius_mm=radius)
     for _ in range(int(rng.integers(4, 8))):
         placer.place(placer.rivet_crack)
     for _ in range(int(rng.integers(4, 7))):
@@ -92,30 +117,83 @@ def layout_panel(rng: np.random.Generator) -> PanelLayout:
         placer.place(placer.paint_chip)
     for _ in range(int(rng.integers(3, 6))):
         placer.place(placer.scratch)
-    return PanelLayout(rivets_mm=rivets, seams_mm=tuple(seams), defects=tuple(placer.defects))
+    defects = tuple(placer.defects)
+    for _ in range((variation.scratches or 0) if variation is not None else 0):
+        placer.place(placer.bright_scratch)
+    return PanelLayout(
+        rivets_mm=rivets,
+        seams_mm=tuple(seams),
+        defects=defects,
+        rivet_radius_mm=radius,
+        added_seams=added,
+        scratches=tuple(placer.defects[len(defects) :]),
+    )
 
 
-def ground_truth(layout: PanelLayout) -> dict:
-    """The layout as docs/flight-format.md's ground_truth.json, in world metres, plus the rivet centres."""
+def _seam_line(seam) -> np.ndarray:
+    """(2, 2) panel end points of an added seam across the whole panel."""
+    if seam.axis == "horizontal":
+        v = world_to_panel(0.0, seam.at_m)[1]
+        return np.array([[0.0, v], [TEXTURE_WIDTH - 1.0, v]])
+    u = world_to_panel(seam.at_m, 0.0)[0]
+    return np.array([[u, 0.0], [u, TEXTURE_HEIGHT - 1.0]])
+
+
+def ground_truth(layout: PanelLayout, *, surface: PanelSurface | None = None) -> dict:
+    """The layout as docs/flight-format.md's ground_truth.json, in world metres, plus the rivet centres and the
+    non-defects a finding can wrongly fire on: seams, added scratches and the panel's edges.
+
+    surface: the panel's shape when it has lap-joint steps or an edge in view (pipelines.sample.scene): points
+    take the height of the skin they lie on, and rivets and seams beyond the edge are left out.
+    """
+
+    def world(uv_mm: np.ndarray) -> list[list[float]]:
+        points = panel_to_world(uv_mm) if surface is None else surface.world(uv_mm)
+        return np.round(points, 6).tolist()
+
     defects = []
     for number, defect in enumerate(layout.defects, start=1):
         defects.append(
             {
                 "id": number,
                 "kind": defect.kind,
-                "position": _world_list(defect.midpoint_mm)[0],
+                "position": world(defect.midpoint_mm)[0],
                 "length_mm": round(defect.length_mm, 3),
-                "polyline": _world_list(defect.polyline_mm),
+                "polyline": world(defect.polyline_mm),
                 "width_mm": round(defect.width_mm, 3),
                 "from_rivet": defect.from_rivet,
             }
         )
-    rivets = [{"position": p} for p in _world_list(layout.rivets_mm)]
-    return {"world_frame": "panel", "defects": defects, "rivets": rivets}
+    rivets_mm = layout.rivets_mm if surface is None else layout.rivets_mm[surface.on_panel(layout.rivets_mm)]
+    rivets = [{"position": p} for p in world(rivets_mm)]
+    steps = [0.0] * (len(layout.seams_mm) - len(layout.added_seams)) + [s.step_mm for s in layout.added_seams]
+    non_defects = []
+    for line, step in zip(layout.seams_mm, steps, strict=True):
+        kept = _densify(line, spacing=50.0)
+        kept = kept if surface is None else kept[surface.on_panel(kept)]
+        if len(kept) >= 2:
+            non_defects.append({"kind": "seam", "polyline": world(kept), "depth_step_mm": round(step, 3)})
+    for scratch in layout.scratches:
+        non_defects.append(
+            {"kind": "scratch", "polyline": world(scratch.polyline_mm), "width_mm": round(scratch.width_mm, 3)}
+        )
+    outline = _PANEL_OUTLINE_MM if surface is None else surface.outline_mm()
+    for start, end in zip(outline[:-1], outline[1:], strict=True):
+        non_defects.append({"kind": "edge", "polyline": world(np.array([start, end]))})
+    return {
+        "world_frame": "panel",
+        "defects": defects,
+        "rivets": rivets,
+        "rivet_radius_mm": round(layout.rivet_radius_mm, 3),
+        "non_defects": non_defects,
+    }
 
 
-def _world_list(uv_mm: np.ndarray) -> list[list[float]]:
-    return np.round(panel_to_world(uv_mm), 6).tolist()
+# The panel's outline, closed, in panel millimetres.
+_PANEL_OUTLINE_MM = np.array(
+    [[0.0, 0.0], [TEXTURE_WIDTH - 1.0, 0.0], [TEXTURE_WIDTH - 1.0, TEXTURE_HEIGHT - 1.0], [0.0, TEXTURE_HEIGHT - 1.0]]
+)
+_PANEL_OUTLINE_MM = np.vstack([_PANEL_OUTLINE_MM, _PANEL_OUTLINE_MM[:1]])
 
 
 def _seams_and_rivet_lines() -> tuple[list[np.ndarray], list[float], list[float]]:
@@ -175,8 +253,11 @@ def _direction(angle: float) -> np.ndarray:
 class _Placer:
     """Draws candidate defects and keeps those that stay in the defect region and clear of everything else."""
 
-    def __init__(self, rng: np.random.Generator, rivets: np.ndarray, seams: list[np.ndarray]):
+    def __init__(
+        self, rng: np.random.Generator, rivets: np.ndarray, seams: list[np.ndarray], *, rivet_radius_mm: float
+    ):
         self.rng = rng
+        self.rivet_radius_mm = rivet_radius_mm
         self.rivets = rivets
         self.seams = seams
         self.defects: list[Defect] = []
@@ -244,14 +325,14 @@ class _Placer:
         centre = self.rivets[index]
         # Away from the row, so the crack does not run straight into the neighbouring rivet.
         heading = self.rng.choice([-1.0, 1.0]) * np.pi / 2 + np.radians(self.rng.uniform(-55.0, 55.0))
-        start = centre + (RIVET_RADIUS_MM + 0.6) * _direction(heading)
+        start = centre + (self.rivet_radius_mm + 0.6) * _direction(heading)
         path = self._walk(
             start, heading, self.rng.uniform(15.0, 60.0), step=(2.5, 4.5), drift_deg=6.0, zig_deg=(8.0, 30.0)
         )
         width = self._crack_width()
         if not self._clear(
             path,
-            rivet_gap=RIVET_RADIUS_MM + _CLEARANCE_FROM_RIVETS_MM,
+            rivet_gap=self.rivet_radius_mm + _CLEARANCE_FROM_RIVETS_MM,
             seam_gap=_CLEARANCE_FROM_SEAMS_MM,
             own_rivet=index,
         ):
@@ -270,7 +351,7 @@ class _Placer:
         )
         width = self._crack_width()
         if not self._clear(
-            path, rivet_gap=RIVET_RADIUS_MM + _CLEARANCE_FROM_RIVETS_MM, seam_gap=_CLEARANCE_FROM_SEAMS_MM
+            path, rivet_gap=self.rivet_radius_mm + _CLEARANCE_FROM_RIVETS_MM, seam_gap=_CLEARANCE_FROM_SEAMS_MM
         ):
             return None
         return Defect("crack", path, width, False, CRACK_COLOUR), path
@@ -284,6 +365,21 @@ class _Placer:
             return None
         return Defect("scratch", path, float(self.rng.uniform(0.7, 1.1)), False, SCRATCH_COLOUR), path
 
+    def bright_scratch(self):
+        """A shallow tool scratch: thin, straight-ish, clear of the defects, free to cross rivet rows and seams."""
+        length = self.rng.uniform(40.0, 220.0)
+        middle = self.rng.uniform(self.region_low, self.region_high)
+        heading = self.rng.uniform(0.0, np.pi)
+        bend = np.radians(self.rng.normal(0.0, 2.0, 3))
+        path = [middle - length / 2 * _direction(heading)]
+        for turn in bend:
+            heading += turn
+            path.append(path[-1] + length / 3 * _direction(heading))
+        path = np.array(path)
+        if not self._clear(path, rivet_gap=None, seam_gap=None):
+            return None
+        return Defect("scratch", path, float(self.rng.uniform(0.3, 0.9)), False, SCRATCH_COLOUR), path
+
     def paint_chip(self):
         centre = self.rng.uniform(self.region_low, self.region_high)
         radius = self.rng.uniform(2.5, 10.0)
@@ -295,7 +391,7 @@ class _Placer:
         rotation = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
         outline = centre + radius * shape @ rotation.T
         closed = np.vstack([outline, outline[:1]])
-        if not self._clear(closed, rivet_gap=RIVET_RADIUS_MM + 2.0, seam_gap=2.0):
+        if not self._clear(closed, rivet_gap=self.rivet_radius_mm + 2.0, seam_gap=2.0):
             return None
         axis = _longest_axis(outline)
         colour = BARE_METAL_COLOUR if self.rng.random() < 0.5 else PRIMER_COLOUR

@@ -36,7 +36,8 @@ def world_to_panel(y: float, z: float) -> tuple[float, float]:
     return (Y_MAX - y) / METRES_PER_TEXEL, (Z_MAX - z) / METRES_PER_TEXEL
 
 
-def texel_to_world_matrix() -> np.ndarray:
-    """(4, 3) float64 matrix taking homogeneous texel coordinates (u, v, 1) to homogeneous world points."""
+def texel_to_world_matrix(plane_x: float = PANEL_X) -> np.ndarray:
+    """(4, 3) float64 matrix taking homogeneous texel coordinates (u, v, 1) to homogeneous world points, the
+    texture laid on the plane world x = plane_x (the panel's own by default)."""
     s = METRES_PER_TEXEL
-    return np.array([[0.0, 0.0, PANEL_X], [-s, 0.0, Y_MAX], [0.0, -s, Z_MAX], [0.0, 0.0, 1.0]])
+    return np.array([[0.0, 0.0, plane_x], [-s, 0.0, Y_MAX], [0.0, -s, Z_MAX], [0.0, 0.0, 1.0]])

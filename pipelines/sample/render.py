@@ -17,10 +17,11 @@ from iiw.pipelines.sample.panel import PANEL_X, Y_MAX, Y_MIN, Z_MAX, Z_MIN, texe
 BACKGROUND_RGB = (118, 122, 128)
 
 
-def panel_homography(camera: CameraModel, camera_to_world: np.ndarray) -> np.ndarray:
-    """(3, 3) float64 homography from panel texels (u, v, 1) to image pixels of the camera at `camera_to_world`."""
+def panel_homography(camera: CameraModel, camera_to_world: np.ndarray, plane_x: float = PANEL_X) -> np.ndarray:
+    """(3, 3) float64 homography from panel texels (u, v, 1) to image pixels of the camera at `camera_to_world`,
+    the texture on the plane world x = plane_x (the panel's by default)."""
     world_to_camera = np.linalg.inv(camera_to_world)
-    return camera.matrix @ world_to_camera[:3] @ texel_to_world_matrix()
+    return camera.matrix @ world_to_camera[:3] @ texel_to_world_matrix(plane_x)
 
 
 def render_colour(texture: np.ndarray, camera: CameraModel, camera_to_world: np.ndarray) -> np.ndarray:
@@ -39,10 +40,7 @@ def render_depth(camera: CameraModel, camera_to_world: np.ndarray) -> np.ndarray
     """(H, W) float32 exact depth in metres (camera z) of the panel at every pixel, 0 where the ray misses it."""
     x_over_z = (np.arange(camera.width) - camera.cx) / camera.fx
     y_over_z = (np.arange(camera.height) - camera.cy) / camera.fy
-    to_world_x = camera_to_world[0, :3]
-    # World x advance per metre of camera depth along each pixel's ray.
-    advance = to_world_x[0] * x_over_z[None, :] + to_world_x[1] * y_over_z[:, None] + to_world_x[2]
-    depth = (PANEL_X - camera_to_world[0, 3]) / advance
+    depth = plane_depth(camera, camera_to_world, PANEL_X)
     to_world_yz = camera_to_world[1:3, :3] @ np.stack(
         [
             np.broadcast_to(x_over_z[None, :], depth.shape),
@@ -53,3 +51,15 @@ def render_depth(camera: CameraModel, camera_to_world: np.ndarray) -> np.ndarray
     y, z = (camera_to_world[1:3, 3:4] + to_world_yz * depth.reshape(1, -1)).reshape(2, *depth.shape)
     on_panel = (y >= Y_MIN) & (y <= Y_MAX) & (z >= Z_MIN) & (z <= Z_MAX) & (depth > 0)
     return np.where(on_panel, depth, 0.0).astype(np.float32)
+
+
+def plane_depth(camera: CameraModel, camera_to_world: np.ndarray, plane_x: float) -> np.ndarray:
+    """(H, W) float64 camera depth, metres, at which each pixel's ray meets the plane world x = plane_x
+    (negative or infinite where it never does)."""
+    x_over_z = (np.arange(camera.width) - camera.cx) / camera.fx
+    y_over_z = (np.arange(camera.height) - camera.cy) / camera.fy
+    to_world_x = camera_to_world[0, :3]
+    # World x advance per metre of camera depth along each pixel's ray.
+    advance = to_world_x[0] * x_over_z[None, :] + to_world_x[1] * y_over_z[:, None] + to_world_x[2]
+    with np.errstate(divide="ignore"):
+        return (plane_x - camera_to_world[0, 3]) / advance

@@ -10,6 +10,7 @@ from __future__ import annotations
 import secrets
 from collections.abc import Callable
 from typing import Annotated, TypeVar
+from urllib.parse import urlsplit
 
 from fastapi import Depends, WebSocketException
 from starlette.requests import HTTPConnection
@@ -52,6 +53,9 @@ def authorize(connection: HTTPConnection) -> Principal | None:
     """Who the request acts for, after checking it may: 401 without a live session, 403 for too low a role or a
     missing or wrong CSRF token on an unsafe method. Public routes get the principal when there is one."""
     websocket = connection.scope["type"] == "websocket"
+    if websocket and not same_origin(connection):
+        # A page on another site may open a WebSocket with the user's cookies: browsers send its Origin.
+        raise WebSocketException(code=4403, reason="refused: the WebSocket was opened by a page of another site")
     method = "GET" if websocket else connection.scope["method"]
     route = connection.scope.get("route")
     needed = required_role(route.endpoint, method) if route is not None else Role.viewer
@@ -73,6 +77,16 @@ def authorize(connection: HTTPConnection) -> Principal | None:
             raise WebSocketException(code=4000 + error.status, reason=str(error)[:120]) from None
         raise
     return principal
+
+
+def same_origin(connection: HTTPConnection) -> bool:
+    """Whether the request comes from one of this console's own pages, or from no page at all (no Origin header:
+    a program such as a vehicle's client, which carries no one's cookies by accident)."""
+    origin = connection.headers.get("origin")
+    if origin is None:
+        return True
+    parts = urlsplit(origin)
+    return parts.scheme in ("http", "https") and parts.netloc.lower() == connection.headers.get("host", "").lower()
 
 
 def current_principal(principal: Annotated[Principal | None, Depends(authorize)]) -> Principal:

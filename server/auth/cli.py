@@ -9,8 +9,10 @@ import sys
 from collections.abc import Callable
 
 from sqlalchemy import select
+from sqlalchemy.orm import Session
 
-from iiw.server.auth.service import Role, add_user, list_users, set_role
+from iiw.server.auth.service import Role, add_user, end_sessions, list_users, set_disabled, set_role
+from iiw.server.cli_support import open_database
 from iiw.server.errors import BadInput
 
 DEMO_USER = "demo"
@@ -18,7 +20,7 @@ DEMO_ROLE = "lead"
 
 
 def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
-    user = command("user", lambda _args: user.print_help() or 2, "Accounts: add one, list them, change a role.")
+    user = command("user", None, "Accounts: add one, list them, change a role.")
     users = user.add_subparsers(title="user commands", metavar="USER_COMMAND")
     roles = [r.name for r in Role]
     add = command(
@@ -31,13 +33,12 @@ def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
     role = command("role", change_role, "Change an account's role.", group=users)
     role.add_argument("name", help="user name")
     role.add_argument("role", choices=roles, help="the new role")
-
-
-def _factory():
-    from iiw.server.cli_commands import _session_factory
-    from iiw.server.config import get_settings
-
-    return _session_factory(get_settings())
+    disable = command("disable", disable_account, "Disable an account and end its sessions.", group=users)
+    disable.add_argument("name", help="user name")
+    enable = command("enable", enable_account, "Let a disabled account sign in again.", group=users)
+    enable.add_argument("name", help="user name")
+    sign_out = command("sign-out", sign_out_account, "End every session of an account.", group=users)
+    sign_out.add_argument("name", help="user name")
 
 
 def add_account(args: argparse.Namespace) -> int:
@@ -51,14 +52,14 @@ def add_account(args: argparse.Namespace) -> int:
             password = getpass.getpass(f"password for {args.name}: ")
             if getpass.getpass("again: ") != password:
                 raise BadInput("the two passwords differ; nothing was saved")
-    with transaction(_factory()) as session:
+    with transaction(open_database()) as session:
         user = add_user(session, name=args.name, role=args.role, password=password)
         print(f"added {user.name} ({user.role})")
     return 0
 
 
 def list_accounts(_args: argparse.Namespace) -> int:
-    with _factory()() as session:
+    with open_database()() as session:
         for user in list_users(session):
             print(f"{user.name}\t{user.role}")
     return 0
@@ -67,9 +68,32 @@ def list_accounts(_args: argparse.Namespace) -> int:
 def change_role(args: argparse.Namespace) -> int:
     from iiw.server.db import transaction
 
-    with transaction(_factory()) as session:
+    with transaction(open_database()) as session:
         user = set_role(session, name=args.name, role=args.role)
         print(f"{user.name} is now a {user.role}")
+    return 0
+
+
+def disable_account(args: argparse.Namespace) -> int:
+    return _change_account(
+        lambda s: f"{set_disabled(s, name=args.name, disabled=True).name} is disabled; its sessions have ended"
+    )
+
+
+def enable_account(args: argparse.Namespace) -> int:
+    return _change_account(lambda s: f"{set_disabled(s, name=args.name, disabled=False).name} may sign in again")
+
+
+def sign_out_account(args: argparse.Namespace) -> int:
+    return _change_account(lambda s: f"ended {end_sessions(s, name=args.name)} session(s) of {args.name}")
+
+
+def _change_account(change: Callable[[Session], str]) -> int:
+    """Run `change` in one transaction and print what it says it did."""
+    from iiw.server.db import transaction
+
+    with transaction(open_database()) as session:
+        print(change(session))
     return 0
 
 

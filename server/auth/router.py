@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 
 from iiw.server.api import SettingsDep
 from iiw.server.auth.access import CSRF_COOKIE, SESSION_COOKIE, PrincipalDep, public, requires
 from iiw.server.auth.schemas import LoginIn, MeOut, UserIn, UserOut
-from iiw.server.auth.service import Role, TooManyAttempts, Unauthenticated, add_user, list_users, sign_in, sign_out
+from iiw.server.auth.service import Role, Unauthenticated, add_user, list_users, sign_in, sign_out
+from iiw.server.auth.throttle import Backoff, TooManyAttempts
 from iiw.server.db import transaction
 
 router = APIRouter(prefix="/api", tags=["accounts"])
-UNAUTHORISED = {401: {"description": "Wrong user name or password"}, 429: {"description": "Too many failed tries"}}
+UNAUTHORISED: dict[int | str, dict[str, Any]] = {
+    401: {"description": "Wrong user name or password"},
+    429: {"description": "Too many failed tries"},
+}
 
 
 @router.post("/auth/login", response_model=MeOut, responses=UNAUTHORISED, summary="Sign in; sets the session cookie")
@@ -22,7 +28,13 @@ def login(body: LoginIn, request: Request, response: Response, settings: Setting
     failure: Unauthenticated | TooManyAttempts | None = None
     with transaction(request.app.state.session_factory) as session:
         try:
-            opened = sign_in(session, name=body.name, password=body.password.get_secret_value(), client=client)
+            opened = sign_in(
+                session,
+                name=body.name,
+                password=body.password.get_secret_value(),
+                client=client,
+                backoff=Backoff(free=settings.login_free_failures, max_delay_s=settings.login_max_delay_s),
+            )
         except (Unauthenticated, TooManyAttempts) as error:
             failure = error  # raised after the commit, so that the failed try is counted
     if isinstance(failure, TooManyAttempts):
@@ -31,10 +43,10 @@ def login(body: LoginIn, request: Request, response: Response, settings: Setting
         raise failure
     # Browser-session cookies: the session row carries the expiry, so a stolen old cookie is worth nothing.
     response.set_cookie(
-        SESSION_COOKIE, opened.token, httponly=True, samesite="strict", secure=settings.secure_cookies, path="/"
+        SESSION_COOKIE, opened.token, httponly=True, samesite="strict", secure=settings.cookies_secure, path="/"
     )
     response.set_cookie(
-        CSRF_COOKIE, opened.csrf_token, httponly=False, samesite="strict", secure=settings.secure_cookies, path="/"
+        CSRF_COOKIE, opened.csrf_token, httponly=False, samesite="strict", secure=settings.cookies_secure, path="/"
     )
     principal = opened.principal
     return MeOut(name=principal.name, role=principal.role.name, csrf_token=principal.csrf_token)

@@ -1,4 +1,4 @@
-"""Accounts, passwords (argon2id), cookie sessions with a CSRF token, and login rate limiting.
+"""Accounts, passwords (argon2id), cookie sessions with a CSRF token, and sign-in throttling (server.auth.throttle).
 
 Roles are ordered: viewer (read) < inspector (review) < lead (sign off, manage flights) < admin (users).
 """
@@ -10,21 +10,22 @@ import secrets
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from enum import IntEnum
+from typing import cast
 
 from argon2 import PasswordHasher
 from argon2.exceptions import InvalidHashError, VerificationError
-from sqlalchemy import delete, func, select
+from sqlalchemy import CursorResult, delete, func, select
 from sqlalchemy.orm import Session
 
+from iiw.server.auth.passwords import check_password
+from iiw.server.auth.throttle import Backoff, claim_try, forget
 from iiw.server.errors import BadInput, Conflict, DomainError, NotFound
 from iiw.server.models import AuthSession, LoginAttempt, User
 
 SESSION_LIFETIME = timedelta(hours=12)
-# A name (or a client address) that fails this many times within the window must wait until the window passes.
-FAILURES_PER_NAME = 5
-FAILURES_PER_CLIENT = 20
-RATE_WINDOW = timedelta(minutes=15)
-MIN_PASSWORD_LENGTH = 8
+# One client address may fail this many times more than one account name before it waits: a NAT or a proxy's
+# users share it.
+CLIENT_ALLOWANCE = 4
 
 _hasher = PasswordHasher()
 # Verifying against this when the name is unknown takes as long as a real check, so timing tells nothing.
@@ -51,14 +52,6 @@ class Unauthenticated(DomainError):
 
 class Forbidden(DomainError):
     status = 403
-
-
-class TooManyAttempts(DomainError):
-    status = 429
-
-    def __init__(self, message: str, *, retry_after_s: int):
-        super().__init__(message)
-        self.retry_after_s = retry_after_s
 
 
 @dataclass(frozen=True)
@@ -92,16 +85,22 @@ def hash_token(token: str) -> str:
     return hashlib.sha256(token.encode()).hexdigest()
 
 
+def find_user(session: Session, name: str) -> User | None:
+    """The account named `name`, whatever the case of either."""
+    return session.scalar(select(User).where(func.lower(User.name) == name.strip().lower()))
+
+
 def add_user(session: Session, *, name: str, role: str, password: str) -> User:
-    """A new account; BadInput for a short password or an unknown role, Conflict when the name is taken."""
+    """A new account; BadInput for a weak password (server.auth.passwords) or an unknown role, Conflict when the
+    name is taken in any case ("Viewer" beside "viewer")."""
     name = name.strip()
     if not name or len(name) > 80:
         raise BadInput("a user name must have 1 to 80 characters")
     parsed = Role.parse(role)
-    if len(password) < MIN_PASSWORD_LENGTH:
-        raise BadInput(f"a password must have at least {MIN_PASSWORD_LENGTH} characters")
-    if session.scalar(select(User).where(User.name == name)) is not None:
-        raise Conflict(f"a user named {name!r} already exists")
+    check_password(password)
+    existing = find_user(session, name)
+    if existing is not None:
+        raise Conflict(f"a user named {existing.name!r} already exists")
     user = User(name=name, role=parsed.name, password_hash=_hasher.hash(password))
     session.add(user)
     session.flush()
@@ -112,53 +111,57 @@ def list_users(session: Session) -> list[User]:
     return list(session.scalars(select(User).order_by(User.name)))
 
 
-def set_role(session: Session, *, name: str, role: str) -> User:
-    user = session.scalar(select(User).where(User.name == name))
+def _existing_user(session: Session, name: str) -> User:
+    user = find_user(session, name)
     if user is None:
         raise NotFound(f"no user named {name!r}")
+    return user
+
+
+def set_role(session: Session, *, name: str, role: str) -> User:
+    user = _existing_user(session, name)
     user.role = Role.parse(role).name
     return user
 
 
-def _check_rate(session: Session, *, name: str, client: str, now: datetime) -> None:
-    since = now - RATE_WINDOW
-    for column, value, limit in (
-        (LoginAttempt.name, name, FAILURES_PER_NAME),
-        (LoginAttempt.client, client, FAILURES_PER_CLIENT),
-    ):
-        last_success = session.scalar(select(func.max(LoginAttempt.at)).where(column == value, LoginAttempt.succeeded))
-        start = max(since, _aware(last_success)) if last_success else since
-        failures = list(
-            session.scalars(
-                select(LoginAttempt.at)
-                .where(column == value, ~LoginAttempt.succeeded, LoginAttempt.at > start)
-                .order_by(LoginAttempt.at)
-            )
-        )
-        if len(failures) >= limit:
-            wait = int((_aware(failures[-limit]) + RATE_WINDOW - now).total_seconds()) + 1
-            raise TooManyAttempts(
-                f"too many failed sign-ins; try again in {max(wait, 1)} s", retry_after_s=max(wait, 1)
-            )
+def end_sessions(session: Session, *, name: str) -> int:
+    """Sign the account out everywhere; how many sessions ended."""
+    user = _existing_user(session, name)
+    ended = cast(CursorResult, session.execute(delete(AuthSession).where(AuthSession.user_id == user.id)))
+    return ended.rowcount
 
 
-def sign_in(session: Session, *, name: str, password: str, client: str) -> NewSession:
-    """Check the password and open a session; every try is recorded for rate limiting.
+def set_disabled(session: Session, *, name: str, disabled: bool) -> User:
+    """Disable an account (it cannot sign in, and every session of it ends) or enable it again."""
+    user = _existing_user(session, name)
+    user.disabled_at = _now() if disabled else None
+    if disabled:
+        session.execute(delete(AuthSession).where(AuthSession.user_id == user.id))
+    return user
 
-    Unauthenticated for a wrong name or password (the same message for both), TooManyAttempts when the name or the
-    client has failed too often lately. The caller commits (also on failure, so that the failure is counted)."""
+
+def sign_in(session: Session, *, name: str, password: str, client: str, backoff: Backoff) -> NewSession:
+    """Check the password and open a session; every try is claimed against the name and the client first
+    (server.auth.throttle) and recorded in login_attempts.
+
+    Unauthenticated for a wrong name or password or a disabled account (one message for all three),
+    TooManyAttempts when the name or the client must wait. The caller commits (also on failure, so that the try
+    stays counted)."""
     now = _now()
-    _check_rate(session, name=name, client=client, now=now)
-    user = session.scalar(select(User).where(User.name == name))
+    claim_try(session, key=f"name:{name.strip().lower()[:100]}", now=now, backoff=backoff)
+    client_backoff = Backoff(free=backoff.free * CLIENT_ALLOWANCE, max_delay_s=backoff.max_delay_s)
+    claim_try(session, key=f"client:{client[:100]}", now=now, backoff=client_backoff)
+    user = find_user(session, name)
     try:
         _hasher.verify(user.password_hash if user else _DUMMY_HASH, password)
-        ok = user is not None
+        ok = user is not None and user.disabled_at is None
     except (VerificationError, InvalidHashError):
         ok = False
     session.add(LoginAttempt(name=name[:80], client=client[:80], succeeded=ok, at=now))
-    if not ok:
+    if user is None or not ok:
         session.flush()
         raise Unauthenticated("wrong user name or password")
+    forget(session, key=f"name:{name.strip().lower()[:100]}", now=now)
     if _hasher.check_needs_rehash(user.password_hash):
         user.password_hash = _hasher.hash(password)
     token, csrf = secrets.token_urlsafe(32), secrets.token_urlsafe(32)
@@ -176,7 +179,7 @@ def resolve(session: Session, token: str | None) -> Principal | None:
     if not token:
         return None
     row = session.get(AuthSession, hash_token(token))
-    if row is None or _aware(row.expires_at) <= _now():
+    if row is None or _aware(row.expires_at) <= _now() or row.user.disabled_at is not None:
         return None
     return Principal(row.user.id, row.user.name, Role[row.user.role], row.csrf_token)
 

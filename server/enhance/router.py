@@ -6,7 +6,10 @@ from fastapi import APIRouter, Request, Response
 
 from iiw.pipelines.enhance.chain import FilterChain
 from iiw.server.api import SessionDep, SettingsDep
+from iiw.server.auth.access import requires
+from iiw.server.auth.service import Role
 from iiw.server.db import transaction
+from iiw.server.edge import check_chain_length
 from iiw.server.enhance.schemas import ChainBody, ChainOut, PreviewRequest
 from iiw.server.enhance.service import render_preview, save_default_chain
 from iiw.server.flights.service import get_flight
@@ -20,9 +23,12 @@ IMAGE = {"content": {"image/jpeg": {}, "image/png": {}}, "description": "The ren
     "/frames/{index}/preview",
     response_class=Response,
     responses={200: IMAGE},
-    summary="A frame rendered through a filter chain, optionally with a detector's detections drawn",
+    summary="A frame rendered through a filter chain, optionally with a detector's detections drawn (viewers too)",
 )
+# A POST only because the chain is a body: it computes an image and changes nothing, so a viewer may ask for it.
+@requires(Role.viewer)
 def preview(flight_id: str, index: int, body: PreviewRequest, session: SessionDep, settings: SettingsDep) -> Response:
+    check_chain_length(body.chain, max_steps=settings.max_chain_steps)
     chain = FilterChain.of([step.model_dump() for step in body.chain])
     frame = get_frame(session, flight_id=get_flight(session, flight_id).id, index=index)
     rendered = render_preview(
@@ -48,7 +54,8 @@ def default_chain(flight_id: str, session: SessionDep) -> ChainOut:
 
 
 @router.put("/default-chain", response_model=ChainOut, summary="Save a filter chain as the flight's default")
-def put_default_chain(flight_id: str, body: ChainBody, request: Request) -> ChainOut:
+def put_default_chain(flight_id: str, body: ChainBody, request: Request, settings: SettingsDep) -> ChainOut:
+    check_chain_length(body.chain, max_steps=settings.max_chain_steps)
     chain = FilterChain.of([step.model_dump() for step in body.chain])
     with transaction(request.app.state.session_factory) as session:
         return ChainOut(chain=save_default_chain(session, flight=get_flight(session, flight_id), chain=chain))

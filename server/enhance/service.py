@@ -97,7 +97,7 @@ def render_preview(
         entry = registry.get("detector", detector)
         if enhanced.shape != colour.shape:
             raise ParameterError("detections can only be drawn on an image of the frame's size, not on a stereo view")
-        detections = entry.run(enhanced, detector_params)
+        detections = entry.run(enhanced, detector_params).detections
         count = len(detections)
         marks = [OverlayMark(bbox=d.bbox, mask=d.mask, label=f"{d.confidence:.0%}", fused=False) for d in detections]
         enhanced = draw_marks(_rgb(enhanced), marks=marks)

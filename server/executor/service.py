@@ -2,9 +2,9 @@
 
 `InProcessExecutor` processes them here, one by one. `DaskExecutor` fans them out in chunks to the workers of a
 Dask distributed cluster (IIW_EXECUTOR=dask://HOST:8786): each worker reads its frames from shared storage
-(IIW_FRAMES_URL) and runs pipelines.processing.process_frame; the
-coordinator (the console or `iiw process`) gathers the results and writes them to the shared database, so workers
-never touch the database. Both run the same per-frame step on the same stored frames, so they find the same.
+(IIW_FRAMES_URL) and runs the flight pipeline's chunked mode (FlightPipeline.process_chunk); the
+coordinator (the console or `iiw process`) gathers the results, fuses them (FlightPipeline.fuse) and writes them
+to the shared database, so workers never touch the database. Both run the same per-frame step on the same stored frames, so they find the same.
 """
 
 from __future__ import annotations
@@ -13,19 +13,19 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from iiw.pipelines.flight import FlightPipeline
 from iiw.pipelines.frames import CameraModel
 from iiw.pipelines.processing import FrameResult
 from iiw.server.config import Settings
 from iiw.server.errors import BadInput
 from iiw.server.executor.storage import FrameStorage, StoredFrame
-from iiw.server.runs.pipeline import Pipeline
 
 DEFAULT_CHUNK_FRAMES = 4
 
 
 class FrameExecutor(Protocol):
     def process(
-        self, frames: Sequence[StoredFrame], *, pipeline: Pipeline, camera: CameraModel
+        self, frames: Sequence[StoredFrame], *, pipeline: FlightPipeline, camera: CameraModel
     ) -> Iterator[FrameResult]:
         """Each frame's result, in the order of `frames`, as soon as it and those before it are done."""
 
@@ -35,7 +35,7 @@ class InProcessExecutor:
     storage: FrameStorage
 
     def process(
-        self, frames: Sequence[StoredFrame], *, pipeline: Pipeline, camera: CameraModel
+        self, frames: Sequence[StoredFrame], *, pipeline: FlightPipeline, camera: CameraModel
     ) -> Iterator[FrameResult]:
         for frame in frames:
             yield pipeline.process(self.storage.load(frame), camera=camera)
@@ -52,7 +52,7 @@ class DaskExecutor:
     chunk_frames: int = DEFAULT_CHUNK_FRAMES
 
     def process(
-        self, frames: Sequence[StoredFrame], *, pipeline: Pipeline, camera: CameraModel
+        self, frames: Sequence[StoredFrame], *, pipeline: FlightPipeline, camera: CameraModel
     ) -> Iterator[FrameResult]:
         client = self.client or _connect(self.address)
         chunks = [tuple(frames[i : i + self.chunk_frames]) for i in range(0, len(frames), self.chunk_frames)]
@@ -79,11 +79,11 @@ def _connect(address: str | None):
 
 
 def process_chunk(
-    frames: Sequence[StoredFrame], *, pipeline: Pipeline, camera: CameraModel, storage: FrameStorage
+    frames: Sequence[StoredFrame], *, pipeline: FlightPipeline, camera: CameraModel, storage: FrameStorage
 ) -> list[FrameResult]:
     """The task a Dask worker runs: load each frame from shared storage and process it (no database, no writes).
     The pipeline travels pickled (registry entries by name, parameters as validated models)."""
-    return [pipeline.process(storage.load(frame), camera=camera) for frame in frames]
+    return pipeline.process_chunk((storage.load(frame) for frame in frames), camera=camera)
 
 
 def executor_for(settings: Settings) -> InProcessExecutor | DaskExecutor:

@@ -8,11 +8,17 @@ from fastapi import APIRouter, Query, Response
 from fastapi.responses import JSONResponse
 
 from iiw.server.api import SessionDep
+from iiw.server.exports import attachment
+from iiw.server.findings.evidence import evidence_frames
 from iiw.server.findings.schemas import FindingDetail, FindingOut
 from iiw.server.findings.service import FindingFilter, SortKey, export_csv, export_json, get_finding, list_findings
 from iiw.server.flights.service import get_flight
 
 router = APIRouter(tags=["findings"])
+# ?all=true: also the weak-evidence findings.
+WeakToo = Annotated[
+    bool, Query(alias="all", description="Also the weak-evidence findings, below the run's reporting threshold")
+]
 
 
 @router.get("/api/flights/{flight_id}/findings", response_model=list[FindingOut], summary="A flight's findings")
@@ -26,6 +32,7 @@ def findings(
     min_length_mm: Annotated[float | None, Query(ge=0)] = None,
     max_length_mm: Annotated[float | None, Query(ge=0)] = None,
     run: Annotated[int | None, Query(ge=1, description="Processing run number; default: the latest complete")] = None,
+    include_weak: WeakToo = False,
 ) -> list[FindingOut]:
     where = FindingFilter(
         min_confidence=min_confidence,
@@ -34,14 +41,17 @@ def findings(
         min_length_mm=min_length_mm,
         max_length_mm=max_length_mm,
     )
-    found = list_findings(session, flight_id=get_flight(session, flight_id).id, sort=sort, where=where, run=run)
+    flight = get_flight(session, flight_id)
+    found = list_findings(session, flight_id=flight.id, sort=sort, where=where, run=run, include_weak=include_weak)
     return [FindingOut.of(f) for f in found]
 
 
 @router.get("/api/flights/{flight_id}/findings.json", summary="Export a flight's findings as JSON")
-def findings_json(flight_id: str, session: SessionDep) -> Response:
+def findings_json(flight_id: str, session: SessionDep, include_weak: WeakToo = False) -> Response:
     flight = get_flight(session, flight_id)
-    return _download(export_json(session, flight=flight), filename=f"{flight.name}-findings.json")
+    return _download(
+        export_json(session, flight=flight, include_weak=include_weak), filename=f"{flight.name}-findings.json"
+    )
 
 
 @router.get(
@@ -50,12 +60,12 @@ def findings_json(flight_id: str, session: SessionDep) -> Response:
     responses={200: {"content": {"text/csv": {}}}},
     summary="Export a flight's findings as CSV",
 )
-def findings_csv(flight_id: str, session: SessionDep) -> Response:
+def findings_csv(flight_id: str, session: SessionDep, include_weak: WeakToo = False) -> Response:
     flight = get_flight(session, flight_id)
     return Response(
-        export_csv(session, flight=flight),
+        export_csv(session, flight=flight, include_weak=include_weak),
         media_type="text/csv; charset=utf-8",
-        headers=_attachment(f"{flight.name}-findings.csv"),
+        headers=attachment(f"{flight.name}-findings.csv"),
     )
 
 
@@ -64,9 +74,12 @@ def finding(finding_id: int, session: SessionDep) -> FindingDetail:
     return FindingDetail.of_finding(get_finding(session, finding_id=finding_id))
 
 
+@router.get("/api/findings/{finding_id}/evidence", summary="The frames that saw a finding or could have, with its line")
+def finding_evidence(finding_id: int, session: SessionDep) -> dict[str, Any]:
+    """Per frame that detected the finding or could have and did not: its index, whether it detected it, and the
+    finding's crack line projected into it ([[u, v], ...] pixels), for the console's "seen in k of n" strip."""
+    return evidence_frames(session, finding_id=finding_id)
+
+
 def _download(body: dict[str, Any], *, filename: str) -> Response:
-    return JSONResponse(body, headers=_attachment(filename))
-
-
-def _attachment(filename: str) -> dict[str, str]:
-    return {"Content-Disposition": f'attachment; filename="{filename}"'}
+    return JSONResponse(body, headers=attachment(filename))

@@ -8,8 +8,19 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, Field
 
-from iiw.server.findings.service import position_sigma_mm
+from iiw.server.findings.service import position_sigma_mm, weak_evidence
 from iiw.server.models import Detection, Finding
+
+
+class EvidenceOut(BaseModel):
+    """Which frames saw a finding, and which could have (pipelines.evidence): frame indices, in order."""
+
+    frames_in_view: int = Field(description="Frames that could have seen it: those that did and those that missed it.")
+    frames_detected: int = Field(description="Frames with a detection fused into it.")
+    detected: list[int] = Field(description="The frames that saw it.")
+    missed: list[int] = Field(description="In view, unoccluded and resolved, yet no detection of it.")
+    occluded: list[int] = Field(description="In view, but the frame's depth disagrees with the crack line there.")
+    unresolved: list[int] = Field(description="In view, but too far away for the detector to resolve its width.")
 
 
 class FindingOut(BaseModel):
@@ -17,7 +28,17 @@ class FindingOut(BaseModel):
     flight_id: int
     kind: str
     position: list[float] = Field(description="x, y, z in metres, world frame of the flight's poses.")
-    confidence: float
+    confidence: float = Field(
+        description="The calibrated probability that it is a real defect, from its evidence (of findings at 0.8, "
+        "about 80 % are real)."
+    )
+    detector_confidence: float | None = Field(None, description="The most confident of its detections' own scores.")
+    weak_evidence: bool = Field(
+        False, description="Its confidence is below its run's reporting threshold: listed only on request (all=true)."
+    )
+    evidence: EvidenceOut | None = Field(
+        None, description="Frames that saw it and could have (null for findings stored before evidence was kept)."
+    )
     observations: int = Field(description="Number of detections fused into the finding.")
     length_mm: float | None
     covariance: list[list[float]] | None = Field(
@@ -37,6 +58,12 @@ class FindingOut(BaseModel):
     notes: str | None
     version: int = Field(description="Send it back with a review; a review made on an older version gets 409.")
     updated_at: datetime
+    run: int = Field(description="The number of the processing run that found it.")
+    not_found_again_in: int | None = Field(
+        None,
+        description="Not found again: the reported run (its number) that did not find this finding of an earlier "
+        "reported run, whose list keeps it with its review; null while its own run found it.",
+    )
 
     @classmethod
     def of(cls, finding: Finding) -> FindingOut:
@@ -46,6 +73,9 @@ class FindingOut(BaseModel):
             kind=finding.kind,
             position=[finding.x, finding.y, finding.z],
             confidence=finding.confidence,
+            detector_confidence=finding.detector_confidence,
+            weak_evidence=weak_evidence(finding),
+            evidence=finding.evidence,
             observations=finding.observation_count,
             length_mm=finding.length_mm,
             covariance=finding.covariance,
@@ -59,6 +89,8 @@ class FindingOut(BaseModel):
             notes=finding.notes,
             version=finding.version,
             updated_at=finding.updated_at,
+            run=finding.run.number,
+            not_found_again_in=finding.not_found_again_in,
         )
 
 

@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
-import csv
 import io
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
 
+from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
 from iiw.server.errors import NotFound
-from iiw.server.models import Finding, Flight
-from iiw.server.runs.service import get_run, latest_run_id
+from iiw.server.exports import CsvRows
+from iiw.server.models import Finding, Flight, ProcessingRun
+from iiw.server.runs.service import get_run, reported_run_id
 
 EXPORT_COLUMNS = (
     "id",
@@ -30,6 +31,10 @@ EXPORT_COLUMNS = (
     "sigma_z_mm",
     "width_max_mm",
     "width_mean_mm",
+    "detector_confidence",
+    "weak_evidence",
+    "frames_in_view",
+    "frames_detected",
 )
 
 
@@ -69,6 +74,18 @@ class FindingFilter:
         return found
 
 
+def report_threshold(run: ProcessingRun) -> float:
+    """The run's reporting threshold: the calibrated confidence a finding needs to be reported
+    (LocalizationParams.report_threshold, stored with the run's pipeline; the default for a run stored without)."""
+    params = ((run.pipeline or {}).get("localization") or {}).get("params") or {}
+    return float(params.get("report_threshold", DEFAULT_LOCALIZATION.report_threshold))
+
+
+def weak_evidence(finding: Finding) -> bool:
+    """Whether the finding's calibrated confidence is below its run's reporting threshold."""
+    return finding.confidence < report_threshold(finding.run)
+
+
 def list_findings(
     session: Session,
     *,
@@ -76,19 +93,32 @@ def list_findings(
     sort: SortKey = "confidence",
     run: int | None = None,
     where: FindingFilter | None = None,
+    include_weak: bool = False,
 ) -> list[Finding]:
-    """The findings of run number `run` of a flight (default: its latest complete run; none while it has none),
-    in the order `sort` names (default: most confident first), limited to those `where` lets through."""
+    """The findings of run number `run` of a flight (default: its reported run; none while it has none), in the
+    order `sort` names (default: most confident first), limited to those `where` lets through.
+
+    The reported run's list also holds the findings of earlier reported runs that it did not find again
+    (Finding.not_found_again_in), with their reviews. Only the findings the run reports (calibrated confidence at
+    or above its reporting threshold) and those an inspector has reviewed, unless include_weak: a weak finding is
+    kept, and once reviewed, listed with its review. A finding a live session merged away is never listed.
+    """
+    flight = session.get(Flight, flight_id)
+    if flight is None:
+        raise NotFound(f"no flight with id {flight_id}")
     if run is None:
-        run_id = latest_run_id(session, flight_id=flight_id)
+        run_id = reported_run_id(session, flight_id=flight_id)
     else:
         run_id = get_run(session, flight_id=flight_id, number=run).id
-    query = (
-        select(Finding)
-        .where(Finding.flight_id == flight_id, Finding.run_id == run_id, *(where.conditions() if where else []))
-        .order_by(*_ORDER[sort])
-    )
-    return list(session.scalars(query))
+    listed = Finding.run_id == run_id
+    if run is None or run == flight.reported_run:
+        listed = or_(listed, Finding.not_found_again_in == flight.reported_run) if run_id is not None else listed
+    conditions = [Finding.flight_id == flight_id, listed, Finding.archived_at.is_(None)]
+    conditions += where.conditions() if where else []
+    if not include_weak and run_id is not None:
+        threshold = report_threshold(session.get_one(ProcessingRun, run_id))
+        conditions.append(or_(Finding.confidence >= threshold, Finding.disposition.is_not(None)))
+    return list(session.scalars(select(Finding).where(*conditions).order_by(*_ORDER[sort])))
 
 
 def get_finding(session: Session, *, finding_id: int) -> Finding:
@@ -105,6 +135,9 @@ def finding_record(finding: Finding) -> dict[str, Any]:
         "kind": finding.kind,
         "position": [round(v, 5) for v in (finding.x, finding.y, finding.z)],  # 0.01 mm is well below any error
         "confidence": round(finding.confidence, 4),
+        "detector_confidence": _rounded(finding.detector_confidence, 4),
+        "weak_evidence": weak_evidence(finding),
+        "evidence": finding.evidence,
         "observations": finding.observation_count,
         "length_mm": None if finding.length_mm is None else round(finding.length_mm, 1),
         "status": finding.status,
@@ -126,21 +159,23 @@ def _rounded(value: float | None, digits: int) -> float | None:
     return None if value is None else round(value, digits)
 
 
-def export_json(session: Session, *, flight: Flight) -> dict[str, Any]:
-    findings = list_findings(session, flight_id=flight.id)
+def export_json(session: Session, *, flight: Flight, include_weak: bool = False) -> dict[str, Any]:
+    """The flight's findings (list_findings: the reported ones, or every one with include_weak)."""
+    findings = list_findings(session, flight_id=flight.id, include_weak=include_weak)
     return {
         "flight": {"id": flight.id, "name": flight.name, "status": flight.status},
         "findings": [finding_record(f) for f in findings],
     }
 
 
-def export_csv(session: Session, *, flight: Flight) -> str:
+def export_csv(session: Session, *, flight: Flight, include_weak: bool = False) -> str:
     out = io.StringIO()
-    writer = csv.writer(out, lineterminator="\n")
+    writer = CsvRows(out)
     writer.writerow(EXPORT_COLUMNS)
-    for record in export_json(session, flight=flight)["findings"]:
+    for record in export_json(session, flight=flight, include_weak=include_weak)["findings"]:
         x, y, z = record["position"]
         sigmas = record["position_sigma_mm"] or [None] * 3
+        evidence = record["evidence"] or {}
         writer.writerow(
             [
                 record["id"],
@@ -155,6 +190,10 @@ def export_csv(session: Session, *, flight: Flight) -> str:
                 *(None if v is None else round(v, 2) for v in sigmas),
                 record["width_max_mm"],
                 record["width_mean_mm"],
+                record["detector_confidence"],
+                record["weak_evidence"],
+                evidence.get("frames_in_view"),
+                evidence.get("frames_detected"),
             ]
         )
     return out.getvalue()

@@ -13,17 +13,18 @@ import uuid
 from collections.abc import Callable
 from pathlib import Path
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.domain import domain_check, surface_fit
+from iiw.pipelines.flight import PipelineChoice
 from iiw.pipelines.geometry.structure import TsdfVolume
 from iiw.pipelines.recordings import Recording
 from iiw.pipelines.recordings.structure_model import StructureModel
 from iiw.server.db import transaction
+from iiw.server.flights.service import create_flight
+from iiw.server.flights.stored import store_frame
 from iiw.server.frames.storage import FlightStore
-from iiw.server.models import Camera, Flight, Frame, ProcessingRun, Structure, utcnow
-from iiw.server.runs.pipeline import PipelineChoice
+from iiw.server.models import Frame, utcnow
 from iiw.server.runs.results import store_results
 
 TEMPORARY_SUFFIX = ".partial"
@@ -44,59 +45,55 @@ def ingest_recording(
     """Store `recording` as a new complete flight and return its id. Nothing is kept if any step fails.
     structure_model: a model of the structure, already in the world frame, kept for the 3D scene.
 
+    Each frame is stored first and what is processed is the stored frame read back, so run 1 finds what any
+    later run of the same pipeline over the stored frames finds.
+
     fingerprint: the recording's content hash (pipelines.recordings.fingerprint), stored so that a second
     ingest of the same recording can be reported (server.recordings.service.check_duplicate).
     """
     pipeline = choice.resolve()
-    provenance = pipeline.provenance()
     flights_dir = data_dir / "flights"
-    _sweep_partial_folders(flights_dir)
+    sweep_partial_folders(flights_dir)
     folder = uuid.uuid4().hex
     final_root = flights_dir / folder
     store = FlightStore(data_dir, f"flights/{folder}", staging=flights_dir / f"{folder}{TEMPORARY_SUFFIX}")
     try:
         with transaction(factory) as session:
-            flight = Flight(
-                name=_unique_name(session, name or recording.name),
-                structure=_structure(session, recording.structure),
+            camera = recording.camera
+            flight, run = create_flight(
+                session,
+                name=name or recording.name,
+                structure=recording.structure,
+                camera=camera,
+                pipeline=pipeline,
                 source_path=str(Path(recording.path).resolve()),
                 source_format=recording.format,
                 status="ingesting",
-                created_at=utcnow(),
                 artefact_dir=f"flights/{folder}",
-                pipeline=provenance,
-                fusion_gate_m=choice.gate_m,
-                camera=_camera_row(recording.camera),
-                source_fingerprint=fingerprint,
-            )
-            run = ProcessingRun(
-                number=1,
-                status="running",
-                pipeline=provenance,
                 frame_count=recording.frame_count,
-                created_at=flight.created_at,
+                fingerprint=fingerprint,
             )
-            flight.runs.append(run)
-            session.add(flight)
-            camera = recording.camera
             structure = TsdfVolume()
-            processed = []
+            results = []
+            surfaces = []
             for frame in recording.frames():
-                colour_path, depth_path = store.save_frame(frame.index, frame.colour, frame.depth)
-                frame_row = Frame(
-                    index=frame.index,
-                    timestamp=frame.timestamp,
-                    body_to_world=frame.body_to_world.tolist(),
-                    colour_path=colour_path,
-                    depth_path=depth_path,
-                    right_path=None if frame.right is None else store.save_right(frame.index, frame.right),
+                images, stored = store_frame(store, frame, index=frame.index)
+                flight.frames.append(
+                    Frame(
+                        index=frame.index,
+                        timestamp=frame.timestamp,
+                        body_to_world=frame.body_to_world.tolist(),
+                        colour_path=images.colour_path,
+                        depth_path=images.depth_path,
+                        right_path=images.right_path,
+                    )
                 )
-                flight.frames.append(frame_row)
-                result = pipeline.process(frame, camera=camera)
-                processed.append((frame_row, result))
-                depth = frame.depth if frame.depth is not None else result.stereo_depth
+                result = pipeline.process(stored, camera=camera)
+                results.append(result)
+                depth = stored.depth if stored.depth is not None else result.stereo_depth
                 if depth is not None:
-                    structure.add(depth, frame.colour, camera=camera, camera_to_world=frame.camera_to_world(camera))
+                    structure.add(depth, stored.colour, camera=camera, camera_to_world=stored.camera_to_world(camera))
+                    surfaces.append(surface_fit(depth, fx=camera.fx, fy=camera.fy, cx=camera.cx, cy=camera.cy))
                 if progress is not None:
                     progress(frame.index + 1, recording.frame_count)
             store.save_structure(structure.points(), structure.colours())
@@ -104,9 +101,15 @@ def ingest_recording(
                 store.save_structure_model(structure_model.vertices, structure_model.faces)
             session.flush()
             store_results(
-                session, run=run, pipeline=pipeline, results=[(frame_row.id, result) for frame_row, result in processed]
+                session,
+                run=run,
+                pipeline=pipeline,
+                frame_ids=[row.id for row in flight.frames],
+                results=results,
+                fused=pipeline.fuse(results),
             )
             flight.frame_count = recording.frame_count
+            flight.domain_check = domain_check(surfaces).record()
             flight.status = run.status = "complete"
             flight.completed_at = run.completed_at = utcnow()
             run.frames_done = recording.frame_count
@@ -120,37 +123,7 @@ def ingest_recording(
     return flight_id
 
 
-def _camera_row(camera: CameraModel) -> Camera:
-    return Camera(
-        fx=camera.fx,
-        fy=camera.fy,
-        cx=camera.cx,
-        cy=camera.cy,
-        width=camera.width,
-        height=camera.height,
-        depth_scale=camera.depth_scale,
-        camera_to_body=camera.camera_to_body.tolist(),
-    )
-
-
-def _structure(session: Session, description: dict[str, str]) -> Structure:
-    kind, identifier = description["kind"], description["identifier"]
-    existing = session.scalar(select(Structure).where(Structure.kind == kind, Structure.identifier == identifier))
-    return existing or Structure(kind=kind, identifier=identifier)
-
-
-def _unique_name(session: Session, wanted: str) -> str:
-    """`wanted`, or `wanted (2)`, `wanted (3)`... when a flight of that name exists already."""
-    taken = set(session.scalars(select(Flight.name).where(Flight.name.startswith(wanted))))
-    if wanted not in taken:
-        return wanted
-    n = 2
-    while f"{wanted} ({n})" in taken:
-        n += 1
-    return f"{wanted} ({n})"
-
-
-def _sweep_partial_folders(flights_dir: Path) -> None:
+def sweep_partial_folders(flights_dir: Path) -> None:
     """Remove the artefact folders of ingests that died before committing.
 
     A folder still being written by a concurrent ingest is recent, so only folders idle for an hour go.

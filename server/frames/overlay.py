@@ -34,7 +34,8 @@ def draw_marks(rgb: np.ndarray, *, marks: list[OverlayMark]) -> np.ndarray:
     thickness = max(1, round(width / 1000))
     labels = []
     for mark in marks:
-        colour = np.array(FUSED_COLOUR if mark.fused else UNFUSED_COLOUR, dtype=np.float32)
+        box_colour = FUSED_COLOUR if mark.fused else UNFUSED_COLOUR
+        colour = np.array(box_colour, dtype=np.float32)
         x0, y0, x1, y1 = (int(v) for v in mark.bbox)
         x0, y0, x1, y1 = max(0, x0), max(0, y0), min(width, x1), min(height, y1)
         if x1 <= x0 or y1 <= y0:
@@ -43,12 +44,11 @@ def draw_marks(rgb: np.ndarray, *, marks: list[OverlayMark]) -> np.ndarray:
         region = out[y0:y1, x0:x1].astype(np.float32)
         region[mask] = (1 - MASK_OPACITY) * region[mask] + MASK_OPACITY * colour
         out[y0:y1, x0:x1] = np.round(region).astype(np.uint8)
-        box_colour = tuple(int(c) for c in colour)
         cv2.rectangle(out, (x0, y0), (x1 - 1, y1 - 1), box_colour, thickness, cv2.LINE_AA)
         if mark.label:
             labels.append((mark.label, (x0, y0, y1), box_colour))
-    for text, anchor, colour in labels:
-        _draw_label(out, text, anchor=anchor, colour=colour, font_scale=font_scale, thickness=thickness)
+    for text, anchor, label_colour in labels:
+        _draw_label(out, text, anchor=anchor, colour=label_colour, font_scale=font_scale, thickness=thickness)
     return out
 
 

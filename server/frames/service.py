@@ -13,7 +13,7 @@ from iiw.server.errors import NotFound
 from iiw.server.frames.overlay import OverlayMark, draw_marks
 from iiw.server.frames.storage import decode_mask_png, encode_jpeg, load_colour, read_bytes
 from iiw.server.models import Camera, Detection, FindingDetection, Frame
-from iiw.server.runs.service import latest_run_id
+from iiw.server.runs.service import reported_run_id
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,7 @@ def detection_counts(session: Session, *, flight_id: int) -> dict[int, int]:
     query = (
         select(Frame.index, func.count(Detection.id))
         .join(Detection, Detection.frame_id == Frame.id)
-        .where(Frame.flight_id == flight_id, Detection.run_id == latest_run_id(session, flight_id=flight_id))
+        .where(Frame.flight_id == flight_id, Detection.run_id == reported_run_id(session, flight_id=flight_id))
         .group_by(Frame.index)
     )
     return {index: count for index, count in session.execute(query)}
@@ -58,7 +58,7 @@ def frame_detections(session: Session, *, frame: Frame) -> list[FrameDetection]:
     query = (
         select(Detection, FindingDetection.finding_id)
         .outerjoin(FindingDetection, FindingDetection.detection_id == Detection.id)
-        .where(Detection.frame_id == frame.id, Detection.run_id == latest_run_id(session, flight_id=frame.flight_id))
+        .where(Detection.frame_id == frame.id, Detection.run_id == reported_run_id(session, flight_id=frame.flight_id))
         .order_by(Detection.confidence.desc(), Detection.id)
     )
     return [FrameDetection(detection, finding_id) for detection, finding_id in session.execute(query)]

@@ -22,6 +22,14 @@ def encode_jpeg(rgb: np.ndarray) -> bytes:
     return data.tobytes()
 
 
+def encode_depth_png(depth: np.ndarray) -> bytes:
+    """(H, W) float32 metres -> 16-bit PNG bytes in millimetres (0 where missing), as frames are stored."""
+    ok, data = cv2.imencode(".png", np.clip(np.round(depth * 1000.0), 0, 65535).astype(np.uint16))
+    if not ok:
+        raise OSError("OpenCV could not encode a depth PNG")
+    return data.tobytes()
+
+
 def encode_mask_png(mask: np.ndarray) -> bytes:
     """(h, w) bool -> binary PNG bytes (255 = defect)."""
     ok, data = cv2.imencode(".png", mask.astype(np.uint8) * 255)
@@ -32,7 +40,10 @@ def encode_mask_png(mask: np.ndarray) -> bytes:
 
 def decode_mask_png(data: bytes) -> np.ndarray:
     """Binary PNG bytes -> (h, w) bool."""
-    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE) > 127
+    grey = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
+    if grey is None:
+        raise ValueError("not a PNG mask")
+    return grey > 127
 
 
 class FlightStore:
@@ -55,12 +66,8 @@ class FlightStore:
 
     def save_frame(self, index: int, colour: np.ndarray, depth: np.ndarray | None) -> tuple[str, str | None]:
         """Write a frame's colour (JPEG) and depth (16-bit PNG, millimetres); returns their relative paths."""
-        if depth is None:
-            return self.save_encoded_frame(index, colour_jpeg=encode_jpeg(colour), depth_png=None)
-        ok, depth_png = cv2.imencode(".png", np.clip(np.round(depth * 1000.0), 0, 65535).astype(np.uint16))
-        if not ok:
-            raise OSError(f"could not encode the depth frame {index}")
-        return self.save_encoded_frame(index, colour_jpeg=encode_jpeg(colour), depth_png=depth_png.tobytes())
+        depth_png = None if depth is None else encode_depth_png(depth)
+        return self.save_encoded_frame(index, colour_jpeg=encode_jpeg(colour), depth_png=depth_png)
 
     def save_encoded_frame(self, index: int, *, colour_jpeg: bytes, depth_png: bytes | None) -> tuple[str, str | None]:
         """save_frame for images already encoded as stored (a live frame's depth arrives as a millimetre PNG, and
@@ -77,8 +84,12 @@ class FlightStore:
 
     def save_right(self, index: int, right: np.ndarray) -> str:
         """Write the right image of a stereo frame (JPEG); returns its relative path."""
+        return self.save_encoded_right(index, encode_jpeg(right))
+
+    def save_encoded_right(self, index: int, right_jpeg: bytes) -> str:
+        """save_right for a right image already encoded as stored."""
         (self.root / "frames").mkdir(parents=True, exist_ok=True)
-        (self.root / "frames" / f"{index:06d}_right.jpg").write_bytes(encode_jpeg(right))
+        (self.root / "frames" / f"{index:06d}_right.jpg").write_bytes(right_jpeg)
         return self.right_path(index)
 
     def save_structure(self, points: np.ndarray, colours: np.ndarray) -> None:

@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass, field
 from urllib.parse import urlsplit, urlunsplit
 
+from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
 from iiw.server.errors import BadInput
 from iiw.server.live.protocol import encode_frame
 
@@ -66,7 +67,7 @@ def stream_recording(
     detector: str = "baseline",
     params: dict | None = None,
     chain: list | None = None,
-    gate_mm: float = 150.0,
+    gate_mm: float = DEFAULT_LOCALIZATION.gate_m * 1000.0,
     name: str | None = None,
     timeout_s: float = 60.0,
 ) -> StreamReport:
@@ -90,6 +91,7 @@ def stream_recording(
             "width": camera.width,
             "height": camera.height,
             "camera_to_body": camera.camera_to_body.tolist(),
+            "distortion": list(camera.distortion),
             "right": None
             if camera.right is None
             else {
@@ -98,6 +100,7 @@ def stream_recording(
                 "cx": camera.right.cx,
                 "cy": camera.right.cy,
                 "baseline_m": camera.right.baseline_m,
+                "distortion": list(camera.right.distortion),
             },
         },
         "pipeline": {"detector": detector, "params": params or {}, "chain": chain or [], "gate_mm": gate_mm},
@@ -199,18 +202,18 @@ def stream(args: argparse.Namespace) -> int:
 
 def add_stream_command(command) -> None:
     """Register `iiw stream` with server.cli's `command` helper."""
-    from iiw.server.cli_commands import parse_intrinsics, parse_json_object
-    from iiw.server.recordings.cli import FORMATS, add_recording_arguments
+    from iiw.server.cli_support import parse_json_object
+    from iiw.server.recordings.cli import add_recording_arguments
 
     sub = command("stream", stream, "Replay a recording at its real rate as a live session to a running console.")
-    sub.add_argument("path", help="any recording iiw ingest reads")
+    add_recording_arguments(sub)
     sub.add_argument("--url", required=True, help="the console, e.g. http://127.0.0.1:8000")
     sub.add_argument("--user", help="account to stream as (default IIW_USER; password in IIW_PASSWORD)")
     sub.add_argument("--speed", type=float, default=1.0, help="replay rate relative to real time (default 1)")
-    sub.add_argument("--format", choices=FORMATS, default="auto", help="layout (default auto)")
-    sub.add_argument("--intrinsics", type=parse_intrinsics, metavar="FX,FY,CX,CY", help="camera intrinsics in pixels")
     sub.add_argument("--name", help="flight name (default: the recording's)")
     sub.add_argument("--detector", default="baseline", help="registered detector to run (default baseline)")
     sub.add_argument("--params", type=parse_json_object, default={}, metavar="JSON", help="detector parameters")
-    sub.add_argument("--gate-mm", type=float, default=150.0, help="duplicate-rejection distance in mm (default 150)")
-    add_recording_arguments(sub)
+    gate_mm = DEFAULT_LOCALIZATION.gate_m * 1000.0
+    sub.add_argument(
+        "--gate-mm", type=float, default=gate_mm, help=f"duplicate-rejection distance in mm (default {gate_mm:g})"
+    )

@@ -13,6 +13,7 @@ from pydantic import ValidationError
 
 from iiw.pipelines.frames import CameraModel, Frame
 from iiw.server.errors import BadInput
+from iiw.server.images import declared_size
 from iiw.server.live.schemas import FrameHeader
 
 MAX_HEADER_BYTES = 64 * 1024
@@ -81,6 +82,11 @@ def decode_message(message: bytes, *, camera: CameraModel, index: int) -> tuple[
 
     def take(part) -> np.ndarray:
         nonlocal offset
+        # Checked from the header before decoding: a small message can declare an image of gigabytes.
+        declared = declared_size(memoryview(message)[offset : offset + part.bytes])
+        if declared != (camera.width, camera.height):
+            said = "is not a PNG or JPEG" if declared is None else "declares {}x{}".format(*declared)
+            raise BadInput(f"frame {index}: an image part {said}, the camera is {camera.width}x{camera.height}")
         data = np.frombuffer(message, dtype=np.uint8, count=part.bytes, offset=offset)
         if (part is header.colour and part.format == "jpeg") or (part is header.depth and part.scale == 1000.0):
             kept["colour" if part is header.colour else "depth"] = message[offset : offset + part.bytes]

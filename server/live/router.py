@@ -20,16 +20,18 @@ from starlette.concurrency import run_in_threadpool
 
 from iiw.pipelines.enhance.chain import FilterChain
 from iiw.pipelines.errors import PipelineError
+from iiw.pipelines.flight import PipelineChoice
 from iiw.server.api import SessionDep, SettingsDep
 from iiw.server.auth.access import requires
 from iiw.server.auth.service import Role
+from iiw.server.edge import MessageRate, check_chain_length
 from iiw.server.errors import BadInput, DomainError
 from iiw.server.frames.storage import load_colour
+from iiw.server.images import check_pixels
 from iiw.server.live.protocol import decode_message
 from iiw.server.live.schemas import LiveStatus, StartMessage
 from iiw.server.live.service import LiveSession, live_flight, start_session
 from iiw.server.models import Flight
-from iiw.server.runs.pipeline import PipelineChoice
 
 router = APIRouter(prefix="/api/live", tags=["live"])
 _END = object()
@@ -63,11 +65,14 @@ async def live_session(websocket: WebSocket) -> None:
     settings = app.state.settings
     try:
         start = StartMessage.model_validate_json(await websocket.receive_text())
+        camera = start.camera.model()
+        check_pixels((camera.width, camera.height), max_pixels=settings.max_image_pixels, what="the live camera")
+        check_chain_length(start.pipeline.chain, max_steps=settings.max_chain_steps)
         choice = PipelineChoice(
             detector=start.pipeline.detector,
             params=start.pipeline.params,
             chain=tuple(start.pipeline.chain),
-            gate_m=start.pipeline.gate_mm / 1000.0,
+            localization={"gate_m": start.pipeline.gate_mm / 1000.0},
         )
         session = await run_in_threadpool(
             start_session,
@@ -75,7 +80,7 @@ async def live_session(websocket: WebSocket) -> None:
             data_dir=settings.data_dir,
             name=start.name,
             structure=start.structure,
-            camera=start.camera.model(),
+            camera=camera,
             choice=choice,
         )
     except ValidationError as error:
@@ -92,11 +97,15 @@ async def live_session(websocket: WebSocket) -> None:
     worker = asyncio.create_task(_process(session, queue, channel, refresh_scene=lambda: _refresh_scene(app, session)))
     received = dropped = 0
     reason = None
+    rate = MessageRate(settings.live_max_frames_per_s)
     try:
         while True:
             message = await websocket.receive()
             if message["type"] == "websocket.disconnect":
                 reason = "the vehicle disconnected without ending the session"
+                break
+            if not rate.allow():
+                reason = f"more than {settings.live_max_frames_per_s:g} messages a second (IIW_LIVE_MAX_FRAMES_PER_S)"
                 break
             if message.get("bytes") is not None:
                 if queue.full():
@@ -210,6 +219,7 @@ def live_view(
         raise BadInput(f"chain is not valid JSON ({error.msg})") from None
     if not isinstance(steps, list):
         raise BadInput("chain must be a JSON list of {name, params} steps")
+    check_chain_length(steps, max_steps=settings.max_chain_steps)
     enhanced, _ = FilterChain.of(steps).apply(load_colour(settings.data_dir, flight.frames[-1].colour_path))
     ok, data = cv2.imencode(".jpg", cv2.cvtColor(enhanced, cv2.COLOR_RGB2BGR))
     return Response(content=data.tobytes(), media_type="image/jpeg", headers={"Cache-Control": "no-store"})

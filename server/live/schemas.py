@@ -8,10 +8,15 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from iiw.pipelines.frames import CameraModel, StereoCalibration
+from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
+
+# OpenCV's longest distortion model (k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4 tx ty).
+MAX_DISTORTION_COEFFICIENTS = 14
 
 
 class LiveRightCamera(BaseModel):
-    """The right camera of a rectified stereo pair: intrinsics (pixels) and baseline (metres, along +x)."""
+    """The right camera of a rectified stereo pair: intrinsics (pixels), OpenCV distortion and baseline (metres,
+    along +x)."""
 
     model_config = ConfigDict(extra="forbid")
     fx: float = Field(gt=0)
@@ -19,10 +24,12 @@ class LiveRightCamera(BaseModel):
     cx: float
     cy: float
     baseline_m: float = Field(gt=0, le=10)
+    distortion: list[float] = Field(default_factory=list, max_length=MAX_DISTORTION_COEFFICIENTS)
 
 
 class LiveCamera(BaseModel):
-    """The vehicle's colour camera: intrinsics (pixels), image size and the camera-to-body rig (4x4 row-major)."""
+    """The vehicle's colour camera: intrinsics (pixels), image size, OpenCV distortion and the camera-to-body rig
+    (4x4 row-major)."""
 
     model_config = ConfigDict(extra="forbid")
     fx: float = Field(gt=0)
@@ -32,6 +39,7 @@ class LiveCamera(BaseModel):
     width: int = Field(gt=0, le=8192)
     height: int = Field(gt=0, le=8192)
     camera_to_body: list[list[float]] = Field(default_factory=lambda: np.eye(4).tolist())
+    distortion: list[float] = Field(default_factory=list, max_length=MAX_DISTORTION_COEFFICIENTS)
     right: LiveRightCamera | None = None
 
     @field_validator("camera_to_body")
@@ -50,7 +58,9 @@ class LiveCamera(BaseModel):
         return value
 
     def model(self) -> CameraModel:
-        right = None if self.right is None else StereoCalibration(**self.right.model_dump())
+        right = None
+        if self.right is not None:
+            right = StereoCalibration(**{**self.right.model_dump(), "distortion": tuple(self.right.distortion)})
         return CameraModel(
             fx=self.fx,
             fy=self.fy,
@@ -60,6 +70,7 @@ class LiveCamera(BaseModel):
             height=self.height,
             depth_scale=1000.0,
             camera_to_body=np.asarray(self.camera_to_body, dtype=np.float64),
+            distortion=tuple(self.distortion),
             right=right,
         )
 
@@ -71,7 +82,7 @@ class LivePipeline(BaseModel):
     detector: str = "baseline"
     params: dict[str, Any] = Field(default_factory=dict)
     chain: list[dict[str, Any]] = Field(default_factory=list)
-    gate_mm: float = Field(150.0, gt=0)
+    gate_mm: float = Field(DEFAULT_LOCALIZATION.gate_m * 1000.0, gt=0)
 
 
 class StartMessage(BaseModel):

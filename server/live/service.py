@@ -8,11 +8,12 @@ ends "complete" (end message) or "failed" (the vehicle vanished, or processing f
 server that stopped is marked "failed" with its frames kept when the next server starts
 (`fail_orphaned_sessions`).
 
-Findings are fused incrementally (pipelines.geometry.fusion.CrackFusion): each frame's observations join the
+Each frame is stored first and the stored frame, read back, is processed, as an ingest does. Findings are fused by
+the flight pipeline's incremental mode (pipelines.flight.IncrementalFlight): each frame's observations join the
 findings so far, so a frame costs the same at the end of a long flight as at its start, and a finding keeps its id
 while its observations gather. When the session ends, the whole flight is fused once more as an ingest fuses it
 and the findings are brought in line with that (rows reused where their detections overlap), so a completed live
-flight has exactly the findings an ingest of the same frames gives.
+flight has exactly the findings (and rivets) an ingest of the same frames gives.
 """
 
 from __future__ import annotations
@@ -25,17 +26,20 @@ import numpy as np
 from sqlalchemy import delete, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
+from iiw.pipelines.flight import FlightFindings, FlightPipeline, IncrementalFlight, PipelineChoice
 from iiw.pipelines.frames import CameraModel, Frame
-from iiw.pipelines.geometry.fusion import CrackFusion, FusedCrack
+from iiw.pipelines.fusion.multiview import FusedCrack
 from iiw.pipelines.geometry.structure import TsdfVolume
 from iiw.server.db import transaction
-from iiw.server.errors import Conflict, NotFound
-from iiw.server.flights.ingest import _camera_row, _structure, _unique_name
-from iiw.server.frames.storage import FlightStore, encode_jpeg, load_colour, load_depth
+from iiw.server.errors import NotFound
+from iiw.server.flights.service import create_flight
+from iiw.server.flights.stored import store_frame
+from iiw.server.frames.storage import FlightStore, load_colour, load_depth
 from iiw.server.live.protocol import StorableParts
 from iiw.server.models import Finding, FindingDetection, Flight, ProcessingRun, utcnow
 from iiw.server.models import Frame as FrameRow
-from iiw.server.runs.pipeline import Pipeline, PipelineChoice
+from iiw.server.reviews.carry import retire_merged_findings
+from iiw.server.rivets.service import store_rivets
 from iiw.server.runs.results import detection_rows, finding_columns
 
 LIVE_FORMAT = "live"
@@ -59,51 +63,35 @@ class LiveSession:
     flight_id: int
     run_id: int
     camera: CameraModel
-    pipeline: Pipeline
+    pipeline: FlightPipeline
     store: FlightStore
+    flight: IncrementalFlight  # the pipeline's incremental mode
     next_index: int = 0
-    fusion: CrackFusion = None  # set from the pipeline in __post_init__
+    frame_ids: list[int] = field(default_factory=list)  # the row of each committed frame
     detection_ids: list[int] = field(default_factory=list)  # the detection row of each of fusion's observations
     finding_ids: dict[int, int] = field(default_factory=dict)  # fusion key -> finding row id
     links: dict[int, set[int]] = field(default_factory=dict)  # finding row id -> its detection row ids
     summaries: dict[int, dict] = field(default_factory=dict)  # finding row id -> what `processed` says of it
 
-    def __post_init__(self) -> None:
-        if self.pipeline.locator != "iiw":
-            raise Conflict("live sessions fuse with IIW's multi-view fusion (locator 'iiw')")
-        params = self.pipeline.localization
-        self.fusion = CrackFusion(
-            gate_m=params.gate_m,
-            shape_gate_m=params.shape_gate_m,
-            depth_gate_m=params.depth_gate_m,
-            keep_same_frame_apart=self.pipeline.keep_same_frame_apart,
-        )
-
     def add_frame(self, frame: Frame, *, parts: StorableParts | None = None) -> FrameOutcome:
         """Process `frame`, store it as the flight's next frame and fuse its observations into the findings, all
         in one commit. parts: the frame's images as received, stored as they are where already in stored form."""
         index = self.next_index
-        result = self.pipeline.process(frame, camera=self.camera)
         parts = parts or StorableParts(None, None)
-        depth_png = parts.depth_png
-        if depth_png is None and frame.depth is not None:
-            colour_path, depth_path = self.store.save_frame(index, frame.colour, frame.depth)
-        else:
-            colour_path, depth_path = self.store.save_encoded_frame(
-                index, colour_jpeg=parts.colour_jpeg or encode_jpeg(frame.colour), depth_png=depth_png
-            )
-        right_path = None if frame.right is None else self.store.save_right(index, frame.right)
-        located = [o for o in result.observations if o is not None]
-        fused = self.fusion.add_frame(located, frame=index)
+        images, stored = store_frame(
+            self.store, frame, index=index, colour_jpeg=parts.colour_jpeg, depth_png=parts.depth_png
+        )
+        fused = self.flight.add_frame(stored, camera=self.camera)
+        result = fused.result
         with transaction(self.factory) as session:
             row = FrameRow(
                 flight_id=self.flight_id,
                 index=index,
                 timestamp=frame.timestamp,
                 body_to_world=frame.body_to_world.tolist(),
-                colour_path=colour_path,
-                depth_path=depth_path,
-                right_path=right_path,
+                colour_path=images.colour_path,
+                depth_path=images.depth_path,
+                right_path=images.right_path,
             )
             session.add(row)
             session.flush()
@@ -112,7 +100,7 @@ class LiveSession:
                 detection.frame_id, detection.run_id = row.id, self.run_id
             session.add_all(rows)
             session.flush()
-            self.detection_ids += [d.id for d, o in zip(rows, result.observations, strict=False) if o is not None]
+            self.detection_ids += [rows[number].id for number in fused.fused]
             written = self._write_findings(
                 session,
                 [(self.finding_ids.get(key), finding) for key, finding in fused.changed.items()],
@@ -127,19 +115,22 @@ class LiveSession:
                 .where(ProcessingRun.id == self.run_id)
                 .values(frame_count=index + 1, frames_done=index + 1)
             )
+        self.frame_ids.append(row.id)
         self.next_index = index + 1
         return FrameOutcome(index=index, detections=len(rows), findings=[s for _, s in sorted(self.summaries.items())])
 
     def _write_findings(
-        self, session: Session, changes: list[tuple[int | None, FusedCrack]], *, gone: list[int]
+        self,
+        session: Session,
+        changes: list[tuple[int | None, FusedCrack]],
+        *,
+        gone: list[int],
+        settled: FlightFindings | None = None,
     ) -> list[int]:
-        """Create or update one finding row per (row id or None, fused finding) and delete the rows `gone`;
-        a kept row keeps its review. Returns the changes' row ids."""
-        if gone:
-            session.execute(delete(FindingDetection).where(FindingDetection.finding_id.in_(gone)))
-            session.execute(
-                delete(Finding).where(Finding.id.in_(gone)), execution_options={"synchronize_session": False}
-            )
+        """Create or update one finding row per (row id or None, fused finding) and retire the rows `gone`;
+        a kept row keeps its review. Returns the changes' row ids. settled: the whole flight's fusion the findings
+        come from, with their evidence (frame by frame there is none yet)."""
+        retire_merged_findings(session, gone)  # a reviewed one is archived with its history, never deleted
         # One query for the rows to update and one flush for the new ones, however many findings changed.
         kept = [finding_id for finding_id, _ in changes if finding_id is not None]
         existing = {f.id: f for f in session.scalars(select(Finding).where(Finding.id.in_(kept)))} if kept else {}
@@ -150,7 +141,8 @@ class LiveSession:
                 if finding_id is not None
                 else Finding(flight_id=self.flight_id, run_id=self.run_id, status="new")
             )
-            for name, value in finding_columns(fused).items():
+            assessment = None if settled is None else settled.assessment_of(fused)
+            for name, value in finding_columns(fused, assessment).items():
                 setattr(finding, name, value)
             session.add(finding)
             written.append((finding, fused))
@@ -177,17 +169,20 @@ class LiveSession:
 
     def _settle_findings(self) -> None:
         """Fuse the whole flight as an ingest does and make the findings that: a row whose observations are
-        exactly a batch finding's stays as it is; the others take the batch finding they share most with."""
-        rows = {self.finding_ids[f.members[0]]: set(f.members) for f in self.fusion.findings}
-        batch = self.fusion.batch()
+        exactly a batch finding's keeps them (and gets the evidence and confidence only the whole flight gives);
+        the others take the batch finding they share most with. The rivets, which only the whole flight's fusion
+        gives, are stored too."""
+        rows = {self.finding_ids[f.members[0]]: set(f.members) for f in self.flight.findings}
+        settled = self.flight.settle()
         unmatched = []
-        for finding in batch:
+        changes = []
+        for finding in settled.findings:
             same = next((row for row, members in rows.items() if members == set(finding.members)), None)
             if same is None:
                 unmatched.append(finding)
             else:
+                changes.append((same, finding))
                 del rows[same]
-        changes = []
         for finding in unmatched:
             overlap, row = max(
                 ((len(members & set(finding.members)), row) for row, members in rows.items()), default=(0, None)
@@ -196,9 +191,16 @@ class LiveSession:
                 row = None
             changes.append((row, finding))
             rows.pop(row, None)
-        if changes or rows:
-            with transaction(self.factory) as session:
-                self._write_findings(session, changes, gone=list(rows))
+        with transaction(self.factory) as session:
+            if changes or rows:
+                self._write_findings(session, changes, gone=list(rows), settled=settled)
+            store_rivets(
+                session,
+                run=session.get(ProcessingRun, self.run_id),
+                rivets=settled.rivets,
+                frame_ids=self.frame_ids,
+                results=self.flight.results,
+            )
 
     def finish(self, *, dropped: int) -> None:
         """Settle the findings and mark the flight complete (it needs at least one frame) with its structure
@@ -266,28 +268,22 @@ def start_session(
 ) -> LiveSession:
     """Create and commit the live flight with its run 1; the vehicle's frames then go to LiveSession.add_frame."""
     pipeline = choice.resolve()
-    provenance = pipeline.provenance()
+    incremental = pipeline.incremental()  # refuses a pipeline that cannot fuse frame by frame, before any flight
     folder = uuid.uuid4().hex
     store = FlightStore(data_dir, f"flights/{folder}")
     with transaction(factory) as session:
-        flight = Flight(
-            name=_unique_name(session, name),
-            structure=_structure(session, structure),
+        flight, run = create_flight(
+            session,
+            name=name,
+            structure=structure,
+            camera=camera,
+            pipeline=pipeline,
             source_path=f"live:{name}",
             source_format=LIVE_FORMAT,
             status="live",
-            created_at=utcnow(),
             artefact_dir=f"flights/{folder}",
-            pipeline=provenance,
-            fusion_gate_m=choice.gate_m,
-            camera=_camera_row(camera),
             frame_count=0,
         )
-        run = ProcessingRun(
-            number=1, status="running", pipeline=provenance, frame_count=0, created_at=flight.created_at
-        )
-        flight.runs.append(run)
-        session.add(flight)
         session.flush()
         flight_id, run_id = flight.id, run.id
     store.root.mkdir(parents=True, exist_ok=True)
@@ -301,7 +297,13 @@ def start_session(
     )
     pipeline.process(blank, camera=camera)
     return LiveSession(
-        factory=factory, flight_id=flight_id, run_id=run_id, camera=camera, pipeline=pipeline, store=store
+        factory=factory,
+        flight_id=flight_id,
+        run_id=run_id,
+        camera=camera,
+        pipeline=pipeline,
+        store=store,
+        flight=incremental,
     )
 
 

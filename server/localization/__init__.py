@@ -1,1 +1,1 @@
-"""Localization options of ingest (issue 6): locator, its parameters, pose clock offset and a structure model."""
+"""Localization options of ingest: locator, its parameters, pose clock offset and a structure model."""

@@ -3,37 +3,37 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
-
-import numpy as np
+from typing import get_args
 
 from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.geometry.params import LocalizationParams
 from iiw.pipelines.recordings.structure_model import StructureModel, load_structure_model
 from iiw.pipelines.sample.options import DEFAULT_STANDOFF_M, RenderOptions
+from iiw.server.cli_support import parse_json_matrix, parse_json_object
 from iiw.server.errors import BadInput
 
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 
 
 def add_localization_arguments(parser: argparse.ArgumentParser) -> None:
+    locator = LocalizationParams.model_fields["locator"]
     parser.add_argument(
         "--locator",
-        choices=["iiw", "acis"],
-        default="iiw",
-        help="iiw: crack line, surface plane, covariance, multi-view fusion (default); "
-        "acis: box centre and duplicate rejection as published",
+        choices=get_args(locator.annotation),
+        default=locator.default,
+        help=f"{locator.description} (default {locator.default})",
     )
     parser.add_argument(
         "--localization",
-        type=_json_object,
+        type=parse_json_object,
         default={},
         metavar="JSON",
         help="localization parameters, e.g. '{\"shape_gate_m\": 0.02}' (see /api/pipelines)",
     )
     parser.add_argument(
         "--stereo",
-        type=_json_object,
+        type=parse_json_object,
         default={},
         metavar="JSON",
         help='stereo matching parameters for recordings without depth, e.g. \'{"matcher": "sgbm"}\'',
@@ -56,7 +56,7 @@ def add_localization_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--structure-model-pose",
-        type=_json_matrix,
+        type=parse_json_matrix,
         metavar="JSON",
         help="4x4 row-major transform placing the model in the flight's world (default identity)",
     )
@@ -104,23 +104,3 @@ def structure_model_from(args: argparse.Namespace) -> StructureModel | None:
         model_to_world=args.structure_model_pose,
         metres_per_unit=_UNITS[args.structure_model_units],
     )
-
-
-def _json_object(text: str) -> dict:
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise argparse.ArgumentTypeError(f"not valid JSON ({error.msg})") from None
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError("must be a JSON object")
-    return value
-
-
-def _json_matrix(text: str) -> np.ndarray:
-    try:
-        matrix = np.array(json.loads(text), dtype=np.float64)
-    except (json.JSONDecodeError, ValueError, TypeError):
-        raise argparse.ArgumentTypeError("must be a JSON 4x4 list of numbers") from None
-    if matrix.shape != (4, 4):
-        raise argparse.ArgumentTypeError(f"must be 4x4, not {matrix.shape}")
-    return matrix

@@ -1,26 +1,22 @@
-"""The `iiw ingest` options for file recordings (bag topics, rig, stereo calibration) and what ingest reports."""
+"""The options that say which recording to read and how (format, intrinsics, bag topics, rig, stereo
+calibration), shared by `iiw ingest` and `iiw stream`, and what reading it reports."""
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
-from iiw.pipelines.recordings.streamed import RecordingOptions
-
-FORMATS = ["auto", "native", "tum", "rosbag", "realsense", "stereo", "video"]
+from iiw.pipelines.recordings.formats import AUTO, FORMAT_CHOICES, describe_formats
+from iiw.pipelines.recordings.types import RecordingOptions
+from iiw.server.cli_support import parse_intrinsics, parse_json_matrix
 
 
 def parse_rigid_transform(text: str) -> np.ndarray:
     """A 4x4 row-major JSON list, e.g. '[[1,0,0,0.1],[0,1,0,0],[0,0,1,0],[0,0,0,1]]'."""
-    try:
-        matrix = np.array(json.loads(text), dtype=np.float64)
-    except (json.JSONDecodeError, ValueError, TypeError):
-        matrix = np.zeros(0)
-    if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
-        raise argparse.ArgumentTypeError(f"expected a 4x4 JSON list of numbers, got {text!r}")
+    matrix = parse_json_matrix(text)
     rotation = matrix[:3, :3]
     if not (
         np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3)
@@ -32,7 +28,12 @@ def parse_rigid_transform(text: str) -> np.ndarray:
 
 
 def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options that describe a recording (shared by `iiw ingest` and `iiw stream`)."""
+    """The recording's path and the options that describe it (shared by `iiw ingest` and `iiw stream`)."""
+    parser.add_argument("path", type=Path, help=f"the recording: {describe_formats()}")
+    parser.add_argument(
+        "--format", choices=FORMAT_CHOICES, default=AUTO, help=f"its format (default {AUTO}: told from the path)"
+    )
+    parser.add_argument("--intrinsics", type=parse_intrinsics, metavar="FX,FY,CX,CY", help="camera intrinsics in pixels")
     group = parser.add_argument_group("file recordings (ROS bags, RealSense, stereo, video)")
     group.add_argument("--colour-topic", help="ROS colour image topic (default: the only one, or the ACIS one)")
     group.add_argument("--depth-topic", help="ROS depth image topic, registered to colour (aligned_depth_to_color)")

@@ -8,6 +8,7 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
+from iiw.server.cli_support import open_database
 from iiw.server.errors import BadInput
 
 FORMATS = (".pdf", ".csv", ".json")
@@ -20,7 +21,6 @@ def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
 
 
 def write_report(args: argparse.Namespace) -> int:
-    from iiw.server.cli_commands import _session_factory
     from iiw.server.config import get_settings
     from iiw.server.flights.service import get_flight
     from iiw.server.reports.service import report_csv, report_json, report_pdf
@@ -31,7 +31,7 @@ def write_report(args: argparse.Namespace) -> int:
     if not args.out.parent.is_dir():
         raise BadInput(f"the folder {str(args.out.parent)!r} does not exist")
     settings = get_settings()
-    with _session_factory(settings)() as session:
+    with open_database(settings)() as session:
         flight = get_flight(session, args.flight)
         if suffix == ".pdf":
             body = report_pdf(session, flight=flight, data_dir=settings.data_dir)

@@ -9,15 +9,13 @@ from iiw.server.api import SessionDep, SettingsDep
 from iiw.server.auth.access import PrincipalDep, requires
 from iiw.server.auth.service import Role
 from iiw.server.db import transaction
+from iiw.server.exports import attachment
 from iiw.server.flights.service import get_flight
 from iiw.server.reports.schemas import SignoffIn, SignoffOut
 from iiw.server.reports.service import add_signoff, report_csv, report_json, report_pdf, signoffs
+from iiw.server.reports.signoff import signoff_status
 
 router = APIRouter(prefix="/api/flights/{flight_id}", tags=["reports"])
-
-
-def _attachment(filename: str) -> dict[str, str]:
-    return {"Content-Disposition": f'attachment; filename="{filename}"'}
 
 
 @router.get(
@@ -31,7 +29,7 @@ def pdf(flight_id: str, session: SessionDep, settings: SettingsDep) -> Response:
     return Response(
         report_pdf(session, flight=flight, data_dir=settings.data_dir),
         media_type="application/pdf",
-        headers=_attachment(f"{flight.name}-report.pdf"),
+        headers=attachment(f"{flight.name}-report.pdf"),
     )
 
 
@@ -46,26 +44,35 @@ def csv(flight_id: str, session: SessionDep) -> Response:
     return Response(
         report_csv(session, flight=flight),
         media_type="text/csv; charset=utf-8",
-        headers=_attachment(f"{flight.name}-report.csv"),
+        headers=attachment(f"{flight.name}-report.csv"),
     )
 
 
 @router.get("/report.json", summary="The inspection report as JSON")
 def json(flight_id: str, session: SessionDep) -> JSONResponse:
     flight = get_flight(session, flight_id)
-    return JSONResponse(report_json(session, flight=flight), headers=_attachment(f"{flight.name}-report.json"))
+    return JSONResponse(report_json(session, flight=flight), headers=attachment(f"{flight.name}-report.json"))
 
 
 @router.get("/signoffs", response_model=list[SignoffOut], summary="The flight's sign-offs, oldest first")
 def list_signoffs(flight_id: str, session: SessionDep) -> list[SignoffOut]:
-    return [SignoffOut.of(s) for s in signoffs(session, flight_id=get_flight(session, flight_id).id)]
+    flight = get_flight(session, flight_id)
+    return [
+        SignoffOut.of(s, signoff_status(session, flight=flight, signoff=s))
+        for s in signoffs(session, flight_id=flight.id)
+    ]
 
 
-@router.post("/signoffs", response_model=SignoffOut, status_code=201, summary="Sign the inspection off (leads)")
+@router.post(
+    "/signoffs",
+    response_model=SignoffOut,
+    status_code=201,
+    responses={409: {"description": "A reported finding has no disposition yet"}},
+    summary="Sign the reported run and its reviews off (leads)",
+)
 @requires(Role.lead)
 def sign_off(flight_id: str, body: SignoffIn, request: Request, principal: PrincipalDep) -> SignoffOut:
     with transaction(request.app.state.session_factory) as session:
-        signoff = add_signoff(
-            session, flight=get_flight(session, flight_id), lead=principal.name, statement=body.statement
-        )
-        return SignoffOut.of(signoff)
+        flight = get_flight(session, flight_id)
+        signoff = add_signoff(session, flight=flight, lead=principal.name, statement=body.statement)
+        return SignoffOut.of(signoff, signoff_status(session, flight=flight, signoff=signoff))

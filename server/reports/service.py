@@ -21,9 +21,11 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from iiw.server.errors import NotFound
-from iiw.server.findings.service import list_findings
+from iiw.server.exports import neutralised
+from iiw.server.findings.service import list_findings, weak_evidence
 from iiw.server.frames.storage import FlightStore, encode_jpeg
 from iiw.server.models import Finding, Flight, ReviewEvent, SecondOpinion, Signoff
+from iiw.server.reports.signoff import signable_state, signoff_status
 from iiw.server.reviews.crops import detection_crop
 from iiw.server.reviews.service import DISPOSITIONS, SEVERITIES, STATUSES, reviewers
 
@@ -37,6 +39,9 @@ CSV_COLUMNS = (
     "length_mm",
     "confidence",
     "observations",
+    "frames_in_view",
+    "frames_detected",
+    "weak_evidence",
     "status",
     "disposition",
     "severity",
@@ -51,7 +56,15 @@ _templates = Environment(loader=FileSystemLoader(Path(__file__).parent), autoesc
 
 
 def add_signoff(session: Session, *, flight: Flight, lead: str, statement: str) -> Signoff:
-    signoff = Signoff(flight_id=flight.id, signed_by=lead, statement=statement.strip() or "Signed off.")
+    """Sign the flight's reported run off in its current review state (Conflict while a reported finding has no
+    disposition)."""
+    signoff = Signoff(
+        flight_id=flight.id,
+        signed_by=lead,
+        statement=statement.strip() or "Signed off.",
+        run_number=flight.reported_run,
+        signed_state=signable_state(session, flight=flight),
+    )
     session.add(signoff)
     session.flush()
     return signoff
@@ -62,7 +75,9 @@ def signoffs(session: Session, *, flight_id: int) -> list[Signoff]:
 
 
 def report_rows(session: Session, *, flight: Flight) -> list[dict[str, Any]]:
-    """One row per finding of the flight (by id), numbered as in the location diagram."""
+    """One row per finding of the flight (by id), numbered as in the location diagram: those its run reports and
+    those an inspector reviewed (list_findings). frames_in_view, frames_detected: its evidence (None before that
+    was kept)."""
     rows = []
     for number, finding in enumerate(list_findings(session, flight_id=flight.id, sort="id"), start=1):
         last = session.scalars(
@@ -85,6 +100,9 @@ def report_rows(session: Session, *, flight: Flight) -> list[dict[str, Any]]:
                 "length_mm": None if finding.length_mm is None else round(finding.length_mm, 1),
                 "confidence": round(finding.confidence, 4),
                 "observations": finding.observation_count,
+                "frames_in_view": (finding.evidence or {}).get("frames_in_view"),
+                "frames_detected": (finding.evidence or {}).get("frames_detected"),
+                "weak_evidence": weak_evidence(finding),
                 "status": finding.status,
                 "disposition": finding.disposition,
                 "severity": finding.severity,
@@ -108,10 +126,17 @@ def report_json(session: Session, *, flight: Flight) -> dict[str, Any]:
             "status": flight.status,
             "recorded": flight.created_at.isoformat(),
             "frames": flight.frame_count,
+            "domain_check": flight.domain_check,
         },
         "inspectors": reviewers(session, flight_id=flight.id),
+        "reported_run": flight.reported_run,
         "signoff": (
-            {"by": signed[-1].signed_by, "at": signed[-1].at.isoformat(), "statement": signed[-1].statement}
+            {
+                "by": signed[-1].signed_by,
+                "at": signed[-1].at.isoformat(),
+                "statement": signed[-1].statement,
+                **signoff_status(session, flight=flight, signoff=signed[-1]),
+            }
             if signed
             else None
         ),
@@ -125,7 +150,7 @@ def report_csv(session: Session, *, flight: Flight) -> str:
     writer = csv.DictWriter(out, fieldnames=CSV_COLUMNS, lineterminator="\n")
     writer.writeheader()
     for row in report_rows(session, flight=flight):
-        writer.writerow({k: "" if v is None else v for k, v in row.items()})
+        writer.writerow({k: neutralised(v) for k, v in row.items()})
     return out.getvalue()
 
 
@@ -156,7 +181,7 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _finding_page(session: Session, row: dict[str, Any], *, data_dir: Path) -> dict[str, Any]:
-    finding = session.get(Finding, row["id"])
+    finding = session.get_one(Finding, row["id"])
     best = sorted(finding.detections, key=lambda d: -d.confidence)[:CROPS_PER_FINDING]
     crops = [
         {

@@ -2,43 +2,38 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
-from iiw.pipelines.geometry.fusion import fuse_observations
+from iiw.pipelines.flight import FusedRivet
 from iiw.pipelines.processing import FrameResult
 from iiw.server.errors import NotFound
 from iiw.server.models import ProcessingRun, Rivet, RivetSighting
 from iiw.server.runs.service import get_run
 
-# Rivets sit 25-30 mm apart along a row: sightings closer than this in the world are one rivet.
-RIVET_GATE_M = 0.008
 
-
-def store_rivets(session: Session, *, run: ProcessingRun, results: list[tuple[int, FrameResult]]) -> None:
-    """Add the rivets of `results` ((frame row id, FrameResult), frames in order) to `run`.
-
-    Sightings with a world position are fused across frames (one per frame at most); each one without gets a
-    rivet of its own, with no world position.
-    """
+def store_rivets(
+    session: Session,
+    *,
+    run: ProcessingRun,
+    rivets: Sequence[FusedRivet],
+    frame_ids: Sequence[int],
+    results: Sequence[FrameResult],
+) -> None:
+    """Add the fused `rivets` (pipelines.flight.FlightFindings.rivets) of `results` (frame_ids: each one's frame
+    row) to `run`, each with its sightings."""
     session.flush()  # the run and its flight have their ids
-    located, unlocated = [], []
-    for frame_id, result in results:
-        for sighting in result.rivets:
-            (located if sighting.observation is not None else unlocated).append((frame_id, result.index, sighting))
-    clusters = fuse_observations(
-        [s.observation for _, _, s in located], gate_m=RIVET_GATE_M, frames=[index for _, index, _ in located]
-    )
-    groups = [([located[i] for i in cluster.members], cluster.position) for cluster in clusters]
-    groups += [([item], None) for item in unlocated]
-    for members, position in groups:
-        x, y, z = (None, None, None) if position is None else (float(v) for v in position)
-        rivet = Rivet(flight_id=run.flight_id, run_id=run.id, x=x, y=y, z=z, observation_count=len(members))
-        for frame_id, _, sighting in members:
+    for fused in rivets:
+        x, y, z = (None, None, None) if fused.position is None else (float(v) for v in fused.position)
+        rivet = Rivet(flight_id=run.flight_id, run_id=run.id, x=x, y=y, z=z, observation_count=len(fused.sightings))
+        for frame, number in fused.sightings:
+            sighting = results[frame].rivets[number]
             where = sighting.observation.position if sighting.observation is not None else (None, None, None)
             rivet.sightings.append(
                 RivetSighting(
-                    frame_id=frame_id,
+                    frame_id=frame_ids[frame],
                     u=float(sighting.x),
                     v=float(sighting.y),
                     radius_px=float(sighting.radius_px),

@@ -1,4 +1,6 @@
-"""`iiw process`, `iiw runs` and `iiw compare`: re-process a flight's stored frames and compare its runs."""
+"""`iiw process`, `iiw runs`, `iiw compare` and `iiw promote`: re-process a flight's stored frames, compare its runs
+and choose the one it reports. The CLI is the local operator (whoever can reach the database): it may promote a
+run, as a lead does over HTTP; the history names the operator's login as "NAME (local CLI)"."""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from iiw.server.cli_support import open_database, progress_bar
 from iiw.server.config import get_settings
 from iiw.server.errors import BadInput
 
@@ -62,7 +65,18 @@ def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
         help="parameter of the --filter or --detector just before it (repeat)",
     )
     process.add_argument("--gate-mm", type=float, help="fusion gate in mm (default: the flight's)")
+    process.add_argument(
+        "--promote",
+        action="store_true",
+        help="make the run the flight's reported run when it completes, carrying reviews over (else a candidate)",
+    )
     process.set_defaults(steps=[])
+
+    promote = command(
+        "promote", promote_flight_run, "Make a complete run the one a flight reports, carrying reviews over."
+    )
+    promote.add_argument("flight", help="flight id or name")
+    promote.add_argument("run", type=int, help="run number")
 
     runs = command("runs", list_flight_runs, "List a flight's processing runs.")
     runs.add_argument("flight", help="flight id or name")
@@ -76,11 +90,10 @@ def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
 
 
 def process_flight(args: argparse.Namespace) -> int:
-    from iiw.server.cli_commands import _progress, _session_factory
+    from iiw.pipelines.flight import DEFAULT_DETECTOR
     from iiw.server.executor.service import executor_for
     from iiw.server.flights.service import get_flight
-    from iiw.server.runs.pipeline import DEFAULT_DETECTOR, PipelineChoice
-    from iiw.server.runs.process import execute_run, start_run
+    from iiw.server.runs.process import execute_run, rerun_choice, start_run
 
     settings = get_settings()
     filters = [{"name": name, "params": params} for kind, name, params in args.steps if kind == "filter"]
@@ -90,14 +103,18 @@ def process_flight(args: argparse.Namespace) -> int:
     if args.gate_mm is not None and args.gate_mm <= 0:
         raise BadInput(f"--gate-mm must be positive, not {args.gate_mm}")
     detector, params = detectors[0] if detectors else (DEFAULT_DETECTOR, {})
-    factory = _session_factory(settings)
+    factory = open_database(settings)
     with factory() as session:
         flight = get_flight(session, args.flight)
-        chain = filters or flight.default_chain or []
-        gate_m = flight.fusion_gate_m if args.gate_mm is None else args.gate_mm / 1000.0
-    choice = PipelineChoice(detector=detector, params=params, chain=tuple(chain), gate_m=gate_m)
+        choice = rerun_choice(
+            flight,
+            detector=detector,
+            params=params,
+            chain=filters or flight.default_chain or [],
+            gate_m=None if args.gate_mm is None else args.gate_mm / 1000.0,
+        )
     started = start_run(factory, flight_ref=flight.id, choice=choice)
-    with _progress(f"run {started.number} of {flight.name}") as bar:
+    with progress_bar(f"run {started.number} of {flight.name}") as bar:
         task = bar.add_task("process", total=flight.frame_count)
         execute_run(
             factory,
@@ -114,36 +131,60 @@ def process_flight(args: argparse.Namespace) -> int:
             f"{flight.name} run {run.number}: {len(run.detections)} detections, {len(run.findings)} findings",
             file=sys.stderr,
         )
+    if args.promote:
+        _promote(factory, flight_ref=flight.id, number=started.number)
     print(started.number)
     return 0
 
 
+def promote_flight_run(args: argparse.Namespace) -> int:
+    _promote(open_database(), flight_ref=args.flight, number=args.run)
+    return 0
+
+
+def _promote(factory, *, flight_ref: int | str, number: int) -> None:
+    import getpass
+
+    from iiw.server.db import transaction
+    from iiw.server.flights.service import get_flight
+    from iiw.server.runs.promotion import promote_run
+
+    with transaction(factory) as session:
+        flight = get_flight(session, flight_ref)
+        done = promote_run(session, flight=flight, number=number, actor=f"{getpass.getuser()} (local CLI)")
+        print(
+            f"{flight.name}: run {number} is reported (was run {done.previous}); {done.carried} reviews carried "
+            f"over, {done.not_found_again} findings not found again",
+            file=sys.stderr,
+        )
+
+
 def list_flight_runs(args: argparse.Namespace) -> int:
-    from iiw.server.cli_commands import _session_factory
     from iiw.server.flights.service import get_flight
     from iiw.server.runs.service import list_runs
 
-    with _session_factory(get_settings())() as session:
+    with open_database()() as session:
         flight = get_flight(session, args.flight)
         for run in list_runs(session, flight_id=flight.id):
             filters = " > ".join(step["name"] for step in run.pipeline.get("filters", [])) or "no filters"
             detector = run.pipeline.get("detector", {}).get("name", "?")
             print(
                 f"{run.number}\t{run.status}\t{run.frames_done}/{run.frame_count} frames\t"
-                f"{len(run.findings)} findings\t{filters} | {detector}" + (f"\t{run.error}" if run.error else "")
+                f"{len(run.findings)} findings\t{filters} | {detector}"
+                + ("\treported" if run.number == flight.reported_run else "")
+                + (f"\t{run.error}" if run.error else "")
             )
     return 0
 
 
 def compare_flight_runs(args: argparse.Namespace) -> int:
-    from iiw.server.cli_commands import _session_factory
     from iiw.server.findings.service import finding_record
     from iiw.server.flights.service import get_flight
     from iiw.server.runs.compare import compare_runs
 
     if args.gate_mm is not None and args.gate_mm <= 0:
         raise BadInput(f"--gate-mm must be positive, not {args.gate_mm}")
-    with _session_factory(get_settings())() as session:
+    with open_database()() as session:
         flight = get_flight(session, args.flight)
         result = compare_runs(
             session,

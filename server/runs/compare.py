@@ -1,7 +1,8 @@
 """Comparing two runs of a flight: which findings they share, which the second gained and which it lost.
 
 Findings are matched by position: pairs of the same kind are taken closest first while they are within the
-gate (default: the flight's fusion gate), each finding in at most one pair.
+gate (default: the flight's fusion gate) and, where both have a crack line, their lines run within the gate of each
+other too; each finding in at most one pair. Promoting a run carries reviews over along the same pairs.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from sqlalchemy.orm import Session
 
+from iiw.pipelines.fusion.lines import shape_distance
 from iiw.server.errors import BadInput
 from iiw.server.findings.service import list_findings
 from iiw.server.models import Finding, Flight, ProcessingRun
@@ -61,7 +63,8 @@ def compare_runs(
 
 
 def match_by_position(before: list[Finding], after: list[Finding], *, gate_m: float) -> list[MatchedPair]:
-    """Closest-first one-to-one pairs of same-kind findings no farther apart than gate_m."""
+    """Closest-first one-to-one pairs of same-kind findings no farther apart than gate_m, whose crack lines (where
+    both have one) run no farther apart than gate_m either (pipelines.fusion.lines.shape_distance)."""
     if not before or not after:
         return []
     a = np.array([[f.x, f.y, f.z] for f in before])
@@ -71,7 +74,7 @@ def match_by_position(before: list[Finding], after: list[Finding], *, gate_m: fl
         (float(distance[i, j]), i, j)
         for i in range(len(before))
         for j in range(len(after))
-        if distance[i, j] <= gate_m and before[i].kind == after[j].kind
+        if distance[i, j] <= gate_m and before[i].kind == after[j].kind and _lines_agree(before[i], after[j], gate_m)
     )
     used_before: set[int] = set()
     used_after: set[int] = set()
@@ -83,3 +86,9 @@ def match_by_position(before: list[Finding], after: list[Finding], *, gate_m: fl
         used_after.add(j)
         pairs.append(MatchedPair(before[i], after[j], d))
     return pairs
+
+
+def _lines_agree(a: Finding, b: Finding, gate_m: float) -> bool:
+    if not a.polyline or not b.polyline:
+        return True
+    return shape_distance(np.asarray(a.polyline, float), np.asarray(b.polyline, float)) <= gate_m

@@ -12,20 +12,19 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from iiw.pipelines.errors import PipelineError
-from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.flight import FlightPipeline, PipelineChoice
 from iiw.server.db import transaction
 from iiw.server.errors import BadInput, Conflict, DomainError
 from iiw.server.executor.service import FrameExecutor, InProcessExecutor
 from iiw.server.executor.storage import FrameStorage, StoredFrame
+from iiw.server.flights.cameras import camera_model
 from iiw.server.flights.service import get_flight
-from iiw.server.models import Camera, Flight, Frame, ProcessingRun, utcnow
-from iiw.server.runs.pipeline import Pipeline, PipelineChoice
+from iiw.server.models import Flight, Frame, ProcessingRun, utcnow
 from iiw.server.runs.results import store_results
 
 
@@ -36,7 +35,7 @@ class StartedRun:
     flight_id: int
     number: int
     run_id: int
-    pipeline: Pipeline
+    pipeline: FlightPipeline
 
 
 def start_run(factory: sessionmaker[Session], *, flight_ref: int | str, choice: PipelineChoice) -> StartedRun:
@@ -48,7 +47,7 @@ def start_run(factory: sessionmaker[Session], *, flight_ref: int | str, choice: 
         raise Conflict("another run of this flight was started at the same moment; start this one again") from None
 
 
-def _record_run(factory: sessionmaker[Session], *, flight_ref: int | str, pipeline: Pipeline) -> StartedRun:
+def _record_run(factory: sessionmaker[Session], *, flight_ref: int | str, pipeline: FlightPipeline) -> StartedRun:
     with transaction(factory) as session:
         flight = get_flight(session, flight_ref)
         if flight.status != "complete":
@@ -85,43 +84,37 @@ def execute_run(
 ) -> None:
     """Process every stored frame of the run's flight and store the results; on failure mark the run failed and
     raise again. `executor` processes the frames (default: in this process, from `data_dir`; see
-    server.executor for a Dask cluster); the results are written here, by the coordinator."""
+    server.executor for a Dask cluster); the pipeline fuses their results here, on the coordinator, which
+    writes them."""
     executor = executor or InProcessExecutor(FrameStorage(str(data_dir)))
     try:
         with factory() as session:
             flight = session.get(Flight, started.flight_id)
             camera = camera_model(flight.camera)
             frames = list(flight.frames)
-        processed = []
-        results = executor.process([StoredFrame.of(row) for row in frames], pipeline=started.pipeline, camera=camera)
-        for done, (frame_row, result) in enumerate(zip(frames, results, strict=True), start=1):
-            processed.append((frame_row.id, result))
+        results = []
+        processed = executor.process([StoredFrame.of(row) for row in frames], pipeline=started.pipeline, camera=camera)
+        for done, result in enumerate(processed, start=1):
+            results.append(result)
             with transaction(factory) as session:
                 session.get(ProcessingRun, started.run_id).frames_done = done
             if progress is not None:
                 progress(done, len(frames))
         with transaction(factory) as session:
             run = session.get(ProcessingRun, started.run_id)
-            store_results(session, run=run, pipeline=started.pipeline, results=processed)
+            store_results(
+                session,
+                run=run,
+                pipeline=started.pipeline,
+                frame_ids=[row.id for row in frames],
+                results=results,
+                fused=started.pipeline.fuse(results),
+            )
             run.status = "complete"
             run.completed_at = utcnow()
     except BaseException as error:
         _mark_failed(factory, run_id=started.run_id, error=error)
         raise
-
-
-def camera_model(row: Camera) -> CameraModel:
-    """The pipelines' camera model of a stored camera."""
-    return CameraModel(
-        fx=row.fx,
-        fy=row.fy,
-        cx=row.cx,
-        cy=row.cy,
-        width=row.width,
-        height=row.height,
-        depth_scale=row.depth_scale,
-        camera_to_body=np.asarray(row.camera_to_body, dtype=np.float64),
-    )
 
 
 def _mark_failed(factory: sessionmaker[Session], *, run_id: int, error: BaseException) -> None:
@@ -134,3 +127,20 @@ def _mark_failed(factory: sessionmaker[Session], *, run_id: int, error: BaseExce
     with transaction(factory) as session:
         run = session.get(ProcessingRun, run_id)
         run.status, run.error, run.completed_at = "failed", message, utcnow()
+
+
+def rerun_choice(
+    flight: Flight, *, detector: str, params: dict, chain: list[dict], gate_m: float | None = None
+) -> PipelineChoice:
+    """What a new run of `flight` applies: the given detector and chain, with the localization (locator, gates,
+    fusion rules) and stereo matching the flight was ingested with; gate_m (metres) replaces its fusion gate."""
+    kept = flight.pipeline or {}
+    localization = dict(kept.get("localization", {}).get("params", {}))
+    localization["gate_m"] = flight.fusion_gate_m if gate_m is None else gate_m
+    return PipelineChoice(
+        detector=detector,
+        params=params,
+        chain=tuple(chain),
+        localization=localization,
+        stereo=dict(kept.get("stereo", {}).get("params", {})),
+    )

@@ -1,40 +1,58 @@
-"""Storing what a run found: one detection row per detection, then the fused findings, inside the caller's
-transaction."""
+"""Storing what a flight pipeline found: one detection row per detection, the fused findings and rivets, inside
+the caller's transaction. Nothing here decides anything: fusion is the pipeline's (pipelines.flight)."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 from sqlalchemy.orm import Session
 
 from iiw.pipelines.detect.types import Detection as Detected
+from iiw.pipelines.evidence import Assessment
+from iiw.pipelines.flight import FlightFindings, FlightPipeline
+from iiw.pipelines.fusion.acis import Cluster
+from iiw.pipelines.fusion.multiview import FusedCrack
 from iiw.pipelines.geometry.backproject import Observation
-from iiw.pipelines.geometry.fusion import Cluster, FusedCrack, fuse_cracks, fuse_observations
 from iiw.pipelines.processing import FrameResult
 from iiw.server.frames.storage import encode_mask_png
 from iiw.server.models import Detection, Finding, ProcessingRun
 from iiw.server.rivets.service import store_rivets
-from iiw.server.runs.pipeline import Pipeline
 
 
 def store_results(
-    session: Session, *, run: ProcessingRun, pipeline: Pipeline, results: list[tuple[int, FrameResult]]
+    session: Session,
+    *,
+    run: ProcessingRun,
+    pipeline: FlightPipeline,
+    frame_ids: Sequence[int],
+    results: Sequence[FrameResult],
+    fused: FlightFindings,
 ) -> None:
-    """Add `results` ((frame row id, FrameResult) pairs, frames in order) to `run` as detections and findings."""
-    params = pipeline.detector_params.model_dump()
-    located: list[tuple[Detection, Observation, int]] = []
-    for frame_id, result in results:
-        for detected, observation in zip(result.detections, result.observations, strict=True):
-            row = _detection_row(detected, observation, detector=pipeline.detector.name, params=params)
+    """Add `results` (one per frame, in order; frame_ids: the frame row of each) and their fusion `fused`
+    (pipeline.fuse(results)) to `run` as detections, findings and rivets."""
+    rows = []
+    for frame_id, result in zip(frame_ids, results, strict=True):
+        rows.append(detection_rows(result, pipeline=pipeline))
+        for row in rows[-1]:
             row.frame_id = frame_id
             run.detections.append(row)
-            if observation is not None:
-                located.append((row, observation, result.index))
     session.flush()
-    add_findings(session, run=run, pipeline=pipeline, located=located)
-    store_rivets(session, run=run, results=results)
+    for finding in fused.findings:
+        session.add(
+            Finding(
+                flight=run.flight,
+                run=run,
+                status="new",
+                detections=[rows[frame][number] for frame, number in fused.detections_of(finding)],
+                **finding_columns(finding, fused.assessment_of(finding)),
+            )
+        )
+    session.flush()
+    store_rivets(session, run=run, rivets=fused.rivets, frame_ids=frame_ids, results=results)
 
 
-def detection_rows(result: FrameResult, *, pipeline: Pipeline) -> list[Detection]:
-    """One unsaved detection row per detection of `result`, in order (live sessions store frame by frame)."""
+def detection_rows(result: FrameResult, *, pipeline: FlightPipeline) -> list[Detection]:
+    """One unsaved detection row per detection of `result`, in order."""
     params = pipeline.detector_params.model_dump()
     return [
         _detection_row(d, o, detector=pipeline.detector.name, params=params)
@@ -42,64 +60,38 @@ def detection_rows(result: FrameResult, *, pipeline: Pipeline) -> list[Detection
     ]
 
 
-def add_findings(
-    session: Session, *, run: ProcessingRun, pipeline: Pipeline, located: list[tuple[Detection, Observation, int]]
-) -> None:
-    """Fuse `located` ((detection row, its observation, frame index), frames in order) into `run`'s findings."""
-    frames = [index for _, _, index in located] if pipeline.keep_same_frame_apart else None
-    observations = [obs for _, obs, _ in located]
-    if pipeline.locator == "iiw":
-        params = pipeline.localization
-        clusters = fuse_cracks(
-            observations,
-            gate_m=params.gate_m,
-            shape_gate_m=params.shape_gate_m,
-            depth_gate_m=params.depth_gate_m,
-            frames=frames,
-        )
-    else:
-        clusters = fuse_observations(observations, gate_m=pipeline.gate_m, frames=frames)
-    for cluster in clusters:
-        session.add(
-            Finding(
-                flight=run.flight,
-                run=run,
-                status="new",
-                detections=[located[i][0] for i in cluster.members],
-                **finding_columns(cluster),
-            )
-        )
-    session.flush()
-
-
-def finding_columns(cluster: Cluster | FusedCrack) -> dict:
-    """The Finding columns that fusion decides: kind, position, length, confidence, count, IIW's geometry."""
-    x, y, z = (float(v) for v in cluster.position)
+def finding_columns(finding: Cluster | FusedCrack, assessment: Assessment | None = None) -> dict:
+    """The Finding columns that fusion decides: kind, position, length, confidence, count, multi-view geometry,
+    evidence. confidence: the assessment's calibrated one; without an assessment (a live finding before its
+    flight settles) its detections' maximum, and no evidence."""
+    x, y, z = (float(v) for v in finding.position)
     return {
-        "kind": cluster.kind,
+        "kind": finding.kind,
         "x": x,
         "y": y,
         "z": z,
-        "length_mm": None if cluster.length_m is None else float(cluster.length_m) * 1000.0,
-        "confidence": float(cluster.confidence),
-        "observation_count": len(cluster.members),
-        **_geometry(cluster),
+        "length_mm": None if finding.length_m is None else float(finding.length_m) * 1000.0,
+        "confidence": float(finding.confidence if assessment is None else assessment.confidence),
+        "detector_confidence": float(finding.confidence),
+        "evidence": None if assessment is None else assessment.evidence.record(),
+        "observation_count": len(finding.members),
+        **_geometry(finding),
     }
 
 
-def _geometry(cluster) -> dict:
-    """The finding columns of IIW's fusion (covariance, widths, crack line); nothing for ACIS clusters."""
-    if not isinstance(cluster, FusedCrack):
+def _geometry(finding: Cluster | FusedCrack) -> dict:
+    """The finding columns of multi-view fusion (covariance, widths, crack line); nothing for ACIS clusters."""
+    if not isinstance(finding, FusedCrack):
         return {}
 
     def mm(metres):
         return None if metres is None else float(metres) * 1000.0
 
     return {
-        "covariance": [[float(v) for v in row] for row in cluster.covariance],
-        "width_max_mm": mm(cluster.width_max_m),
-        "width_mean_mm": mm(cluster.width_mean_m),
-        "polyline": None if cluster.polyline is None else [[round(float(v), 5) for v in p] for p in cluster.polyline],
+        "covariance": [[float(v) for v in row] for row in finding.covariance],
+        "width_max_mm": mm(finding.width_max_m),
+        "width_mean_mm": mm(finding.width_mean_m),
+        "polyline": None if finding.polyline is None else [[round(float(v), 5) for v in p] for p in finding.polyline],
     }
 
 

@@ -7,10 +7,10 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from iiw.pipelines.flight import DEFAULT_DETECTOR
 from iiw.server.findings.schemas import FindingOut
 from iiw.server.models import ProcessingRun
 from iiw.server.runs.compare import RunComparison
-from iiw.server.runs.pipeline import DEFAULT_DETECTOR
 
 
 class ChainStep(BaseModel):
@@ -27,11 +27,17 @@ class RunRequest(BaseModel):
     detector: str = Field(DEFAULT_DETECTOR, description="A registered detector.")
     params: dict[str, Any] = Field(default_factory=dict, description="The detector's parameters.")
     gate_mm: float | None = Field(None, gt=0, description="Fusion gate in mm; default: the flight's.")
+    promote: bool = Field(
+        False,
+        description="Make it the flight's reported run once it completes (leads only); otherwise it stays a "
+        "candidate until a lead promotes it.",
+    )
 
 
 class RunOut(BaseModel):
     number: int
     status: str = Field(description="'running', 'complete' or 'failed'.")
+    reported: bool = Field(description="The run the flight reports (findings list, exports, report); else a candidate.")
     frames_done: int
     frame_count: int
     finding_count: int = Field(description="Findings of the run (0 until it completes).")
@@ -45,6 +51,7 @@ class RunOut(BaseModel):
         return cls(
             number=run.number,
             status=run.status,
+            reported=run.number == run.flight.reported_run,
             frames_done=run.frames_done,
             frame_count=run.frame_count,
             finding_count=len(run.findings),
@@ -82,3 +89,10 @@ class ComparisonOut(BaseModel):
             gained=[FindingOut.of(f) for f in comparison.gained],
             lost=[FindingOut.of(f) for f in comparison.lost],
         )
+
+
+class PromotionOut(BaseModel):
+    run: RunOut
+    previous: int = Field(description="The run reported before.")
+    carried: int = Field(description="Reviews carried over to the matching findings of the promoted run.")
+    not_found_again: int = Field(description="Findings of the old list the promoted run did not find again (kept).")

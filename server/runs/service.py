@@ -1,5 +1,5 @@
 """Looking processing runs up. A flight's findings, detections and counts are those of one run: by default its
-latest complete run."""
+reported run (Flight.reported_run: run 1, the ingest, until a lead promotes another)."""
 
 from __future__ import annotations
 
@@ -34,18 +34,20 @@ def get_run(session: Session, *, flight_id: int, number: int | None = None) -> P
     return run
 
 
-def latest_run_id(session: Session, *, flight_id: int) -> int | None:
-    """Id of the flight's latest complete run, None if it has none yet (still ingesting). While a flight is live
-    (server/live), its session's run counts: its findings show as each frame is committed."""
+def reported_run_id(session: Session, *, flight_id: int) -> int | None:
+    """Id of the flight's reported run once it is complete, None before (still ingesting, or the ingest failed).
+    While a flight is live (server/live), its session's run counts: its findings show as each frame is committed."""
     return session.scalar(
         select(ProcessingRun.id)
         .join(Flight, Flight.id == ProcessingRun.flight_id)
-        .where(ProcessingRun.flight_id == flight_id, or_(ProcessingRun.status == "complete", Flight.status == "live"))
-        .order_by(ProcessingRun.number.desc())
-        .limit(1)
+        .where(
+            ProcessingRun.flight_id == flight_id,
+            ProcessingRun.number == Flight.reported_run,
+            or_(ProcessingRun.status == "complete", Flight.status == "live"),
+        )
     )
 
 
-def latest_complete_run(flight: Flight) -> ProcessingRun | None:
-    """The flight's latest complete run among its loaded runs, None while it has none."""
-    return next((run for run in reversed(flight.runs) if run.status == "complete"), None)
+def reported_run(flight: Flight) -> ProcessingRun | None:
+    """The flight's reported run among its loaded runs, None until it is complete."""
+    return next((run for run in flight.runs if run.number == flight.reported_run and run.status == "complete"), None)

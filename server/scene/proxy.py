@@ -9,14 +9,27 @@ from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed
 from websockets.typing import Subprotocol
 
+from iiw.server.edge import MessageRate
 
-async def relay(websocket: WebSocket, *, upstream_url: str) -> None:
+TOO_MANY_MESSAGES = 4429  # WebSocket close code: the HTTP 429 of the 4000-4999 application range
+
+
+async def relay(
+    websocket: WebSocket, *, upstream_url: str, upstream_headers: dict[str, str], max_messages_per_s: float
+) -> None:
     """Accept `websocket` with the viser subprotocol the browser asked for and pump frames both ways until either
-    side closes."""
+    side closes. `upstream_headers` go to the viser server only (the ticket that admits this connection); a browser
+    that sends more than `max_messages_per_s` is disconnected with TOO_MANY_MESSAGES."""
     # The viser client names its version as the subprotocol; the server rejects a mismatch, so pass it through.
     offered = [Subprotocol(p) for p in websocket.scope.get("subprotocols", [])]
+    rate = MessageRate(max_messages_per_s)
     async with connect(
-        upstream_url, subprotocols=offered or None, max_size=None, compression=None, open_timeout=10
+        upstream_url,
+        subprotocols=offered or None,
+        additional_headers=upstream_headers,
+        max_size=None,
+        compression=None,
+        open_timeout=10,
     ) as upstream:
         await websocket.accept(subprotocol=upstream.subprotocol)
 
@@ -25,6 +38,9 @@ async def relay(websocket: WebSocket, *, upstream_url: str) -> None:
                 while True:
                     message = await websocket.receive()
                     if message["type"] == "websocket.disconnect":
+                        return
+                    if not rate.allow():
+                        await websocket.close(code=TOO_MANY_MESSAGES, reason="too many messages a second")
                         return
                     payload = message.get("bytes")
                     await upstream.send(payload if payload is not None else message["text"])

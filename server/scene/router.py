@@ -1,17 +1,25 @@
-"""The flight's 3D scene: where it is, its viewer page and the proxied WebSocket the viewer talks to."""
+"""The flight's 3D scene: where it is, its viewer page and the proxied WebSocket the viewer talks to.
+
+The viewer page is the console's own (server.scene.viser_client): it takes no query parameter, so nothing in a link
+can point the viewer at another server, and its Content-Security-Policy lets it talk to the console only.
+"""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request, WebSocket
-from fastapi.responses import FileResponse, RedirectResponse
+from fastapi import APIRouter, Request, Response, WebSocket
+from fastapi.responses import HTMLResponse, RedirectResponse
 from starlette.concurrency import run_in_threadpool
 
 from iiw.server.api import SessionDep, SettingsDep
-from iiw.server.errors import DomainError
+from iiw.server.auth.access import PrincipalDep, public
+from iiw.server.errors import DomainError, NotFound
 from iiw.server.flights.service import get_flight
+from iiw.server.scene.drawing import FlightScene
 from iiw.server.scene.proxy import relay
 from iiw.server.scene.schemas import PickedOut, SceneOut
-from iiw.server.scene.service import VISER_CLIENT_HTML, FlightScene, SceneServers
+from iiw.server.scene.servers import SceneServers
+from iiw.server.scene.viewers import TICKET_HEADER
+from iiw.server.scene.viser_client import ASSET_PREFIX, PAGE, SCENE_POLICY, client_assets
 
 router = APIRouter(tags=["scene"])
 
@@ -21,40 +29,64 @@ def scene(flight_id: str, request: Request, session: SessionDep, settings: Setti
     scenes: SceneServers = request.app.state.scenes
     flight = get_flight(session, flight_id)
     running = scenes.open(session, data_dir=settings.data_dir, flight=flight)
-    return SceneOut(
-        url=f"/scene/{flight.id}/", port=running.port, direct_url=f"http://{settings.viser_host}:{running.port}/"
-    )
+    return SceneOut(url=f"/scene/{flight.id}/", port=running.port)
 
 
 @router.post(
     "/api/flights/{flight_id}/scene/focus/{finding_id}",
     status_code=204,
-    summary="Select a finding in the 3D scene and turn its viewers' cameras to it",
+    summary="Select a finding in the 3D scene and turn your viewers' cameras to it",
 )
-def focus(flight_id: str, finding_id: int, request: Request, session: SessionDep, settings: SettingsDep) -> None:
+def focus(
+    flight_id: str,
+    finding_id: int,
+    request: Request,
+    session: SessionDep,
+    settings: SettingsDep,
+    principal: PrincipalDep,
+) -> None:
     scenes: SceneServers = request.app.state.scenes
-    scenes.open(session, data_dir=settings.data_dir, flight=get_flight(session, flight_id)).focus(finding_id)
+    opened = scenes.open(session, data_dir=settings.data_dir, flight=get_flight(session, flight_id))
+    opened.focus(finding_id, user_id=principal.user_id)
 
 
 @router.get(
     "/api/flights/{flight_id}/scene/picked",
     response_model=PickedOut,
-    summary="The finding last clicked in the 3D view (the page polls it to follow)",
+    summary="The finding you last clicked in the 3D view (the page polls it to follow)",
 )
-def picked(flight_id: str, request: Request, session: SessionDep) -> PickedOut:
+def picked(flight_id: str, request: Request, session: SessionDep, principal: PrincipalDep) -> PickedOut:
     scene = request.app.state.scenes.running(get_flight(session, flight_id).id)
-    count, finding_id = scene.picked if scene is not None else (0, None)
+    count, finding_id = scene.viewers.picked(principal.user_id) if scene is not None else (0, None)
     return PickedOut(count=count, finding_id=finding_id)
 
 
 @router.post(
     "/api/flights/{flight_id}/scene/view-frame/{position}",
     status_code=204,
-    summary="Put the 3D viewers' cameras at the pose of a frame (0-based position in the flight)",
+    summary="Put your 3D viewers' cameras at the pose of a frame (0-based position in the flight)",
 )
-def view_frame(flight_id: str, position: int, request: Request, session: SessionDep, settings: SettingsDep) -> None:
+def view_frame(
+    flight_id: str,
+    position: int,
+    request: Request,
+    session: SessionDep,
+    settings: SettingsDep,
+    principal: PrincipalDep,
+) -> None:
     scenes: SceneServers = request.app.state.scenes
-    scenes.open(session, data_dir=settings.data_dir, flight=get_flight(session, flight_id)).view_frame(position)
+    opened = scenes.open(session, data_dir=settings.data_dir, flight=get_flight(session, flight_id))
+    opened.view_frame(position, user_id=principal.user_id)
+
+
+@router.get(f"{ASSET_PREFIX}/{{name}}", include_in_schema=False)
+@public
+def scene_client_asset(name: str) -> Response:
+    """The viser client's files (the same for everyone, nothing of a flight's)."""
+    asset = client_assets().get(name)
+    if asset is None:
+        raise NotFound(f"no scene client file {name!r}")
+    return Response(asset.body, media_type=asset.media_type, headers={"Cache-Control": "private, max-age=3600"})
 
 
 @router.get("/scene/{flight_id}", include_in_schema=False)
@@ -64,19 +96,27 @@ def scene_page_redirect(flight_id: int) -> RedirectResponse:
 
 
 @router.get("/scene/{flight_id}/", include_in_schema=False)
-def scene_page(flight_id: int, session: SessionDep) -> FileResponse:
+def scene_page(flight_id: int, request: Request, session: SessionDep) -> Response:
     get_flight(session, flight_id)
-    return FileResponse(VISER_CLIENT_HTML, media_type="text/html")
+    if request.url.query:
+        # The viser client reads settings (its server's address among them) from the query: serve none of them.
+        return RedirectResponse(f"/scene/{flight_id}/", status_code=303)
+    return HTMLResponse(PAGE, headers={"Content-Security-Policy": SCENE_POLICY, "Cache-Control": "no-store"})
 
 
 @router.websocket("/scene/{flight_id}")
-async def scene_socket(websocket: WebSocket, flight_id: int) -> None:
+async def scene_socket(websocket: WebSocket, flight_id: int, principal: PrincipalDep) -> None:
     try:
         running = await run_in_threadpool(_open_scene, websocket, flight_id)
     except DomainError as error:
         await websocket.close(code=4000 + error.status, reason=str(error)[:120])
         return
-    await relay(websocket, upstream_url=websocket.app.state.scenes.websocket_url(running))
+    await relay(
+        websocket,
+        upstream_url=websocket.app.state.scenes.websocket_url(running),
+        upstream_headers={TICKET_HEADER: running.viewers.issue(principal.user_id)},
+        max_messages_per_s=websocket.app.state.settings.scene_max_messages_per_s,
+    )
 
 
 def _open_scene(websocket: WebSocket, flight_id: int) -> FlightScene:

@@ -3,8 +3,9 @@ and the crop it saw kept as evidence.
 
 Each detector looks at a window of the frame around the target (`_window`), not the whole frame, so that an
 opinion from every detector on a dozen frames takes seconds. A detector "flags" the target on a frame when one of
-its detections overlaps the target's box there (the finding's
-own observation box, or a region's projected circle). Detectors that need more than one image (a stereo pair)
+its detections of the target's class (the finding's kind; a crack for a rivet or a region) overlaps the target's
+box there (the finding's own observation box, or a region's projected circle); hits of other classes are kept in
+the evidence and shown, but are no opinion on the target. Detectors that need more than one image (a stereo pair)
 cannot run on stored mono frames and are named in the summary instead.
 """
 
@@ -29,6 +30,7 @@ from iiw.server.frames.service import list_frames
 from iiw.server.frames.storage import encode_jpeg, load_colour
 from iiw.server.models import Finding, Flight, Frame, Rivet, SecondOpinion, SecondOpinionVerdict
 from iiw.server.reviews.crops import MARGIN_PX, enhancement_chain
+from iiw.server.second_opinion.tally import DEFAULT_TARGET_KIND, headline, tally
 
 MAX_FRAMES = 12  # frames per opinion, spread over those that saw the target, to bound the work
 CONTEXT_PX = 96
@@ -59,6 +61,7 @@ def second_opinion_on_finding(session: Session, *, data_dir: Path, finding_id: i
         flight=finding.flight,
         finding_id=finding.id,
         target={"finding_id": finding.id},
+        kind=finding.kind,
         sightings=sightings,
         actor=actor,
     )
@@ -70,11 +73,11 @@ def second_opinion_on_rivet(session: Session, *, data_dir: Path, rivet_id: int, 
     rivet = session.get(Rivet, rivet_id)
     if rivet is None:
         raise NotFound(f"no rivet with id {rivet_id}")
-    flight = session.get(Flight, rivet.flight_id)
+    flight = session.get_one(Flight, rivet.flight_id)
     chain = FilterChain.of(list(flight.default_chain or []))
     sightings = []
     for seen in sorted(rivet.sightings, key=lambda s: s.frame_id):
-        frame = session.get(Frame, seen.frame_id)
+        frame = session.get_one(Frame, seen.frame_id)
         r = 2.0 * seen.radius_px
         box = (
             max(0, int(seen.u - r)),
@@ -91,6 +94,7 @@ def second_opinion_on_rivet(session: Session, *, data_dir: Path, rivet_id: int, 
         flight=flight,
         finding_id=None,
         target={"rivet_id": rivet_id},
+        kind=DEFAULT_TARGET_KIND,
         sightings=sightings,
         actor=actor,
     )
@@ -118,6 +122,7 @@ def second_opinion_on_region(
         flight=flight,
         finding_id=None,
         target={"center": [float(v) for v in center], "radius_m": radius_m},
+        kind=DEFAULT_TARGET_KIND,
         sightings=sightings,
         actor=actor,
     )
@@ -130,6 +135,7 @@ def _run(
     flight: Flight,
     finding_id: int | None,
     target: dict[str, Any],
+    kind: str,
     sightings: list[Sighting],
     actor: str,
 ) -> SecondOpinion:
@@ -150,14 +156,14 @@ def _run(
                 continue
             params = detector.validate({})
             try:
-                found = [_shifted(d, wx0, wy0) for d in detector.run(window, params)]
+                found = [_shifted(d, wx0, wy0) for d in detector.run(window, params).detections]
             except PipelineError as error:
                 unavailable[detector.name] = str(error)
                 continue
-            opinion.verdicts.append(_verdict(detector.name, params.model_dump(), sighting, image, found))
+            opinion.verdicts.append(_verdict(detector.name, params.model_dump(), sighting, image, found, kind=kind))
     opinion.verdicts[:] = [v for v in opinion.verdicts if v.detector not in unavailable]
     opinion.summary = _summary(
-        opinion.verdicts, skipped=[d.name for d in detectors if d.inputs], unavailable=unavailable
+        opinion.verdicts, kind=kind, skipped=[d.name for d in detectors if d.inputs], unavailable=unavailable
     )
     session.add(opinion)
     session.flush()
@@ -179,18 +185,20 @@ def _shifted(detection, dx: int, dy: int):
 
 
 def _verdict(
-    name: str, params: dict[str, Any], sighting: Sighting, image: np.ndarray, found: list
+    name: str, params: dict[str, Any], sighting: Sighting, image: np.ndarray, found: list, *, kind: str
 ) -> SecondOpinionVerdict:
     x0, y0, x1, y1 = sighting.box
     hits = [d for d in found if d.bbox[0] < x1 and d.bbox[2] > x0 and d.bbox[1] < y1 and d.bbox[3] > y0]
+    same_kind = [d for d in hits if d.kind == kind]
     height, width = image.shape[:2]
     cx0, cy0 = max(0, x0 - MARGIN_PX), max(0, y0 - MARGIN_PX)
     cx1, cy1 = min(width, x1 + MARGIN_PX), min(height, y1 + MARGIN_PX)
-    marks = [OverlayMark(bbox=d.bbox, mask=d.mask, label=f"{d.confidence:.0%}", fused=True) for d in hits]
+    marks = [OverlayMark(bbox=d.bbox, mask=d.mask, label=f"{d.kind} {d.confidence:.0%}", fused=True) for d in hits]
     marks.append(OverlayMark(bbox=sighting.box, mask=np.zeros((y1 - y0, x1 - x0), bool), label=None, fused=False))
     crop = draw_marks(image, marks=marks)[cy0:cy1, cx0:cx1]
     evidence = {
         "target_box": list(sighting.box),
+        "target_kind": kind,
         "hits": [
             {
                 "kind": d.kind,
@@ -206,20 +214,21 @@ def _verdict(
         detector=name,
         params=params,
         frame_index=sighting.frame.index,
-        found=bool(hits),
-        confidence=max((float(d.confidence) for d in hits), default=None),
+        found=bool(same_kind),
+        confidence=max((float(d.confidence) for d in same_kind), default=None),
         evidence=evidence,
         evidence_jpeg=encode_jpeg(np.ascontiguousarray(crop)),
     )
 
 
-def _summary(verdicts: list[SecondOpinionVerdict], *, skipped: list[str], unavailable: dict[str, str]) -> str:
-    by_detector: dict[str, list[bool]] = {}
-    for verdict in verdicts:
-        by_detector.setdefault(verdict.detector, []).append(verdict.found)
-    agreeing = [name for name, flags in by_detector.items() if any(flags)]
-    parts = [f"{name} {sum(flags)}/{len(flags)} frames" for name, flags in by_detector.items()]
-    text = f"{len(agreeing)} of {len(by_detector)} detectors flag it ({', '.join(parts)})"
+def _summary(
+    verdicts: list[SecondOpinionVerdict], *, kind: str, skipped: list[str], unavailable: dict[str, str]
+) -> str:
+    tallies = tally(verdicts, kind=kind)
+    text = headline(tallies, kind=kind)
+    others = [f"{t.detector} sees {', '.join(sorted(t.other_kinds))}" for t in tallies if t.other_kinds]
+    if others:
+        text += f"; other classes, not counted: {'; '.join(others)}"
     if skipped:
         text += f"; not run (need a stereo pair): {', '.join(skipped)}"
     if unavailable:

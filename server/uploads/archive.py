@@ -18,6 +18,7 @@ import zlib
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path, PurePosixPath
 from typing import IO
 
@@ -116,15 +117,15 @@ def safe_member_path(name: str) -> PurePosixPath | None:
 @contextmanager
 def _members(archive: Path) -> Iterator[Iterator[_Member]]:
     if zipfile.is_zipfile(archive):
-        with zipfile.ZipFile(archive) as packed:
-            yield _zip_members(packed)
+        with zipfile.ZipFile(archive) as zipped:
+            yield _zip_members(zipped)
         return
     try:
-        packed = tarfile.open(archive, "r:*")
+        tarred = tarfile.open(archive, "r:*")
     except tarfile.TarError:
         raise BadInput("the upload is not a zip or tar archive (.zip, .tar, .tar.gz, .tar.bz2 or .tar.xz)") from None
-    with packed:
-        yield _tar_members(packed)
+    with tarred:
+        yield _tar_members(tarred)
 
 
 def _zip_members(packed: zipfile.ZipFile) -> Iterator[_Member]:
@@ -137,7 +138,7 @@ def _zip_members(packed: zipfile.ZipFile) -> Iterator[_Member]:
             )
         if info.flag_bits & 0x1:
             raise BadInput(f"the archive member {info.filename!r} is encrypted")
-        yield _Member(info.filename, info.is_dir(), lambda info=info: packed.open(info))
+        yield _Member(info.filename, info.is_dir(), partial(packed.open, info))
 
 
 def _tar_members(packed: tarfile.TarFile) -> Iterator[_Member]:
@@ -158,7 +159,7 @@ def _tar_members(packed: tarfile.TarFile) -> Iterator[_Member]:
             raise BadInput(
                 f"the archive member {info.name!r} is a {kind}; archives may hold only regular files and folders"
             )
-        yield _Member(info.name, info.isdir(), lambda info=info: _tar_file(packed, info))
+        yield _Member(info.name, info.isdir(), partial(_tar_file, packed, info))
 
 
 def _tar_file(packed: tarfile.TarFile, info: tarfile.TarInfo) -> IO[bytes]:

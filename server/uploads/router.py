@@ -30,7 +30,11 @@ ARCHIVE_BODY = {
     status_code=status.HTTP_201_CREATED,
     openapi_extra=ARCHIVE_BODY,
     summary="Upload a recording archive and ingest it as a new flight",
-    responses={413: {"description": "over the upload limits"}, 422: {"description": "a refused archive"}},
+    responses={
+        409: {"description": "the same recording was uploaded or ingested before"},
+        413: {"description": "over the upload limits"},
+        422: {"description": "a refused archive"},
+    },
 )
 @requires(Role.lead)
 async def upload_recording(
@@ -38,6 +42,7 @@ async def upload_recording(
     settings: SettingsDep,
     name: str | None = Query(None, min_length=1, max_length=200, description="flight name (default the recording's)"),
     format: str = Query("auto", pattern=r"^[a-z0-9_-]{1,20}$", description="recording layout (default auto)"),
+    allow_duplicate: bool = Query(False, description="ingest a recording already ingested once more (default 409)"),
 ) -> UploadedFlight:
     declared = request.headers.get("content-length")
     if declared is not None and not declared.isdigit():
@@ -45,7 +50,13 @@ async def upload_recording(
     upload = await receive(request.stream(), settings=settings, declared_size=int(declared) if declared else None)
     factory = request.app.state.session_factory
     flight_id = await run_in_threadpool(
-        ingest_upload, factory, upload=upload, settings=settings, name=name, format=format
+        ingest_upload,
+        factory,
+        upload=upload,
+        settings=settings,
+        name=name,
+        format=format,
+        allow_duplicate=allow_duplicate,
     )
     with factory() as session:
         flight = get_flight(session, flight_id)

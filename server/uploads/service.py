@@ -18,10 +18,12 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from iiw.pipelines.errors import RecordingError
 from iiw.pipelines.recordings import open_recording
+from iiw.pipelines.recordings.fingerprint import recording_fingerprint
 from iiw.server.config import Settings
 from iiw.server.errors import BadInput, TooLarge
-from iiw.server.flights.ingest import _sweep_partial_folders as sweep_partial_folders
-from iiw.server.flights.ingest import ingest_recording
+from iiw.server.flights.ingest import ingest_recording, sweep_partial_folders
+from iiw.server.images import check_image_files
+from iiw.server.recordings.service import check_duplicate
 from iiw.server.uploads.archive import ArchiveLimits, extract_archive
 
 ARCHIVE_NAME = "upload.archive"
@@ -72,8 +74,10 @@ def ingest_upload(
     settings: Settings,
     name: str | None,
     format: str,
+    allow_duplicate: bool = False,
 ) -> int:
-    """Unpack, open and ingest a staged upload; returns the new flight's id. The staging folder is gone after."""
+    """Unpack, open and ingest a staged upload; returns the new flight's id. The staging folder is gone after.
+    Conflict when the same recording was ingested before (unless `allow_duplicate`), as `iiw ingest` refuses it."""
     final = upload.staging.with_suffix("")
     try:
         limits = ArchiveLimits(
@@ -85,9 +89,17 @@ def ingest_upload(
         upload.archive.unlink()
         upload.staging.rename(final)
         unpacked = final / UNPACKED_NAME
+        check_image_files(unpacked, max_pixels=settings.max_image_pixels)
         try:
-            recording = open_recording(recording_root(unpacked), format=format)
-            return ingest_recording(factory, recording=recording, data_dir=settings.data_dir, name=name)
+            root = recording_root(unpacked)
+            recording = open_recording(root, format=format)
+            fingerprint = recording_fingerprint(root)
+            if not allow_duplicate:
+                with factory() as session:
+                    check_duplicate(session, fingerprint, path="the upload")
+            return ingest_recording(
+                factory, recording=recording, data_dir=settings.data_dir, name=name, fingerprint=fingerprint
+            )
         except RecordingError as error:
             raise BadInput(f"{_inside_archive(error.path, unpacked)}: {error.problem}") from None
     except BaseException:

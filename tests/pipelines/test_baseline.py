@@ -3,8 +3,6 @@ on real crack photos (CrackForest, skipped when ../shared/data is absent)."""
 
 from __future__ import annotations
 
-import inspect
-
 import cv2
 import numpy as np
 import pytest
@@ -18,12 +16,11 @@ from tests.conftest import shared_data
 SURFACE = 150.0
 
 
-def _defaults(**changes) -> dict:
-    return BaselineParams(**changes).model_dump()
-
-
-def _detect(image: np.ndarray, **changes):
-    return detect_baseline(image, **_defaults(**changes))
+def _detect(image: np.ndarray, **changes) -> list:
+    """The detections with the defaults, but `changes`; the output carries no rivets."""
+    output = detect_baseline(image, params=BaselineParams(**changes))
+    assert output.rivets == ()
+    return list(output.detections)
 
 
 def _surface(shape=(240, 320), *, noise=2.5, seed=0) -> np.ndarray:
@@ -123,6 +120,50 @@ def test_a_crack_beside_a_seam_is_still_found():
     assert np.allclose(detections[0].bbox, _box_of(crack), atol=2)
 
 
+def _dashed(shape, *, row: int, dash: int, gap: int, run: int, run_gap: int) -> np.ndarray:
+    """(H, W) bool: a horizontal line 2 px thick on `row` across the image, drawn as runs of `run` dashes `dash`
+    px long `gap` apart, the runs `run_gap` px apart (a seam faint in places, a row of shaded rivet heads)."""
+    line = np.zeros(shape, dtype=bool)
+    x = 0
+    while x < shape[1]:
+        for k in range(run):
+            start = x + k * (dash + gap)
+            line[row : row + 2, start : min(start + dash, shape[1])] = True
+        x += run * (dash + gap) - gap + run_gap
+    return line
+
+
+def test_a_line_broken_into_stretches_across_the_image_is_not_a_crack_but_a_crack_beside_it_is():
+    surface = _surface()
+    # Stretches 46 px long, 12 px apart: each one alone looks like a straight crack; the line they make goes on.
+    broken = _dashed(surface.shape, row=60, dash=7, gap=3, run=5, run_gap=12)
+    crack = _drawn_line(surface.shape, (200, 110), (235, 170), 2)
+    image = _to_uint8(_darken(_darken(surface, broken, 45.0), crack, 50.0))
+    detections = _detect(image)
+    assert len(detections) == 1
+    assert np.allclose(detections[0].bbox, _box_of(crack), atol=2)
+    # Without following the line beyond its stretches, they are reported (the test above is what removes them).
+    assert len(_detect(image, continuation_px=0.0)) > 1
+
+
+def test_a_straight_crack_on_its_own_is_kept_by_the_continuation_test():
+    surface = _surface()
+    crack = _drawn_line(surface.shape, (60, 120), (140, 120), 2)
+    detections = _detect(_to_uint8(_darken(surface, crack, 50.0)))
+    assert len(detections) == 1
+    assert np.allclose(detections[0].bbox, _box_of(crack), atol=2)
+
+
+def test_a_scratch_with_bright_edges_is_not_a_crack():
+    surface = _surface()
+    # A tool scratch: the groove itself at the paint's own level, its raised edges 2 px either side bright.
+    edges = _drawn_line(surface.shape, (60, 57), (140, 97), 2) | _drawn_line(surface.shape, (60, 63), (140, 103), 2)
+    groove = _drawn_line(surface.shape, (60, 60), (140, 100), 2) & ~edges
+    assert _detect(_to_uint8(_darken(surface, edges, -45.0))) == []
+    # The same edges around a groove darker than the paint: that is a crack.
+    assert len(_detect(_to_uint8(_darken(_darken(surface, edges, -45.0), groove, 40.0)))) == 1
+
+
 def test_a_blank_or_noise_only_image_gives_nothing():
     assert _detect(np.full((120, 160), 128, dtype=np.uint8)) == []
     assert _detect(np.zeros((120, 160, 3), dtype=np.uint8)) == []
@@ -208,16 +249,9 @@ def test_the_registry_validates_and_runs_the_parameters(crack_scene):
         with pytest.raises(ParameterError):
             entry.validate(bad)
     image, line = crack_scene
-    assert [d.bbox for d in entry.run(image)] == [d.bbox for d in _detect(image)]
+    assert [d.bbox for d in entry.run(image).detections] == [d.bbox for d in _detect(image)]
     schema = entry.schema()["properties"]["min_length_px"]
     assert schema["widget"] == "slider" and schema["unit"] == "px"
-
-
-def test_keyword_arguments_are_exactly_the_parameter_fields():
-    parameters = inspect.signature(detect_baseline).parameters
-    keywords = {name for name, p in parameters.items() if p.kind is inspect.Parameter.KEYWORD_ONLY}
-    assert keywords == set(BaselineParams.model_fields)
-    assert all(parameters[name].default is inspect.Parameter.empty for name in keywords)
 
 
 def _project(points_world: np.ndarray, frame, camera) -> np.ndarray:
@@ -279,13 +313,13 @@ def test_real_road_cracks_crackforest_pixel_precision_and_recall():
     0.79 and 0.72 (all 59 images: 0.85 and 0.71; with the aircraft-panel defaults 0.79 and 0.48).
     """
     crackforest = shared_data("cfd_crackforest")
-    params = _defaults(max_span_fraction=1.0, max_length_px=5000.0, straight_line_px=5000.0)
+    params = BaselineParams(max_span_fraction=1.0, max_length_px=5000.0, straight_line_px=5000.0)
     score = PixelScore()
     for path in sorted((crackforest / "images").glob("*.jpg"))[:20]:
         image = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
         expected = cv2.imread(str(crackforest / "masks" / f"{path.stem}.png"), cv2.IMREAD_GRAYSCALE) > 127
         predicted = np.zeros(expected.shape, dtype=bool)
-        for detection in detect_baseline(image, **params):
+        for detection in detect_baseline(image, params=params).detections:
             predicted |= detection.full_mask(*expected.shape)
         score.add(predicted, expected, tolerance_px=2)
     assert score.precision >= 0.65, score

@@ -1,4 +1,4 @@
-"""Crack length across observations and at rivets, and the sample renderer beyond the panel's edge (issue 6)."""
+"""Crack length across observations and at rivets, and the sample renderer beyond the panel's edge."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from iiw.pipelines.fusion.lengths import consistent_length
+from iiw.pipelines.fusion.multiview import fuse_cracks
 from iiw.pipelines.geometry.backproject import Observation
-from iiw.pipelines.geometry.fusion import fuse_cracks, longest_consistent_length
 from iiw.pipelines.geometry.sizing import polyline_length, trim_end_hooks
 from iiw.pipelines.sample.camera import SAMPLE_CAMERA
 from iiw.pipelines.sample.panel import PANEL_X, TEXTURE_HEIGHT, TEXTURE_WIDTH, Y_MAX
@@ -33,15 +34,35 @@ def seen(x: float, *, length: float, truncated: bool = False) -> Observation:
     )
 
 
-def test_longest_consistent_length_by_hand():
-    # Median 44 mm; MAD 2 mm, so sigma = 1.4826 * 2 = 2.97 mm and the limit 44 + 3 * 2.97 = 52.9 mm: 45 is the
-    # longest consistent length, 100 (a merge with something else) an outlier.
-    assert longest_consistent_length([0.040, 0.042, 0.044, 0.045, 0.100]) == pytest.approx(0.045)
-    # Equal lengths: the spread floor (3 % of 30 mm) keeps a 32 mm one out (limit 32.7 mm keeps it in, 33 out).
-    assert longest_consistent_length([0.030, 0.030, 0.030, 0.032]) == pytest.approx(0.032)
-    assert longest_consistent_length([0.030, 0.030, 0.030, 0.033]) == pytest.approx(0.030)
-    assert longest_consistent_length([None, 0.02]) == pytest.approx(0.02)
-    assert longest_consistent_length([None]) is None
+def test_consistent_length_is_the_median_of_the_views_that_agree_by_hand():
+    # Median 44 mm; MAD 2 mm, so sigma = 1.4826 * 2 = 2.97 mm and the views within 44 -+ 8.9 mm are 40, 42, 44,
+    # 45 (100, a merge with something else, is not): their median 43 mm, not the longest; their deviations from
+    # it 3, 1, 1, 2 mm give MAD 1.5 mm, a spread of 1.4826 * 1.5 = 2.22 mm.
+    fused = consistent_length([0.040, 0.042, 0.044, 0.045, 0.100])
+    assert fused.length_m == pytest.approx(0.043)
+    assert fused.sigma_m == pytest.approx(1.4826 * 0.0015)
+    # A view that lost much of the crack is an outlier too: median 45 mm, MAD 1 mm, so 45 -+ 4.4 mm leaves 30 mm
+    # out, and the median of the rest is 45.5 mm.
+    assert consistent_length([0.030, 0.044, 0.045, 0.046, 0.047]).length_m == pytest.approx(0.0455)
+    # Equal lengths: the spread floor (3 % of 30 mm, 0.9 mm, limit 32.7 mm) keeps a 32 mm view, not a 33 mm one;
+    # the spread is then the floor, 3 % of the median.
+    kept = consistent_length([0.030, 0.030, 0.030, 0.032])
+    assert kept.length_m == pytest.approx(0.030) and kept.sigma_m == pytest.approx(0.03 * 0.030)
+    assert consistent_length([0.030, 0.030, 0.030, 0.033]).length_m == pytest.approx(0.030)
+    # One view: its length, with no spread to tell its uncertainty.
+    single = consistent_length([None, 0.02])
+    assert single.length_m == pytest.approx(0.02) and single.sigma_m is None
+    assert consistent_length([None]) is None
+
+
+def test_a_crack_seen_in_views_of_different_lengths_gets_the_median_not_the_longest():
+    # Seven views of one crack of about 50 mm, their ends a little off each way (46-54 mm).
+    lengths = [0.046, 0.054, 0.049, 0.051, 0.048, 0.052, 0.050]
+    found = fuse_cracks([seen(0.0005 * k, length=v) for k, v in enumerate(lengths)], frames=range(len(lengths)))
+    assert len(found) == 1
+    assert found[0].length_m == pytest.approx(0.050)
+    # Deviations from 50 mm: 4, 4, 1, 1, 2, 2, 0 mm: MAD 2 mm.
+    assert found[0].length_sigma_m == pytest.approx(1.4826 * 0.002)
 
 
 def test_fused_length_leaves_out_border_cut_views_and_merges():
@@ -53,8 +74,10 @@ def test_fused_length_leaves_out_border_cut_views_and_merges():
     ]
     found = fuse_cracks(observations, frames=[0, 1, 2, 3])
     assert [f.members for f in found] == [[0, 1, 2, 3]]
-    # Whole views 40, 44, 130 mm: median 44, MAD 4, limit 44 + 3 * 1.4826 * 4 = 61.8 mm, so 44 mm.
-    assert found[0].length_m == pytest.approx(0.044)
+    # Whole views 40, 44, 130 mm: median 44, MAD 4, limits 44 -+ 3 * 1.4826 * 4 = 26.2..61.8 mm, so the median
+    # of 40 and 44 mm: 42 mm, give or take 1.4826 * 2 mm.
+    assert found[0].length_m == pytest.approx(0.042)
+    assert found[0].length_sigma_m == pytest.approx(1.4826 * 0.002)
 
 
 def test_a_hook_at_an_end_is_cut_and_a_zig_zag_is_not():
@@ -93,14 +116,14 @@ def test_the_renderer_shows_background_and_no_depth_beyond_the_panel():
 
 def test_a_rivet_crack_s_length_comes_from_the_views_that_found_its_rivet():
     # Views that found the rivet measure from its rim (27, 27.5 mm); those that missed it measure across the
-    # rivet (31, 32 mm). Longest consistent of the rivet views: 27.5 mm.
+    # rivet (31, 32 mm). The median of the rivet views: 27.25 mm.
     def view(x, length, rivet_ends):
         return replace(seen(x, length=length), rivet_ends=rivet_ends)
 
     views = [view(0.0, 0.027, 1), view(0.001, 0.0275, 1), view(0.002, 0.031, 0), view(0.003, 0.032, 0)]
-    assert fuse_cracks(views, frames=[0, 1, 2, 3])[0].length_m == pytest.approx(0.0275)
-    # One view of five finding a rim (a stray one at a free end) does not choose the length: all views do,
-    # and 32 mm is the longest consistent one (median 31 mm, sigma max(1.4826 x 0.5, 3 % of 31) = 0.93 mm, limit
-    # 33.8 mm).
+    assert fuse_cracks(views, frames=[0, 1, 2, 3])[0].length_m == pytest.approx(0.02725)
+    # One view of five finding a rim (a stray one at a free end) does not choose the length: all views do
+    # (27, 30.5, 31, 31.5, 32 mm; median 31 mm, sigma max(1.4826 x 0.5, 3 % of 31) = 0.93 mm, limits 28.2..33.8 mm),
+    # and the median of the four within them is 31.25 mm.
     views = [view(0.0, 0.027, 1), *(view(0.001 * k, 0.030 + 0.0005 * k, 0) for k in range(1, 5))]
-    assert fuse_cracks(views, frames=[0, 1, 2, 3, 4])[0].length_m == pytest.approx(0.032)
+    assert fuse_cracks(views, frames=[0, 1, 2, 3, 4])[0].length_m == pytest.approx(0.03125)

@@ -10,10 +10,19 @@ import pytest
 
 from iiw.pipelines import registry
 from iiw.pipelines.detect.crackseg import _starts, crack_probability
-from iiw.pipelines.detect.onnx_model import ModelError, load_model
+from iiw.pipelines.detect.onnx_model import ModelError, load_model, use_model_folders
+from iiw.pipelines.errors import ParameterError
 
 onnx = pytest.importorskip("onnx")
 from onnx import TensorProto, helper, numpy_helper  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _models_in_tmp_path(tmp_path):
+    """The models these tests build are named from tmp_path, as a user's IIW_MODELS_DIR would hold them."""
+    use_model_folders(tmp_path)
+    yield
+    use_model_folders()
 
 
 def _darkness_model(path: Path, input_hw: tuple = ("height", "width"), output_channels: int = 1) -> Path:
@@ -60,10 +69,11 @@ def test_a_dark_line_becomes_one_crack_with_its_length_and_width(tmp_path):
     image = np.full((240, 400, 3), 220, dtype=np.uint8)
     image[100:103, 50:250] = 20  # a crack 200 px long, 3 px wide
     image[10:13, 10:14] = 20  # a speck of 12 px, below min_area_px
-    detections = registry.get("detector", "crackseg").run(
-        image, {"model": str(model), "threshold": 0.5, "min_area_px": 20, "tile_px": 128}
+    output = registry.get("detector", "crackseg").run(
+        image, {"model": model.name, "threshold": 0.5, "min_area_px": 20, "tile_px": 128}
     )
-    assert len(detections) == 1
+    detections = output.detections
+    assert len(detections) == 1 and output.rivets == ()
     crack = detections[0]
     assert crack.kind == "crack" and crack.bbox == (50, 100, 250, 103)
     assert crack.mask.all() and crack.confidence == pytest.approx(1 - 20 / 255, abs=1e-5)
@@ -74,9 +84,9 @@ def test_incompatible_models_get_one_clear_error(tmp_path):
     crackseg = registry.get("detector", "crackseg")
     fixed = _darkness_model(tmp_path / "fixed.onnx", input_hw=(64, 64))
     with pytest.raises(ModelError, match="must take any size"):
-        crackseg.run(image, {"model": str(fixed)})
+        crackseg.run(image, {"model": fixed.name})
     two = _darkness_model(tmp_path / "two.onnx", output_channels=2)
     with pytest.raises(ModelError, match=r"output shape \(1, 2, 64, 64\)"):
-        crackseg.run(image, {"model": str(two)})
-    with pytest.raises(ModelError, match="no such file"):
-        crackseg.run(image, {"model": str(tmp_path / "absent.onnx")})
+        crackseg.run(image, {"model": two.name})
+    with pytest.raises(ParameterError, match="no model named 'absent.onnx'"):
+        crackseg.run(image, {"model": "absent.onnx"})

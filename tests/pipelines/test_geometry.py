@@ -9,8 +9,8 @@ import pytest
 from iiw.pipelines.detect.types import Detection
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.fusion.acis import fuse_observations
 from iiw.pipelines.geometry.backproject import Observation, detection_depth, locate_detection, pixel_to_camera
-from iiw.pipelines.geometry.fusion import fuse_observations
 from iiw.pipelines.geometry.poses import rotation_about, transform_points
 from iiw.pipelines.geometry.sizing import crack_length_m
 

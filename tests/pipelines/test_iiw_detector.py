@@ -3,7 +3,6 @@ its scope, and `iiw detect --detector iiw` on an image and on a sweep written by
 
 from __future__ import annotations
 
-import inspect
 import json
 import os
 import subprocess
@@ -16,7 +15,7 @@ import pytest
 
 from iiw.pipelines import registry
 from iiw.pipelines.detect.evaluation import within
-from iiw.pipelines.detect.iiw.detector import IIWParams, detect_iiw
+from iiw.pipelines.detect.iiw.detector import IIWParams
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.sample.sweep import generate_sweep
 
@@ -41,8 +40,6 @@ def test_the_registry_entry_exposes_one_parameter_model_with_the_papers_sliders(
     for bad in ({"roi_offset_px": 0}, {"scope": "everywhere"}, {"classifier_threshold": 2}, {"nope": 1}):
         with pytest.raises(ParameterError):
             entry.validate(bad)
-    keywords = {n for n, p in inspect.signature(detect_iiw).parameters.items() if p.kind is p.KEYWORD_ONLY}
-    assert keywords == set(IIWParams.model_fields)
 
 
 def _crack_photo(seed=0) -> tuple[np.ndarray, np.ndarray]:
@@ -59,7 +56,8 @@ def _crack_photo(seed=0) -> tuple[np.ndarray, np.ndarray]:
 
 def test_a_crack_on_a_textured_surface_is_found_with_the_whole_image_scope():
     image, crack = _crack_photo()
-    detections = registry.get("detector", "iiw").run(image, {"scope": "image"})
+    found_here = registry.get("detector", "iiw").run(image, {"scope": "image"})
+    detections = found_here.detections
     assert detections and all(d.kind == "crack" and 0 < d.confidence <= 1 for d in detections)
     found = np.zeros(crack.shape, bool)
     for d in detections:
@@ -69,18 +67,23 @@ def test_a_crack_on_a_textured_surface_is_found_with_the_whole_image_scope():
     assert within(found, 2)[crack].mean() >= 0.7
     assert (found & within(crack, 2)).sum() >= 0.6 * found.sum()
     # No rivets in a concrete photo: the rivet scope searches nothing.
-    assert registry.get("detector", "iiw").run(image, {"scope": "rivets"}) == []
+    assert found_here.rivets == ()
+    assert registry.get("detector", "iiw").run(image, {"scope": "rivets"}).detections == ()
 
 
 def test_inputs_one_image_grey_colour_sweep_and_bad_ones():
     image, _ = _crack_photo()
-    run = registry.get("detector", "iiw").run
+    entry = registry.get("detector", "iiw")
+
+    def run(image, params=None):
+        return entry.run(image, params).detections
+
     grey = [d.bbox for d in run(image, {"scope": "image"})]
     assert [d.bbox for d in run(np.dstack([image] * 3), {"scope": "image"})] == grey
     assert [d.bbox for d in run(image.astype(np.uint16) * 257, {"scope": "image"})] == grey
     # A sweep of identical images is that image.
     assert [d.bbox for d in run(np.stack([image] * 3), {"scope": "image"})] == grey
-    assert run(np.zeros((1, 1), np.uint8)) == []
+    assert run(np.zeros((1, 1), np.uint8)) == ()
     for bad, problem in (
         (np.zeros((9, 9), np.float32), "dtype"),
         ([[1]], "numpy array"),
@@ -103,6 +106,7 @@ def _iiw(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow
 def test_iiw_detect_on_an_image_and_on_a_sweep_writes_json_and_masks(tmp_path):
     image, crack = _crack_photo()
     photo = tmp_path / "photo.png"

@@ -6,6 +6,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from iiw.pipelines import registry
 from iiw.pipelines.detect.iiw.detector import IIWParams, find_image_rivets
 from iiw.pipelines.detect.iiw.rivets import Rivet, fit_circles, regions_of_interest
 
@@ -68,3 +69,13 @@ def test_regions_of_interest_are_squares_of_plus_minus_the_offset_clipped_to_the
     expected[5:36, 0:26] = True
     expected[30:50, 80:100] = True
     assert np.array_equal(region, expected)
+
+
+def test_the_registered_detector_returns_the_rivets_it_searched_around_whatever_its_scope():
+    image = _drawn_heads()
+    for scope in ("rivets", "image"):
+        rivets = registry.get("detector", "iiw").run(image, {"scope": scope}).rivets
+        assert len(rivets) == len(CENTRES), scope
+        for x, y, r in CENTRES:
+            nearest = min(rivets, key=lambda f: np.hypot(f.x - x, f.y - y))
+            assert np.hypot(nearest.x - x, nearest.y - y) < 0.3 and abs(nearest.radius - r) < 1.0, (scope, nearest)

@@ -57,7 +57,7 @@ def test_the_sweep_separates_cracks_from_scratches_one_image_does_not():
         masks = {}
         for mode, image in (("sweep", sweep.images), ("single", sweep.images[0])):
             mask = np.zeros(shape, bool)
-            for detection in detector.run(image):
+            for detection in detector.run(image).detections:
                 mask |= detection.full_mask(*shape)
             masks[mode] = mask
         for line in _lines(sweep, "crack"):

@@ -1,4 +1,4 @@
-"""A crack line's ends found in the image: the rim of the rivet it starts from, and its visible tip (issue 6)."""
+"""A crack line's ends found in the image: the rim of the rivet it starts from, and its visible tip."""
 
 from __future__ import annotations
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from iiw.pipelines.geometry.fusion import CrackFusion, fuse_cracks
+from iiw.pipelines.fusion.incremental import CrackFusion
+from iiw.pipelines.fusion.multiview import fuse_cracks
 from tests.pipelines.test_localization import seen
 
 

@@ -1,4 +1,4 @@
-"""IIW localization (issue 6): distortion, rigs, pose interpolation, the crack-line observation, its uncertainty,
+"""IIW localization: distortion, rigs, pose interpolation, the crack-line observation, its uncertainty,
 multi-view fusion and sizing, against hand-computed numbers, OpenCV and rendered ground truth."""
 
 from __future__ import annotations
@@ -12,8 +12,10 @@ import pytest
 from iiw.pipelines.detect.types import Detection
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.fusion.lines import shape_distance
+from iiw.pipelines.fusion.multiview import fuse_cracks
+from iiw.pipelines.fusion.robust import robust_mean
 from iiw.pipelines.geometry.backproject import Observation, locate_crack, pixel_rays, pixel_to_camera
-from iiw.pipelines.geometry.fusion import fuse_cracks, robust_mean, shape_distance
 from iiw.pipelines.geometry.params import LocalizationParams
 from iiw.pipelines.geometry.poses import (
     interpolate_pose,
@@ -173,6 +175,35 @@ def test_observation_covariance_from_the_noise_model_by_hand():
     lever = np.radians(0.2) * 1.0
     expected = np.diag(covariance) + 0.003**2 + np.array([lever**2, lever**2, 0.0])
     np.testing.assert_allclose(np.diag(posed.covariance), expected, rtol=0.02)
+
+
+def test_a_dark_line_on_a_depth_step_is_an_edge_not_a_crack():
+    detection = crack_detection(240, 300, 340)
+    # The panel (1 m) above the line, a wall 2 m behind it below: the line is the panel's edge.
+    depth = np.full((CAMERA.height, CAMERA.width), 1.0, np.float32)
+    depth[241:] = 3.0
+    assert locate_crack(detection, depth=depth, camera=CAMERA, body_to_world=np.eye(4)) is None
+    # A lap joint's 3 mm step is far under the 50 mm limit: a crack along it is a crack.
+    depth[241:] = 1.003
+    assert locate_crack(detection, depth=depth, camera=CAMERA, body_to_world=np.eye(4)) is not None
+    # 0 turns the test off.
+    depth[241:] = 3.0
+    params = LocalizationParams(max_depth_step_m=0.0)
+    assert locate_crack(detection, depth=depth, camera=CAMERA, body_to_world=np.eye(4), params=params) is not None
+
+
+def test_a_line_far_behind_the_structure_in_view_is_not_on_it():
+    detection = crack_detection(100, 300, 340)
+    # The panel at 1.5 m fills the frame but for a band at the top where a wall 3 m behind it shows.
+    depth = np.full((CAMERA.height, CAMERA.width), 1.5, np.float32)
+    depth[:150] = 4.5
+    assert locate_crack(detection, depth=depth, camera=CAMERA, body_to_world=np.eye(4)) is None
+    # Only 0.5 m behind (2 m, 1.33 times the median 1.5 m: within 1.5 times it) it may be the structure: kept.
+    depth[:150] = 2.0
+    assert locate_crack(detection, depth=depth, camera=CAMERA, body_to_world=np.eye(4)).depth_m == pytest.approx(2.0)
+    depth[:150] = 4.5
+    params = LocalizationParams(max_beyond_scene_fraction=0.0)
+    assert locate_crack(detection, depth=depth, camera=CAMERA, body_to_world=np.eye(4), params=params) is not None
 
 
 def test_no_usable_depth_gives_no_observation():

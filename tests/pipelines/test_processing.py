@@ -84,3 +84,57 @@ def test_a_chain_spec_round_trips_with_every_parameter_explicit():
     assert chain.spec() == [{"name": "unsharp_mask", "params": {"amount": 2.0, "radius_px": 2.0, "threshold": 0.0}}]
     assert FilterChain.of(chain.spec()) == chain
     assert chain.provenance()[0]["schema"]["properties"]["amount"]["maximum"] == 5.0
+
+
+RIVET_CENTRES = [(60.25, 50.5, 8.0), (150.0, 100.75, 6.0), (240.5, 150.25, 10.0)]
+RIVET_CAMERA = CameraModel(fx=200.0, fy=200.0, cx=150.0, cy=100.0, width=300, height=200)
+
+
+def _riveted_frame(depth: np.ndarray | None) -> Frame:
+    """A 300x200 bright panel with dark rivet heads (antialiased discs at RIVET_CENTRES, 1/16 px precision)."""
+    grey = np.full((200, 300), 150, np.uint8)
+    for x, y, r in RIVET_CENTRES:
+        cv2.circle(grey, (round(x * 16), round(y * 16)), round(r * 16), 90, -1, cv2.LINE_AA, 4)
+    grey = cv2.GaussianBlur(grey, (0, 0), 0.7)
+    return Frame(index=0, timestamp=0.0, colour=np.dstack([grey] * 3), depth=depth, body_to_world=np.eye(4))
+
+
+def test_the_iiw_detectors_rivets_are_located_from_depth_and_other_detectors_see_none():
+    iiw = registry.get("detector", "iiw")
+    frame = _riveted_frame(np.full((200, 300), 0.8, np.float32))
+    result = process_frame(
+        frame, camera=RIVET_CAMERA, chain=FilterChain.of([]), detector=iiw, detector_params=iiw.validate({})
+    )
+    assert len(result.rivets) == len(RIVET_CENTRES)
+    for x, y, r in RIVET_CENTRES:
+        seen = min(result.rivets, key=lambda s: np.hypot(s.x - x, s.y - y))
+        assert np.hypot(seen.x - x, seen.y - y) < 0.3 and abs(seen.radius_px - r) < 1.0
+        # Back-projected by hand at 0.8 m: x = (u - cx) z / fx, y = (v - cy) z / fy; the head's box is centred
+        # on the rounded centre, so within 0.8 px (3.2 mm at 0.8 m / 200 px).
+        expected = [(x - 150.0) * 0.8 / 200.0, (y - 100.0) * 0.8 / 200.0, 0.8]
+        assert seen.observation.kind == "rivet"
+        assert np.allclose(seen.observation.position, expected, atol=0.0033), (seen, expected)
+    without_depth = process_frame(
+        _riveted_frame(None),
+        camera=RIVET_CAMERA,
+        chain=FilterChain.of([]),
+        detector=iiw,
+        detector_params=iiw.validate({}),
+    )
+    assert len(without_depth.rivets) == len(RIVET_CENTRES)
+    assert all(s.observation is None for s in without_depth.rivets)
+    baseline = process_frame(
+        frame, camera=RIVET_CAMERA, chain=FilterChain.of([]), detector=BASELINE, detector_params=BASELINE.validate({})
+    )
+    assert baseline.rivets == ()
+
+
+def test_a_detector_given_another_detectors_parameters_is_refused():
+    with pytest.raises(ParameterError, match="'baseline' takes BaselineParams, not IIWParams"):
+        process_frame(
+            _frame(None),
+            camera=CAMERA,
+            chain=FilterChain.of([]),
+            detector=BASELINE,
+            detector_params=registry.get("detector", "iiw").validate({}),
+        )

@@ -25,7 +25,7 @@ from iiw.pipelines.recordings.file_writers import (
     write_video,
 )
 from iiw.pipelines.recordings.realsense import register_depth
-from iiw.pipelines.recordings.streamed import RecordingOptions
+from iiw.pipelines.recordings.types import RecordingOptions
 
 WIDTH, HEIGHT = 16, 12
 RIG = pose_matrix(np.array([0.13, 0.0, 0.02]), np.array([0.5, -0.5, 0.5, -0.5]))

@@ -18,6 +18,8 @@ from iiw.pipelines.recordings.file_writers import write_realsense, write_ros_bag
 from iiw.pipelines.recordings.ros_messages import MessageError, decode_colour, decode_depth
 from iiw.pipelines.recordings.stereo import read_calibration
 
+pytestmark = pytest.mark.slow
+
 CAMERA = CameraModel(fx=10.0, fy=10.0, cx=3.5, cy=2.5, width=8, height=6)
 FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 

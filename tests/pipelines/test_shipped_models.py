@@ -42,7 +42,7 @@ def test_the_default_yolo_model_finds_missing_rivet_heads_in_validation_photos()
         height, width = image.shape[:2]
         labels = read_labels(valid / "labels" / f"{path.stem}.txt")
         truth = labels[labels[:, 0] == missing_head, 1:] * [width, height, width, height]
-        detections = yolo.run(image, params)
+        detections = yolo.run(image, params).detections
         assert all(
             d.kind in CLASS_NAMES and d.mask.shape == (d.bbox[3] - d.bbox[1], d.bbox[2] - d.bbox[0]) for d in detections
         )
@@ -64,7 +64,7 @@ def test_the_shipped_crack_mask_model_beats_the_baseline_on_unseen_crack_photos(
         image, expected = item.load()
         for name, params in (("crackseg", {}), ("baseline", lifted)):
             predicted = np.zeros(expected.shape, dtype=bool)
-            for detection in registry.get("detector", name).run(image, params):
+            for detection in registry.get("detector", name).run(image, params).detections:
                 predicted |= detection.full_mask(*expected.shape)
             scores[name].add(predicted, expected, tolerance_px=2)
 
@@ -76,5 +76,5 @@ def test_the_shipped_crack_mask_model_beats_the_baseline_on_unseen_crack_photos(
 
 @pytest.mark.parametrize("name", ["yolo", "crackseg"])
 def test_shipped_models_run_on_a_flat_grey_image_without_false_alarms(name):
-    detections = registry.get("detector", name).run(np.full((480, 640, 3), 128, np.uint8), {})
-    assert detections == []
+    output = registry.get("detector", name).run(np.full((480, 640, 3), 128, np.uint8), {})
+    assert output.detections == () and output.rivets == ()

@@ -9,11 +9,21 @@ import numpy as np
 import pytest
 
 from iiw.pipelines import registry
-from iiw.pipelines.detect.onnx_model import ModelError
+from iiw.pipelines.detect.onnx_model import ModelError, use_model_folders
 from iiw.pipelines.detect.yolo import decode, letterbox_image, nms
+from iiw.pipelines.errors import ParameterError
 
 onnx = pytest.importorskip("onnx")
 from onnx import TensorProto, helper, numpy_helper  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _models_in_tmp_path(tmp_path):
+    """The models these tests build are named from tmp_path, as a user's IIW_MODELS_DIR would hold them."""
+    use_model_folders(tmp_path)
+    yield
+    use_model_folders()
+
 
 NAMES = ["crack", "dent", "scratch"]
 
@@ -175,14 +185,16 @@ def test_each_layout_end_to_end_through_onnxruntime(tmp_path, layout, tensors):
     # A 320 x 240 image letterboxed to 320: scale 1, 40 rows of padding on top, so input (80, 130, 120, 150)
     # is image (80, 90, 120, 110).
     image = np.zeros((240, 320, 3), dtype=np.uint8)
-    detections = registry.get("detector", "yolo").run(image, {"model": str(model), "confidence_threshold": 0.2})
+    output = registry.get("detector", "yolo").run(image, {"model": model.name, "confidence_threshold": 0.2})
+    detections = output.detections
+    assert output.rivets == ()
     assert [d.kind for d in detections] == ["dent", "scratch"]
     assert detections[0].bbox == (80, 90, 120, 110)
     assert detections[1].bbox == (195, 15, 205, 25)
     assert detections[0].mask.shape == (20, 40) and detections[0].mask.all()
     expected_score = 0.4 if layout == "yolov5" else 0.8
     assert detections[0].confidence == pytest.approx(expected_score)
-    higher = registry.get("detector", "yolo").run(image, {"model": str(model), "confidence_threshold": 0.5})
+    higher = registry.get("detector", "yolo").run(image, {"model": model.name, "confidence_threshold": 0.5}).detections
     assert [d.kind for d in higher] == ([] if layout == "yolov5" else ["dent"])
 
 
@@ -190,9 +202,9 @@ def test_sidecar_json_gives_names_and_size_to_an_export_without_metadata(tmp_pat
     model = _constant_model(tmp_path / "bare.onnx", [_yolov8_tensor()], None)
     image = np.zeros((240, 320, 3), dtype=np.uint8)
     with pytest.raises(ModelError, match="names no classes"):
-        registry.get("detector", "yolo").run(image, {"model": str(model)})
+        registry.get("detector", "yolo").run(image, {"model": model.name})
     (tmp_path / "bare.json").write_text('{"names": ["crack", "dent", "scratch"], "imgsz": 320}')
-    detections = registry.get("detector", "yolo").run(image, {"model": str(model)})
+    detections = registry.get("detector", "yolo").run(image, {"model": model.name}).detections
     assert detections[0].kind == "dent" and detections[0].bbox == (80, 90, 120, 110)
 
 
@@ -204,7 +216,9 @@ def test_segmentation_export_gives_the_models_mask_inside_the_box(tmp_path):
     prototypes = np.full((1, 1, 80, 80), -1.0, dtype=np.float32)  # a quarter of the input's resolution
     prototypes[0, 0, 128 // 4 : 152 // 4, 80 // 4 : 100 // 4] = 1.0  # the left half of the box, all its rows
     model = _constant_model(tmp_path / "seg.onnx", [rows, prototypes], METADATA)
-    (detection,) = registry.get("detector", "yolo").run(np.zeros((240, 320, 3), np.uint8), {"model": str(model)})
+    (detection,) = (
+        registry.get("detector", "yolo").run(np.zeros((240, 320, 3), np.uint8), {"model": model.name}).detections
+    )
     assert detection.bbox == (80, 90, 120, 110)
     # The mask covers the left half of the box (columns 80..100), within a pixel of resampling.
     covered = detection.mask.mean(axis=0)
@@ -214,18 +228,18 @@ def test_segmentation_export_gives_the_models_mask_inside_the_box(tmp_path):
 def test_bad_models_get_one_clear_error(tmp_path):
     image = np.zeros((64, 64, 3), dtype=np.uint8)
     yolo = registry.get("detector", "yolo")
-    with pytest.raises(ModelError, match="no such file"):
-        yolo.run(image, {"model": str(tmp_path / "missing.onnx")})
+    with pytest.raises(ParameterError, match="no model named 'missing.onnx'; known models: .*skin_defects_se.onnx"):
+        yolo.run(image, {"model": "missing.onnx"})
     garbage = tmp_path / "garbage.onnx"
     garbage.write_bytes(b"this is not a model")
     with pytest.raises(ModelError, match="not a loadable ONNX model"):
-        yolo.run(image, {"model": str(garbage)})
+        yolo.run(image, {"model": garbage.name})
     fixed = _constant_model(tmp_path / "fixed.onnx", [_yolov8_tensor()], METADATA, input_hw=(320, 320))
     with pytest.raises(ModelError, match="fixed 320x320 input, not 640x640"):
-        yolo.run(image, {"model": str(fixed), "input_size_px": 640})
+        yolo.run(image, {"model": fixed.name, "input_size_px": 640})
     wrong = _constant_model(tmp_path / "wrong.onnx", [np.zeros((1, 12, 30), np.float32)], METADATA)
     with pytest.raises(ModelError, match=r"output shape \(1, 12, 30\) does not fit 3 classes"):
-        yolo.run(image, {"model": str(wrong)})
+        yolo.run(image, {"model": wrong.name})
 
 
 def test_iiw_detect_runs_a_users_export_with_model_and_masks(tmp_path, capsys):

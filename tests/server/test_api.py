@@ -123,12 +123,13 @@ def test_frame_detections_carry_their_finding(client, db, flight, busiest_frame)
 
 def test_findings_list_count_and_sorting(client, db, flight):
     rows = db.scalars(select(Finding).where(Finding.flight_id == flight.id)).all()
-    by_confidence = client.get(f"/api/flights/{flight.id}/findings").json()
+    every = {"all": "true"}  # the weak-evidence findings too
+    by_confidence = client.get(f"/api/flights/{flight.id}/findings", params=every).json()
     assert len(by_confidence) == len(rows) > 0
     assert [f["confidence"] for f in by_confidence] == sorted((r.confidence for r in rows), reverse=True)
-    by_id = client.get(f"/api/flights/{flight.id}/findings", params={"sort": "id"}).json()
+    by_id = client.get(f"/api/flights/{flight.id}/findings", params={"sort": "id", **every}).json()
     assert [f["id"] for f in by_id] == sorted(r.id for r in rows)
-    by_length = client.get(f"/api/flights/{flight.id}/findings", params={"sort": "length"}).json()
+    by_length = client.get(f"/api/flights/{flight.id}/findings", params={"sort": "length", **every}).json()
     lengths = [f["length_mm"] for f in by_length if f["length_mm"] is not None]
     assert lengths == sorted(lengths, reverse=True)
     assert client.get(f"/api/flights/{flight.id}/findings", params={"sort": "colour"}).status_code == 422

@@ -12,11 +12,11 @@ from sqlalchemy import select, update
 from starlette.websockets import WebSocketDisconnect
 
 from iiw.server.auth.access import SAFE_METHODS, required_role
-from iiw.server.auth.service import FAILURES_PER_NAME, Role
+from iiw.server.auth.service import Role
 from iiw.server.cli import main as iiw
 from iiw.server.config import get_settings
 from iiw.server.db import make_engine, session_factory
-from iiw.server.models import AuthSession, LoginAttempt, User, utcnow
+from iiw.server.models import AuthSession, LoginThrottle, User, utcnow
 from tests.support import TEST_PASSWORD, account_name, api_client, ensure_user, sign_in_client
 
 PUBLIC_API = {("/api/auth/login", "POST"), ("/api/health", "GET")}
@@ -100,19 +100,19 @@ def test_roles_are_ordered_and_checked_per_route(migrated_settings):
         assert lead.get("/api/users").status_code == 403  # admins only
         assert lead.post("/api/users", json={"name": "x", "role": "viewer", "password": "y" * 8}).status_code == 403
     with api_client(migrated_settings, role="admin") as admin:
-        made = admin.post("/api/users", json={"name": "ines", "role": "inspector", "password": "long enough"})
+        made = admin.post("/api/users", json={"name": "ines", "role": "inspector", "password": "long enough, surely"})
         assert made.status_code == 201 and made.json()["role"] == "inspector"
         assert "password" not in made.text and "argon2" not in made.text
         assert {u["name"]: u["role"] for u in admin.get("/api/users").json()}["ines"] == "inspector"
         assert (
-            admin.post("/api/users", json={"name": "ines", "role": "viewer", "password": "long enough"}).status_code
+            admin.post("/api/users", json={"name": "ines", "role": "viewer", "password": "long enough, surely"}).status_code
             == 409
         )
 
 
 def test_unsafe_methods_need_the_csrf_token(migrated_settings):
     with api_client(migrated_settings, role="admin") as client:
-        body = {"name": "carol", "role": "viewer", "password": "long enough"}
+        body = {"name": "carol", "role": "viewer", "password": "long enough, surely"}
         token = client.headers.pop("X-CSRF-Token")
         missing = client.post("/api/users", json=body)
         assert missing.status_code == 403 and "X-CSRF-Token" in missing.json()["detail"]
@@ -141,14 +141,14 @@ def test_passwords_are_argon2_hashed_and_never_logged(migrated_settings, caplog)
 def test_sign_in_is_rate_limited_per_name(migrated_settings):
     with api_client(migrated_settings, role=None) as client:
         ensure_user(client.app, name="erin", role="viewer")
-        for _ in range(FAILURES_PER_NAME):
+        for _ in range(migrated_settings.login_free_failures):
             assert client.post("/api/auth/login", json={"name": "erin", "password": "guess"}).status_code == 401
         blocked = client.post("/api/auth/login", json={"name": "erin", "password": TEST_PASSWORD})
         assert blocked.status_code == 429 and int(blocked.headers["Retry-After"]) > 0
         ensure_user(client.app, name="fred", role="viewer")  # another name is not blocked
         assert client.post("/api/auth/login", json={"name": "fred", "password": TEST_PASSWORD}).status_code == 200
-        with client.app.state.session_factory.kw["bind"].begin() as connection:  # the window passes
-            connection.execute(update(LoginAttempt).values(at=utcnow() - timedelta(hours=1)))
+        with client.app.state.session_factory.kw["bind"].begin() as connection:  # the wait passes
+            connection.execute(update(LoginThrottle).values(next_try_at=utcnow() - timedelta(seconds=1)))
         assert client.post("/api/auth/login", json={"name": "erin", "password": TEST_PASSWORD}).status_code == 200
 
 
@@ -172,7 +172,7 @@ def test_cli_adds_users_and_refuses_bad_ones(migrated_settings, monkeypatch, cap
         assert iiw(["user", "add", "gina", "--role", "viewer", "--password", "another long one"]) == 2
         assert iiw(["user", "add", "hal", "--role", "viewer", "--password", "short"]) == 2
         errors = capsys.readouterr().err
-        assert "already exists" in errors and "at least 8" in errors and "Traceback" not in errors
+        assert "already exists" in errors and "at least 12" in errors and "Traceback" not in errors
     finally:
         get_settings.cache_clear()
     engine = make_engine(migrated_settings.database_url)
@@ -184,3 +184,14 @@ def test_cli_adds_users_and_refuses_bad_ones(migrated_settings, monkeypatch, cap
             client.post("/api/auth/login", json={"name": "gina", "password": "gina's long pass"}).json()["role"]
             == "lead"
         )
+
+
+@pytest.mark.parametrize(("host", "secure"), [("127.0.0.1", False), ("0.0.0.0", True)])
+def test_session_cookies_are_secure_unless_the_console_listens_on_loopback(migrated_settings, host, secure):
+    settings = migrated_settings.model_copy(update={"host": host})
+    with api_client(settings, role=None) as client:
+        ensure_user(client.app, name="hana", role="viewer")
+        response = client.post("/api/auth/login", json={"name": "hana", "password": TEST_PASSWORD})
+    cookies = response.headers.get_list("set-cookie")
+    assert len(cookies) == 2
+    assert [("; secure" in cookie.lower()) for cookie in cookies] == [secure, secure]

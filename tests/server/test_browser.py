@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,8 @@ pytest.importorskip("playwright.sync_api")
 
 FRAME_LOADED = "() => { const i = document.getElementById('frame'); return i.complete && i.naturalWidth > 0; }"
 FRAME_SIZE = "() => [document.getElementById('frame').naturalWidth, document.getElementById('frame').naturalHeight]"
+# What the console's pages must run under: only their own scripts and styles, no inline script, style or handler.
+STRICT_POLICY = "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:"
 
 
 def test_inspector_opens_a_flight_and_sees_findings_frame_and_scene(ingested, browser):
@@ -104,4 +107,42 @@ def test_a_flight_still_ingesting_is_listed_but_not_ready(migrated_settings, bro
         notice.wait_for(state="visible")
         assert "not ready" in notice.inner_text()
         assert page.locator("#inspection").is_hidden()
+        page.close()
+
+
+def test_every_page_runs_under_a_strict_content_security_policy(ingested, browser):
+    settings, flight_id = ingested
+    with LiveServer(settings) as live:
+        with live.http() as http:
+            findings = http.get(f"/api/flights/{flight_id}/findings").json()
+        page = browser.new_page(viewport={"width": 1500, "height": 1200})
+        refused, failures = [], []
+        page.on("console", lambda m: refused.append(m.text) if "Content Security Policy" in m.text else None)
+        page.on("pageerror", lambda error: failures.append(str(error)))
+        page.route("**/scene/**", lambda route: route.abort())  # the 3D scene page has a policy of its own
+
+        def strict(route):
+            answer = route.fetch()
+            route.fulfill(response=answer, headers={**answer.headers, "content-security-policy": STRICT_POLICY})
+
+        for path in ("/login", "/", f"/flights/{flight_id}"):
+            page.route(live.url + path, strict)
+
+        page.goto(live.url + "/login")
+        page.locator("#login-form").wait_for()
+        page.goto(live.url + "/")
+        page.locator(f"#flights tbody tr[data-flight-id='{flight_id}']").wait_for()
+        page.goto(f"{live.url}/flights/{flight_id}")
+        page.wait_for_function("n => document.querySelectorAll('#findings tbody tr').length === n", arg=len(findings))
+        page.locator(f"#findings tbody tr[data-finding-id='{findings[0]['id']}']").click()
+        page.wait_for_function("() => document.querySelectorAll('#crops img').length > 0")
+        page.wait_for_function("() => Number(document.getElementById('filter-after').dataset.version || 0) > 0")
+        # The heights of the timeline's ticks and the confidence bars are set from script, through the CSSOM.
+        heights = page.eval_on_selector_all(
+            "#timeline .tick", "ts => ts.map(t => getComputedStyle(t).getPropertyValue('--height').trim())"
+        )
+        assert len(heights) > 0 and all(h.endswith("%") for h in heights)
+        bar = page.eval_on_selector("#findings .bar", "b => getComputedStyle(b).getPropertyValue('--value').trim()")
+        assert bar == f"{math.floor(findings[0]['confidence'] * 100 + 0.5)}%"  # Math.round, not round-half-even
+        assert refused == [] and failures == []
         page.close()

@@ -42,6 +42,7 @@ def flight_count(database_url: str) -> int:
         return connection.scalar(select(func.count()).select_from(Flight))
 
 
+@pytest.mark.slow  # a fresh interpreter per command
 @pytest.mark.parametrize("command", COMMANDS)
 def test_every_command_has_help(command, tmp_path):
     result = run_iiw(*command.split(), "--help", env_dir=tmp_path)
@@ -49,6 +50,7 @@ def test_every_command_has_help(command, tmp_path):
     assert "usage: iiw" in result.stdout
 
 
+@pytest.mark.slow
 def test_sample_flight_ingest_and_export_recover_the_ground_truth(tmp_path, sample_recording):
     """The ingested sample flight's findings lie near its ground-truth cracks (ACIS reports 130 mm mean error)."""
     data = tmp_path / "data"
@@ -83,7 +85,8 @@ def test_sample_flight_ingest_and_export_recover_the_ground_truth(tmp_path, samp
     rows = by_name.stdout.strip().splitlines()
     assert (
         rows[0]
-        == "id,kind,x,y,z,confidence,observations,length_mm,status,sigma_x_mm,sigma_y_mm,sigma_z_mm,width_max_mm,width_mean_mm"
+        == "id,kind,x,y,z,confidence,observations,length_mm,status,sigma_x_mm,sigma_y_mm,sigma_z_mm,width_max_mm,width_mean_mm,"
+        "detector_confidence,weak_evidence,frames_in_view,frames_detected"
     )
     assert len(rows) == len(findings) + 1
 

@@ -275,6 +275,7 @@ def triage(client, flight_id) -> list[dict]:
     return findings_of(client, flight_id, sort="id")
 
 
+@pytest.mark.slow
 def test_reports_hold_every_confirmed_finding_and_the_same_rows(console, tmp_path):
     settings, flight_id = console
     with api_client(settings, role="lead") as lead:

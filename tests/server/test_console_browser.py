@@ -8,9 +8,11 @@ import re
 
 import pytest
 from pypdf import PdfReader
+from sqlalchemy import select
 
 from iiw.server.db import upgrade
-from iiw.server.scene.service import STATUS_COLOURS
+from iiw.server.models import User
+from iiw.server.scene.drawing import STATUS_COLOURS
 from tests.support import (
     LiveServer,
     account_name,
@@ -72,6 +74,7 @@ def test_an_inspector_triages_every_finding_from_the_keyboard(console, browser):
                 arg=[finding["id"], disposition_label(disposition)],
                 **PATIENT,
             )
+            page.keyboard.press("j")  # a disposition stays on its finding: the inspector moves on
         with live.http("inspector") as http:
             after = {f["id"]: f for f in http.get(f"/api/flights/{flight_id}/findings").json()}
             for finding_id, disposition in chosen.items():
@@ -90,7 +93,11 @@ def test_an_inspector_triages_every_finding_from_the_keyboard(console, browser):
         )
         assert tuple(scene.markers[queue[1]["id"]].color) == STATUS_COLOURS["dismissed"]
 
-        scene.pick(queue[2]["id"])  # what clicking the marker in the 3D view does
+        inspector = live.app.state.session_factory().scalar(
+            select(User.id).where(User.name == account_name("inspector"))
+        )
+        viewers = wait_for(lambda: scene.viewers.clients_of(inspector), timeout_s=60, what="the page's 3D viewer")
+        scene.pick(queue[2]["id"], client_id=min(viewers))  # what clicking the marker in that 3D view does
         page.wait_for_function(SELECTED, arg=queue[2]["id"], **PATIENT)
 
         page.locator(f"#findings tbody tr[data-finding-id='{first['id']}']").click()

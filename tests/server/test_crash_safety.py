@@ -21,6 +21,8 @@ from iiw.server.db import make_engine, session_factory
 from iiw.server.models import Detection, Finding, Flight, Frame
 from tests.support import console_answers, free_port, wait_for
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 KILLS_PER_BACKEND = 4
 SEED = 9
@@ -149,7 +151,7 @@ def test_an_ingest_killed_anywhere_restarts_to_one_identical_flight(migrated_set
 
 @pytest.mark.parametrize("database_backend", ["sqlite"], indirect=True)
 def test_killed_staging_folders_are_swept_once_stale(migrated_settings, tiny_recording):
-    from iiw.server.flights.ingest import STALE_PARTIAL_S, _sweep_partial_folders
+    from iiw.server.flights.ingest import STALE_PARTIAL_S, sweep_partial_folders
 
     settings = migrated_settings
     flights_dir = settings.data_dir / "flights"
@@ -159,12 +161,12 @@ def test_killed_staging_folders_are_swept_once_stale(migrated_settings, tiny_rec
     process.wait(timeout=30)
     partial = list(flights_dir.glob("*.partial"))
     assert len(partial) == 1
-    _sweep_partial_folders(flights_dir)
+    sweep_partial_folders(flights_dir)
     assert partial[0].exists(), "a recent staging folder may still be written by a live ingest"
     old = time.time() - STALE_PARTIAL_S - 60
     for path in (partial[0], partial[0] / "frames"):
         os.utime(path, (old, old))
-    _sweep_partial_folders(flights_dir)
+    sweep_partial_folders(flights_dir)
     assert not partial[0].exists()
 
 

@@ -8,13 +8,16 @@ import pickle
 import pytest
 from sqlalchemy import select
 
+from iiw.pipelines.flight import PipelineChoice
 from iiw.server.config import Settings
 from iiw.server.db import make_engine, session_factory
 from iiw.server.executor.service import DaskExecutor, InProcessExecutor, executor_for, process_chunk
 from iiw.server.executor.storage import FrameStorage, StoredFrame
+from iiw.server.flights.cameras import camera_model
 from iiw.server.models import Detection, Finding, Flight, ProcessingRun
-from iiw.server.runs.pipeline import PipelineChoice
-from iiw.server.runs.process import camera_model, execute_run, start_run
+from iiw.server.runs.process import execute_run, start_run
+
+pytestmark = pytest.mark.slow
 
 CHOICE = PipelineChoice(chain=({"name": "clahe", "params": {}},))
 

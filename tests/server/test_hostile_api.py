@@ -12,6 +12,8 @@ from schemathesis import checks
 
 from tests.support import LiveServer
 
+pytestmark = pytest.mark.slow
+
 EXAMPLES_PER_OPERATION = 10
 CHECKS = [checks.not_a_server_error, checks.response_schema_conformance, checks.content_type_conformance]
 # Signing out or in would change the session every later request relies on; the auth tests cover them.

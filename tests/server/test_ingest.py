@@ -72,6 +72,7 @@ def test_ingest_stores_frames_detections_and_linked_findings(migrated_settings, 
         assert get_flight(session, second).name == f"{recording.name} (2)"
 
 
+@pytest.mark.slow
 def test_failed_ingest_leaves_nothing(migrated_settings, sample_recording, tmp_path):
     """A depth frame that cannot be decoded late in the flight rolls the whole ingest back."""
     import shutil
@@ -92,6 +93,7 @@ def test_failed_ingest_leaves_nothing(migrated_settings, sample_recording, tmp_p
     assert not flights_dir.exists() or not any(flights_dir.iterdir())
 
 
+@pytest.mark.slow
 def test_rendered_tum_layout_with_intrinsics_flag_is_located(migrated_settings, tmp_path):
     """The TUM layout (camera poses, depth scale 5000) gives the same quality as the native one."""
     from iiw.server.cli_commands import write_sample_flight
@@ -117,6 +119,7 @@ def test_rendered_tum_layout_with_intrinsics_flag_is_located(migrated_settings, 
     assert score.recall >= 0.6 and score.mean_error_m <= 0.1, score
 
 
+@pytest.mark.slow
 @pytest.mark.shared_data
 @pytest.mark.parametrize("folder, frames", [("tum_rgbd_fr1_desk_subset", 9), ("tum_rgbd_fr3_cabinet_keyframes", 29)])
 def test_real_tum_recordings_ingest(migrated_settings, folder, frames):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from sqlalchemy import select
 
+from iiw.pipelines.flight import PipelineChoice
 from iiw.pipelines.recordings import open_recording
 from iiw.pipelines.recordings.writers import write_native
 from iiw.pipelines.sample import generate_flight
@@ -21,9 +22,10 @@ from iiw.server.live.cli import stream_recording
 from iiw.server.live.protocol import encode_frame
 from iiw.server.live.service import start_session
 from iiw.server.models import Flight
-from iiw.server.runs.pipeline import PipelineChoice
 from tests.server.test_recording_formats import matched_distances
 from tests.support import LiveServer, api_client, ensure_user, wait_for
+
+pytestmark = pytest.mark.slow
 
 VEHICLE, PASSWORD = "vehicle-7", "a long vehicle password"
 
@@ -59,14 +61,19 @@ def test_replayed_flight_gives_its_ingest_findings_while_it_plays(short_flight, 
     with factory() as session:
         flight = get_flight(session, report.flight_id)
         assert flight.status == "complete" and flight.source_format == "live" and flight.frame_count == 4
-        live_findings = export_json(session, flight=flight)["findings"]
+        live_findings = export_json(session, flight=flight, include_weak=True)["findings"]
     assert report.findings and len(report.findings) == len(live_findings)
     reference = _factory(migrated_settings)
     ingested = ingest_recording(reference, recording=recording, data_dir=tmp_path / "reference")
     with reference() as session:
-        ingest_findings = export_json(session, flight=get_flight(session, ingested))["findings"]
+        ingest_findings = export_json(session, flight=get_flight(session, ingested), include_weak=True)["findings"]
     assert len(live_findings) == len(ingest_findings)
     assert max(matched_distances(live_findings, ingest_findings)) <= 0.005
+    # Settling gives each live finding the evidence over the whole flight that the ingest gives its twin.
+    for finding in live_findings:
+        twin = min(ingest_findings, key=lambda f: np.linalg.norm(np.subtract(f["position"], finding["position"])))
+        counts = ("frames_in_view", "frames_detected")
+        assert [finding["evidence"][k] for k in counts] == [twin["evidence"][k] for k in counts]
 
 
 def test_back_pressure_drops_and_counts_frames(short_flight, migrated_settings):

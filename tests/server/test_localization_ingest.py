@@ -1,4 +1,4 @@
-"""Issue 6 through ingest: a stereo-only native recording gets its depth from the stereo pair and its findings land
+"""Localization through ingest: a stereo-only native recording gets its depth from the stereo pair and its findings land
 on the true cracks; IIW's finding geometry reaches the API; a zig-zag flight has no duplicate findings."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from sqlalchemy import select
 
+from iiw.pipelines.fusion.lines import median_distance_to_line
 from iiw.pipelines.geometry.evaluation import score_localization, visible_defects
-from iiw.pipelines.geometry.fusion import median_distance_to_line
 from iiw.pipelines.recordings import open_recording
 from iiw.pipelines.recordings.writers import write_native
 from iiw.pipelines.sample import generate_flight
@@ -85,6 +85,7 @@ def test_a_stereo_only_recording_ingests_with_findings_on_the_cracks(migrated_se
     assert float(columns["width_mean_mm"]) == pytest.approx(row.width_mean_mm, abs=0.005)
 
 
+@pytest.mark.slow
 def test_zigzag_flight_has_no_duplicate_findings(migrated_settings, tmp_path):
     flight = generate_flight(trajectory="zigzag", seed=101, frames=16)
     folder = write_native(
@@ -120,7 +121,7 @@ def test_scene_draws_crack_lines_and_a_loaded_structure_model(migrated_settings,
     import trimesh
 
     from iiw.pipelines.recordings.structure_model import load_structure_model
-    from iiw.server.scene.service import SceneServers
+    from iiw.server.scene.servers import SceneServers
 
     flight = generate_flight(trajectory="line", seed=7, frames=4)
     folder = write_native(

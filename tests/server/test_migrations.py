@@ -79,3 +79,43 @@ def test_the_migrated_head_matches_the_domain_model(migrated_settings):
     assert differences == [], "server/models.py and alembic/versions differ; write the migration for:\n" + "\n".join(
         map(str, differences)
     )
+
+
+def test_finding_evidence_keeps_the_old_confidence_as_the_detectors_and_gives_it_back(database_url):
+    # A finding stored before evidence was kept: its confidence was its detections' maximum, 0.87.
+    upgrade(database_url, "0009_security")
+    engine = make_engine(database_url)
+    now = "2026-12-17 00:00:00"
+    with engine.begin() as connection:
+        connection.execute(
+            text(f"INSERT INTO structures (id, kind, identifier, created_at) VALUES (1, 'a', 'b', '{now}')")
+        )
+        connection.execute(
+            text(
+                "INSERT INTO flights (id, name, structure_id, source_path, source_format, status, frame_count, "
+                "artefact_dir, pipeline, fusion_gate_m, created_at, dropped_frames) VALUES "
+                f"(1, 'f', 1, 'p', 'native', 'complete', 0, 'd', '{{}}', 0.15, '{now}', 0)"
+            )
+        )
+        connection.execute(
+            text(
+                "INSERT INTO processing_runs (id, flight_id, number, status, pipeline, frame_count, frames_done, "
+                f"created_at) VALUES (1, 1, 1, 'complete', '{{}}', 0, 0, '{now}')"
+            )
+        )
+        connection.execute(
+            text(
+                "INSERT INTO findings (id, flight_id, run_id, kind, x, y, z, confidence, observation_count, status, "
+                f"version, created_at, updated_at) VALUES (1, 1, 1, 'crack', 0, 0, 1, 0.87, 3, 'new', 1, '{now}', '{now}')"
+            )
+        )
+    upgrade(database_url, "0010_finding_evidence")
+    with engine.begin() as connection:
+        row = connection.execute(text("SELECT confidence, detector_confidence, evidence FROM findings")).one()
+        assert tuple(row) == (0.87, 0.87, None)
+        # Calibrated since: the way down gives the finding its detections' maximum back.
+        connection.execute(text("UPDATE findings SET confidence = 0.12"))
+    downgrade(database_url, "0009_security")
+    with engine.connect() as connection:
+        assert connection.scalar(text("SELECT confidence FROM findings")) == 0.87
+    engine.dispose()

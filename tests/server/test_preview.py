@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from iiw.pipelines.enhance.monoscopic import high_frequency_emphasis
-from iiw.pipelines.enhance.stereoscopic import stereo_view
+from iiw.pipelines.enhance.monoscopic import HighFrequencyEmphasisParams, high_frequency_emphasis
+from iiw.pipelines.enhance.stereoscopic import AugmentedStereoParams, StereoViewParams, stereo_view
 from iiw.pipelines.frames import CameraModel, Frame
 from iiw.server.db import make_engine, session_factory
 from iiw.server.flights.ingest import ingest_recording
@@ -41,7 +41,9 @@ def test_the_preview_is_the_stored_frame_through_the_chain(client, ingested, db,
     response = client.post(f"/api/flights/{flight_id}/frames/2/preview", json={"chain": chain, "format": "png"})
     assert response.status_code == 200, response.text
     assert response.headers["content-type"] == "image/png" and "filter;dur=" in response.headers["server-timing"]
-    expected = high_frequency_emphasis(stored, high_pass_gain=4.0, low_pass_fraction=0.8, kernel_sigma_px=3.0)
+    expected = high_frequency_emphasis(
+        stored, params=HighFrequencyEmphasisParams(high_pass_gain=4.0, low_pass_fraction=0.8, kernel_sigma_px=3.0)
+    )
     assert np.array_equal(decode(response.content), expected)
     # JPEG is the default; with no chain the preview is the frame as stored.
     plain = client.post(f"/api/flights/{flight_id}/frames/2/preview", json={})
@@ -169,13 +171,13 @@ def test_middlebury_cones_as_an_anaglyph(migrated_settings):
     pair = augmented_stereo_emphasis(
         stored[0],
         right=stored[1],
-        high_pass_gain=2.0,
-        low_pass_fraction=0.8,
-        kernel_sigma_px=3.0,
-        threshold_sigmas=2.5,
-        depth_offset_px=5,
+        params=AugmentedStereoParams(
+            high_pass_gain=2.0, low_pass_fraction=0.8, kernel_sigma_px=3.0, threshold_sigmas=2.5, depth_offset_px=5
+        ),
     )
-    assert np.array_equal(decode(response.content), stereo_view(pair.left, right=pair.right, mode="anaglyph"))
+    assert np.array_equal(
+        decode(response.content), stereo_view(pair.left, right=pair.right, params=StereoViewParams(mode="anaglyph"))
+    )
 
 
 def test_the_default_chain_is_validated_and_saved(migrated_settings):
@@ -206,9 +208,13 @@ def test_kept_image_buffers_spare_a_preview_its_page_faults():
     if not keep_freed_image_buffers():
         pytest.skip("not glibc")
     image = np.random.default_rng(7).integers(0, 255, (720, 1280, 3)).astype(np.uint8)
-    high_frequency_emphasis(image, high_pass_gain=2.0, low_pass_fraction=0.8, kernel_sigma_px=3.0)
+    high_frequency_emphasis(
+        image, params=HighFrequencyEmphasisParams(high_pass_gain=2.0, low_pass_fraction=0.8, kernel_sigma_px=3.0)
+    )
     before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     for _ in range(5):
-        high_frequency_emphasis(image, high_pass_gain=2.0, low_pass_fraction=0.8, kernel_sigma_px=3.0)
+        high_frequency_emphasis(
+            image, params=HighFrequencyEmphasisParams(high_pass_gain=2.0, low_pass_fraction=0.8, kernel_sigma_px=3.0)
+        )
     faults_per_call = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 5
     assert faults_per_call < 300, faults_per_call  # 14 MB of fresh pages would be about 3,500

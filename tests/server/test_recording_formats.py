@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 from sqlalchemy import func, select
 
-from iiw.pipelines.recordings import open_recording
-from iiw.pipelines.recordings.file_writers import write_file_recording
+from iiw.pipelines.recordings import open_recording, write_recording
 from iiw.pipelines.recordings.writers import write_native, write_tum
 from iiw.pipelines.sample import generate_flight
 from iiw.pipelines.sample.options import RenderOptions
@@ -53,7 +52,7 @@ def recordings(tmp_path_factory):
         "tum": write_tum(root / NAMES["tum"], camera=flight.camera, frames=flight.frames(), ground_truth=None),
     }
     for layout in [*FORMATS[1:], "video", "stereo"]:
-        paths[layout] = write_file_recording(
+        paths[layout] = write_recording(
             root / NAMES[layout], layout=layout, camera=flight.camera, frames=flight.frames()
         )
     return paths

@@ -4,7 +4,7 @@ whatever client connects, an event cannot be changed or deleted; it goes only wi
 from __future__ import annotations
 
 import pytest
-from sqlalchemy import func, select, text
+from sqlalchemy import select, text
 from sqlalchemy.exc import DBAPIError
 
 from iiw.server.db import make_engine, session_factory, transaction
@@ -95,14 +95,15 @@ def test_appending_still_works(history):
     assert len(events(engine)) == 5
 
 
-def test_events_go_only_with_their_finding(history):
-    """Deleting a finding cascades to its events (and only its events); deleting the flight takes the rest."""
+def test_events_never_go_not_even_with_their_finding(history):
+    """Deleting a reviewed finding, or its flight, would take its events through ON DELETE CASCADE: the database
+    refuses (migration 0011), so a finding merged away is archived instead (server.reviews.carry)."""
     engine, flight_id, (first, second) = history
-    with engine.begin() as connection:
-        connection.execute(text("DELETE FROM finding_detections WHERE finding_id = :id"), {"id": first})
-        connection.execute(text("DELETE FROM findings WHERE id = :id"), {"id": first})
-    assert {row[0] for row in events(engine)} == {second}
-    with engine.begin() as connection:
-        connection.execute(text("DELETE FROM flights WHERE id = :id"), {"id": flight_id})
-    with engine.connect() as connection:
-        assert connection.scalar(select(func.count()).select_from(ReviewEvent)) == 0
+    before = events(engine)
+    for statement, key in (
+        ("DELETE FROM findings WHERE id = :id", first),
+        ("DELETE FROM flights WHERE id = :id", flight_id),
+    ):
+        with pytest.raises(DBAPIError, match="append-only"), engine.begin() as connection:
+            connection.execute(text(statement), {"id": key})
+    assert events(engine) == before and {row[0] for row in before} == {first, second}

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from sqlalchemy import func, select
 
+from iiw.pipelines.flight import PipelineChoice
 from iiw.pipelines.sample import generate_flight
 from iiw.server.db import make_engine, session_factory
 from iiw.server.models import Rivet, RivetSighting
-from iiw.server.runs.pipeline import PipelineChoice
 from tests.support import api_client, ingest_into
 
 

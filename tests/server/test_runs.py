@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from sqlalchemy import func, inspect, select, text
 
+from iiw.pipelines.flight import PipelineChoice
 from iiw.pipelines.recordings import open_recording
 from iiw.server.config import Settings
 from iiw.server.db import downgrade, make_engine, session_factory, upgrade
@@ -21,8 +22,8 @@ from iiw.server.flights.ingest import ingest_recording
 from iiw.server.models import Detection, Finding, Flight, ProcessingRun
 from iiw.server.models import Frame as FrameRow
 from iiw.server.runs.compare import compare_runs
-from iiw.server.runs.pipeline import PipelineChoice
 from iiw.server.runs.process import execute_run, start_run
+from iiw.server.runs.promotion import promote_run
 from tests.conftest import DATABASES
 from tests.support import api_client, wait_for
 
@@ -98,7 +99,7 @@ def _positions(findings) -> np.ndarray:
     return np.array([[f.x, f.y, f.z] for f in findings]).reshape(-1, 3)
 
 
-def test_a_run_keeps_its_provenance_and_becomes_the_flights_default_findings(small_flight):
+def test_a_run_keeps_its_provenance_and_becomes_the_flights_default_findings_once_promoted(small_flight):
     settings, flight_id = small_flight
     number = _reprocess(settings, flight_id, PipelineChoice(chain=EMPHASIS, params={"min_confidence": 0.4}))
     with _factory(settings)() as session:
@@ -112,8 +113,12 @@ def test_a_run_keeps_its_provenance_and_becomes_the_flights_default_findings(sma
         assert run.pipeline["detector"]["params"]["min_confidence"] == 0.4
         detections = session.scalars(select(Detection).where(Detection.run_id == run.id)).all()
         assert detections and all(d.params["min_confidence"] == 0.4 for d in detections)
-        # The findings listed by default are the latest run's; run 1's are still there on request.
-        latest = list_findings(session, flight_id=flight_id)
+        # A new run is a candidate: the reported run's findings stay listed by default until it is promoted.
+        reported = session.get_one(Flight, flight_id).reported_run
+        assert {f.run.number for f in list_findings(session, flight_id=flight_id)} <= {reported}
+        promote_run(session, flight=session.get_one(Flight, flight_id), number=number, actor="lead")
+        session.commit()
+        latest = [f for f in list_findings(session, flight_id=flight_id) if f.not_found_again_in is None]
         assert {f.run_id for f in latest} == {run.id}
         first = list_findings(session, flight_id=flight_id, run=1)
         assert first and {f.run.number for f in first} == {1}
@@ -214,8 +219,8 @@ def test_the_api_starts_a_run_shows_its_progress_and_compares_it(small_flight):
         assert [s["name"] for s in done["pipeline"]["filters"]] == ["unsharp_mask"]
         listed = client.get(f"/api/flights/{flight_id}/runs").json()
         assert [r["number"] for r in listed] == sorted(r["number"] for r in listed) and listed[0]["number"] == 1
-        latest = client.get(f"/api/flights/{flight_id}/findings").json()
-        assert len(latest) == done["finding_count"]
+        latest = client.get(f"/api/flights/{flight_id}/findings", params={"run": number}).json()
+        assert len(latest) == done["finding_count"] and done["reported"] is False
         first = client.get(f"/api/flights/{flight_id}/findings", params={"run": 1}).json()
         comparison = client.get(f"/api/flights/{flight_id}/runs/compare", params={"base": 1, "other": number})
         assert comparison.status_code == 200, comparison.text

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import urllib.request
 
 import numpy as np
 import pytest
@@ -13,8 +12,11 @@ from websockets.sync.client import connect
 from iiw.server.errors import Conflict, NotFound
 from iiw.server.frames.storage import FlightStore
 from iiw.server.models import Flight
-from iiw.server.scene.service import FRUSTUM_COUNT, SceneServers, load_scene_content
-from tests.support import api_client
+from iiw.server.scene.drawing import FRUSTUM_COUNT
+from iiw.server.scene.reads import load_scene_content
+from iiw.server.scene.servers import SceneServers
+from iiw.server.scene.viewers import TICKET_HEADER
+from tests.support import api_client, wait_for
 
 VISER_PROTOCOL = f"viser-v{viser.__version__}"
 
@@ -69,10 +71,10 @@ def test_selecting_a_marker_describes_the_finding(flight, scene):
 def test_focusing_selects_a_finding_and_refuses_an_unknown_one(flight, scene):
     _, opened = scene
     finding = min(flight.findings, key=lambda f: f.confidence)
-    opened.focus(finding.id)
+    opened.focus(finding.id, user_id=7)
     assert f"F{finding.id}" in opened.selection.content
     with pytest.raises(NotFound, match="not in the 3D scene"):
-        opened.focus(max(opened.markers) + 1)
+        opened.focus(max(opened.markers) + 1, user_id=7)
 
 
 def test_a_scene_starts_once_per_flight(ingested, db, flight, scene):
@@ -81,11 +83,15 @@ def test_a_scene_starts_once_per_flight(ingested, db, flight, scene):
     assert servers.running(flight.id) is opened
 
 
-def test_a_client_reaches_the_scene_server_directly(scene):
+def test_a_client_with_a_ticket_reaches_the_scene_server(scene):
     _, opened = scene
-    with urllib.request.urlopen(f"http://127.0.0.1:{opened.port}/", timeout=5) as page:
-        assert b"<html" in page.read(2000).lower()
-    with connect(f"ws://127.0.0.1:{opened.port}", subprotocols=[VISER_PROTOCOL], open_timeout=5) as socket:
+    ticket = opened.viewers.issue(7)
+    with connect(
+        f"ws://127.0.0.1:{opened.port}",
+        subprotocols=[VISER_PROTOCOL],
+        additional_headers={TICKET_HEADER: ticket},
+        open_timeout=5,
+    ) as socket:
         assert socket.subprotocol == VISER_PROTOCOL
         assert isinstance(socket.recv(timeout=5), bytes)
 
@@ -113,7 +119,7 @@ def test_a_flight_that_is_not_complete_has_no_scene(tmp_path):
 
 
 def test_a_review_recolours_its_marker_and_the_filters_hide_markers(flight, scene):
-    from iiw.server.scene.service import STATUS_COLOURS
+    from iiw.server.scene.drawing import STATUS_COLOURS
 
     _, opened = scene
     finding = max(flight.findings, key=lambda f: f.confidence)
@@ -138,9 +144,15 @@ def test_a_review_recolours_its_marker_and_the_filters_hide_markers(flight, scen
 
 def test_a_marker_click_is_what_the_page_follows(flight, scene):
     _, opened = scene
-    count, _ = opened.picked
-    finding = flight.findings[0]
-    opened.pick(finding.id)
-    assert opened.picked == (count + 1, finding.id) and f"F{finding.id}" in opened.selection.content
+    ticket = opened.viewers.issue(7)
+    with connect(
+        f"ws://127.0.0.1:{opened.port}", subprotocols=[VISER_PROTOCOL], additional_headers={TICKET_HEADER: ticket}
+    ) as socket:
+        socket.recv(timeout=5)
+        (client_id,) = wait_for(lambda: opened.viewers.clients_of(7), timeout_s=10, what="the admitted viewer")
+        count, _ = opened.viewers.picked(7)
+        finding = flight.findings[0]
+        opened.pick(finding.id, client_id=client_id)
+        assert opened.viewers.picked(7) == (count + 1, finding.id)
     with pytest.raises(NotFound, match="no frame"):
-        opened.view_frame(len(flight.frames))
+        opened.view_frame(len(flight.frames), user_id=7)

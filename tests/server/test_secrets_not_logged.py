@@ -23,6 +23,7 @@ WRONG_PASSWORD = "Wrong-guess-5512-password"
 DATABASE_PASSWORD = "Db-secret-2208-password"
 
 
+@pytest.mark.slow
 def test_no_secret_appears_in_any_log(migrated_settings, tmp_path):
     url = migrated_settings.resolved_database_url
     if not url.startswith("sqlite"):

@@ -23,8 +23,9 @@ from iiw.pipelines.detect.iiw.features import EdgeSet, edge_features, surface_br
 from iiw.pipelines.detect.iiw.propagation import propagation_depth
 from iiw.pipelines.detect.iiw.rivets import Rivet, find_rivets, regions_of_interest
 from iiw.pipelines.detect.iiw.wavelets import WaveletScale, scale_edges, wavelet_transform
-from iiw.pipelines.detect.types import Detection
-from iiw.pipelines.errors import ParameterError, PipelineError
+from iiw.pipelines.detect.types import Detection, DetectorOutput
+from iiw.pipelines.errors import PipelineError
+from iiw.pipelines.images import require_image, to_grey
 from iiw.pipelines.params import slider
 from iiw.pipelines.registry import register
 
@@ -132,21 +133,9 @@ def grey_stack(image: np.ndarray) -> np.ndarray:
 
     A 3-D array whose last axis has 3 entries is one RGB image. uint8 or uint16.
     """
-    if not isinstance(image, np.ndarray):
-        raise ParameterError(f"detector 'iiw': image must be a numpy array, not {type(image).__name__}")
-    if image.dtype not in (np.uint8, np.uint16):
-        raise ParameterError(f"detector 'iiw': image dtype must be uint8 or uint16, not {image.dtype}")
-    if image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3):
-        image = image[None]
-    if not (image.ndim == 3 or (image.ndim == 4 and image.shape[3] == 3)):
-        raise ParameterError(
-            f"detector 'iiw': image must be (H, W), (H, W, 3) or a sweep (N, H, W[, 3]), not {image.shape}"
-        )
-    scale = np.float32(1.0 if image.dtype == np.uint8 else 255.0 / 65535.0)
-    stack = image.astype(np.float32) * scale
-    if stack.ndim == 4:
-        stack = stack @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
-    return np.ascontiguousarray(stack)
+    require_image(image, owner="detector 'iiw'", sweep=True)
+    single = image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)
+    return np.ascontiguousarray(to_grey(image[None] if single else image))
 
 
 def rivets_in(scales: list[WaveletScale], params: IIWParams) -> list[Rivet]:
@@ -245,54 +234,24 @@ def crack_lines(analysis: Analysis, params: IIWParams, chosen: np.ndarray) -> tu
 
 
 @register("detector", "iiw", IIWParams)
-def detect_iiw(
-    image: np.ndarray,
-    *,
-    scope: str,
-    min_edge_length_px: float,
-    max_arc_fit_error_px: float,
-    min_rivet_radius_px: float,
-    max_rivet_radius_px: float,
-    roi_offset_px: float,
-    max_link_angle_deg: float,
-    threshold_percentile: float,
-    hysteresis_fraction: float,
-    classifier: str,
-    classifier_threshold: float,
-    max_crack_width_px: float,
-    glint_ratio: float,
-) -> list[Detection]:
+def detect_iiw(image: np.ndarray, *, params: IIWParams) -> DetectorOutput:
     """Cracks near rivets (or anywhere) by multiscale wavelet edges and a neural classifier; sweeps tell scratches.
 
     image: one image, (H, W) or (H, W, 3) uint8/uint16, or a light sweep of one spot, (N, H, W) or (N, H, W, 3);
-    not modified. Parameters: IIWParams. Returns kind 'crack' detections (bbox x0, y0, x1, y1 exclusive; mask on
-    the crack's pixels; confidence the classifier's highest probability among the crack's edges), sorted by
-    confidence, highest first.
+    not modified. Returns kind 'crack' detections (bbox x0, y0, x1, y1 exclusive; mask on the crack's pixels;
+    confidence the classifier's highest probability among the crack's edges), sorted by confidence, highest
+    first, and the rivets found on the way (centres in image pixels), whatever the scope.
     """
-    params = IIWParams(
-        scope=scope,
-        min_edge_length_px=min_edge_length_px,
-        max_arc_fit_error_px=max_arc_fit_error_px,
-        min_rivet_radius_px=min_rivet_radius_px,
-        max_rivet_radius_px=max_rivet_radius_px,
-        roi_offset_px=roi_offset_px,
-        max_link_angle_deg=max_link_angle_deg,
-        threshold_percentile=threshold_percentile,
-        hysteresis_fraction=hysteresis_fraction,
-        classifier=classifier,
-        classifier_threshold=classifier_threshold,
-        max_crack_width_px=max_crack_width_px,
-        glint_ratio=glint_ratio,
-    )
     stack = grey_stack(image)
     if stack.shape[1] < 2 or stack.shape[2] < 2:
-        return []
+        return DetectorOutput(())
     analysis = analyse(image, params)
-    chosen = analysis.probability >= classifier_threshold
+    rivets = tuple(analysis.rivets)
+    chosen = analysis.probability >= params.classifier_threshold
     lines, count = crack_lines(analysis, params, chosen)
     if count == 0:
-        return []
-    glints = sweep.scratches(analysis.stack, lines, count, glint_ratio=glint_ratio)
+        return DetectorOutput((), rivets)
+    glints = sweep.scratches(analysis.stack, lines, count, glint_ratio=params.glint_ratio)
     edge_ids = analysis.edges.labels
     confidence = np.zeros(count + 1)
     on_crack_edge = (edge_ids > 0) & (lines > 0)
@@ -303,4 +262,4 @@ def detect_iiw(
             continue
         x0, y0, x1, y1 = columns.start, rows.start, columns.stop, rows.stop
         detections.append(Detection("crack", float(confidence[line]), (x0, y0, x1, y1), lines[y0:y1, x0:x1] == line))
-    return sorted(detections, key=lambda d: d.confidence, reverse=True)
+    return DetectorOutput(tuple(sorted(detections, key=lambda d: d.confidence, reverse=True)), rivets)

@@ -17,21 +17,11 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from iiw.pipelines.detect.iiw.wavelets import WaveletScale, edge_points, link_edges
+from iiw.pipelines.detect.types import Rivet
 
 # An arc must span at least this much of its circle: a short gentle curve fits a circle too, any circle.
 _MIN_ARC_SPAN_RAD = np.pi / 2
 _NOISE_MULTIPLE = 3.0
-
-
-@dataclass(frozen=True)
-class Rivet:
-    """A rivet found in an image: centre (x, y) in pixels, radius in pixels, arcs and edge pixels it was seen by."""
-
-    x: float
-    y: float
-    radius: float
-    arcs: int
-    pixels: int
 
 
 @dataclass(frozen=True)

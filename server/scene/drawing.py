@@ -1,27 +1,19 @@
-"""One viser 3D scene per flight: the structure's point cloud, the camera path, frustums and the findings.
-
-Scenes start lazily, once per flight, on the first request for them, and stop with the app.
-"""
+"""Drawing a flight's scene on a viser server: the structure's points, the camera path, frustums, finding markers
+and the side panel's filters; and redrawing it as a live flight changes."""
 
 from __future__ import annotations
 
 import math
 import threading
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 import viser
 import viser.transforms as vtf
-from sqlalchemy import select
-from sqlalchemy.orm import Session
 
-from iiw.server.errors import Conflict, NotFound
-from iiw.server.findings.service import list_findings
-from iiw.server.frames.service import list_frames
-from iiw.server.frames.storage import FlightStore
-from iiw.server.models import Flight, Rivet
-from iiw.server.runs.service import latest_run_id
+from iiw.server.errors import NotFound
+from iiw.server.scene.reads import Marker, SceneContent
+from iiw.server.scene.viewers import SceneViewers
 
 FRUSTUM_COUNT = 12
 STATUS_COLOURS = {  # RGB, shared with web/style.css's status chips (server/reviews/service.py: STATUSES)
@@ -37,90 +29,6 @@ UNKNOWN_STATUS_COLOUR = (255, 176, 0)
 TRAJECTORY_COLOUR = (66, 165, 245)
 STRUCTURE_MODEL_COLOUR = (176, 190, 197)
 FRUSTUM_COLOUR = (120, 144, 156)
-VISER_CLIENT_HTML = Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
-
-
-@dataclass(frozen=True)
-class Marker:
-    """What the scene shows of one finding. position: (3,) metres, world frame."""
-
-    finding_id: int
-    kind: str
-    confidence: float
-    length_mm: float | None
-    status: str
-    position: tuple[float, float, float]
-    # The crack's line, [[x, y, z], ...] metres in the world, when localization measured it (issue 6).
-    polyline: list[list[float]] | None = None
-
-    def describe(self) -> str:
-        length = "not measured" if self.length_mm is None else f"{self.length_mm:.1f} mm"
-        x, y, z = self.position
-        return (
-            f"**Finding F{self.finding_id}** — {self.kind}\n\n"
-            f"Confidence {self.confidence:.0%} · length {length} · status *{self.status}*\n\n"
-            f"Position x {x:.3f}, y {y:.3f}, z {z:.3f} m"
-        )
-
-
-@dataclass(frozen=True)
-class SceneContent:
-    """Everything a flight's scene draws.
-
-    points: (N, 3) float32 metres, colours: (N, 3) uint8; camera_to_world: (F, 4, 4) float64 per frame;
-    fov_y: vertical field of view in radians; aspect: width / height.
-    """
-
-    points: np.ndarray
-    colours: np.ndarray
-    camera_to_world: np.ndarray
-    fov_y: float
-    aspect: float
-    markers: list[Marker]
-    rivets: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (R, 3) metres, world frame
-    # A loaded structure model (issue 6): (V, 3) float32 world vertices and (T, 3) int32 faces, or None.
-    structure_model: tuple[np.ndarray, np.ndarray] | None = None
-
-
-def load_scene_content(session: Session, *, data_dir: Path, flight: Flight) -> SceneContent:
-    """Read a complete flight's structure.npz, poses, camera and findings; Conflict if it is not ready."""
-    if flight.status not in ("complete", "live") or flight.camera is None:
-        raise Conflict(f"flight {flight.name!r} is {flight.status}, so it has no 3D scene yet")
-    store = FlightStore(data_dir, flight.artefact_dir)
-    # A live flight's structure model is fused when its session ends: until then its scene shows the camera path
-    # and the findings so far (SceneServers.refresh keeps them up to date).
-    points, colours = (
-        store.load_structure()
-        if flight.status == "complete"
-        else (np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8))
-    )
-    camera = flight.camera
-    camera_to_body = np.asarray(camera.camera_to_body, dtype=np.float64)
-    frames = list_frames(session, flight_id=flight.id)
-    poses = [np.asarray(f.body_to_world, dtype=np.float64) @ camera_to_body for f in frames]
-    markers = [
-        Marker(f.id, f.kind, f.confidence, f.length_mm, f.status, (f.x, f.y, f.z), f.polyline)
-        for f in list_findings(session, flight_id=flight.id)
-    ]
-    return SceneContent(
-        rivets=_rivet_positions(session, flight.id),
-        points=points,
-        colours=colours,
-        camera_to_world=np.array(poses).reshape(-1, 4, 4),
-        fov_y=2.0 * math.atan(camera.height / (2.0 * camera.fy)),
-        aspect=camera.width / camera.height,
-        markers=markers,
-        structure_model=store.load_structure_model(),
-    )
-
-
-def _rivet_positions(session: Session, flight_id: int) -> np.ndarray:
-    """(R, 3) world positions of the located rivets of the flight's latest complete run."""
-    query = select(Rivet.x, Rivet.y, Rivet.z).where(
-        Rivet.flight_id == flight_id, Rivet.run_id == latest_run_id(session, flight_id=flight_id)
-    )
-    rows = session.execute(query).all()
-    return np.array([row for row in rows if None not in row], dtype=np.float64).reshape(-1, 3)
 
 
 @dataclass
@@ -137,9 +45,8 @@ class MarkerFilter:
 
 @dataclass
 class FlightScene:
-    """A running viser server with the handles of what it shows.
-
-    `picked` is (count, finding id) of the last marker clicked in the 3D view, for the page to follow."""
+    """A running viser server with the handles of what it shows. `viewers` knows whose each connected client is
+    and what each user last clicked in the 3D view, for that user's page to follow."""
 
     flight_id: int
     server: viser.ViserServer
@@ -153,7 +60,7 @@ class FlightScene:
     descriptions: dict[int, str] = field(default_factory=dict)
     facts: dict[int, Marker] = field(default_factory=dict)
     shown: MarkerFilter = field(default_factory=lambda: MarkerFilter(set(STATUS_COLOURS), set()))
-    picked: tuple[int, int | None] = (0, None)
+    viewers: SceneViewers = field(default_factory=SceneViewers)
     rivets: viser.PointCloudHandle | None = None
     scale: float = 1.0  # metres, what markers and lines are sized by (_scene_scale)
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -166,11 +73,15 @@ class FlightScene:
         """Show one finding's facts in the scene's side panel."""
         self.selection.content = self.descriptions[finding_id]
 
-    def pick(self, finding_id: int) -> None:
-        """A marker was clicked in the 3D view: select it and tell the page (see `picked`)."""
-        with self._lock:
-            self.picked = (self.picked[0] + 1, finding_id)
-        self.select(finding_id)
+    def pick(self, finding_id: int, *, client_id: int) -> None:
+        """A marker was clicked in viser client `client_id`: tell that client's user's page (viewers.picked)."""
+        user_id = self.viewers.user_of(client_id)
+        if user_id is not None:
+            self.viewers.pick(user_id, finding_id)
+
+    def _cameras_of(self, user_id: int) -> list[viser.ClientHandle]:
+        clients = self.server.get_clients()
+        return [clients[c] for c in self.viewers.clients_of(user_id) if c in clients]
 
     def restyle(self, finding_id: int, *, status: str) -> None:
         """A finding's status changed: recolour its marker and apply the filters to it."""
@@ -186,26 +97,26 @@ class FlightScene:
         for finding_id, handle in self.markers.items():
             handle.visible = self.shown.shows(self.facts[finding_id])
 
-    def view_frame(self, position: int) -> None:
-        """Put every viewer's camera where the recording camera was at frame `position` (0-based, in order),
+    def view_frame(self, position: int, *, user_id: int) -> None:
+        """Put `user_id`'s viewers' cameras where the recording camera was at frame `position` (0-based, in order),
         looking along its optical axis."""
         if not 0 <= position < len(self.camera_to_world):
             raise NotFound(f"flight {self.flight_id} has no frame {position} (it has {len(self.camera_to_world)})")
         pose = self.camera_to_world[position]
         eye, forward = pose[:3, 3], pose[:3, 2]
         reach = float(np.linalg.norm(self.view_offset)) or 1.0
-        for client in self.server.get_clients().values():
+        for client in self._cameras_of(user_id):
             with client.atomic():
                 client.camera.position = eye
                 client.camera.look_at = eye + forward * reach
 
-    def focus(self, finding_id: int) -> None:
-        """Select a finding and turn every connected viewer's camera to look at it from close by."""
+    def focus(self, finding_id: int, *, user_id: int) -> None:
+        """Select a finding and turn `user_id`'s viewers' cameras to look at it from close by."""
         if finding_id not in self.markers:
             raise NotFound(f"finding {finding_id} is not in the 3D scene of flight {self.flight_id}")
         self.select(finding_id)
         target = np.asarray(self.markers[finding_id].position, dtype=np.float64)
-        for client in self.server.get_clients().values():
+        for client in self._cameras_of(user_id):
             # Setting the position drags look_at along with it, so look_at comes second.
             with client.atomic():
                 client.camera.position = target + self.view_offset
@@ -375,7 +286,7 @@ def _add_marker(server: viser.ViserServer, marker: Marker, *, scale: float, on_s
 
     @handle.on_click
     def _(event: viser.SceneNodePointerEvent) -> None:
-        on_select(marker.finding_id)
+        on_select(marker.finding_id, client_id=event.client.client_id)
         event.client.add_notification(
             title=f"Finding F{marker.finding_id}",
             body=f"{marker.kind}, {marker.confidence:.0%}: selected in the page",
@@ -412,48 +323,3 @@ def _aim_initial_camera(server: viser.ViserServer, content: SceneContent) -> np.
     towards_eye = mean_camera - target
     length = np.linalg.norm(towards_eye)
     return towards_eye / length if length > 1e-9 else np.array([0.0, 0.0, 1.0])
-
-
-class SceneServers:
-    """The running scenes of this app, by flight id; thread-safe, each started once."""
-
-    def __init__(self, *, host: str, first_port: int):
-        self.host = host
-        self.first_port = first_port
-        self._scenes: dict[int, FlightScene] = {}
-        self._lock = threading.Lock()
-
-    def open(self, session: Session, *, data_dir: Path, flight: Flight) -> FlightScene:
-        """The flight's scene, started on first use."""
-        with self._lock:
-            scene = self._scenes.get(flight.id)
-            if scene is None:
-                content = load_scene_content(session, data_dir=data_dir, flight=flight)
-                server = viser.ViserServer(host=self.host, port=self.first_port, label=flight.name, verbose=False)
-                try:
-                    scene = build_scene(server, flight_id=flight.id, content=content)
-                except Exception:
-                    server.stop()
-                    raise
-                self._scenes[flight.id] = scene
-            return scene
-
-    def refresh(self, session: Session, *, data_dir: Path, flight: Flight) -> None:
-        """Bring the flight's scene, if it is running, up to date (live sessions call this after each frame)."""
-        scene = self._scenes.get(flight.id)
-        if scene is not None and flight.status in ("complete", "live"):
-            refresh_scene(scene, load_scene_content(session, data_dir=data_dir, flight=flight))
-
-    def running(self, flight_id: int) -> FlightScene | None:
-        return self._scenes.get(flight_id)
-
-    def websocket_url(self, scene: FlightScene) -> str:
-        """Where the app's proxy reaches a scene's server: a wildcard listen address is reached on loopback."""
-        host = "127.0.0.1" if self.host in ("0.0.0.0", "") else ("[::1]" if self.host == "::" else self.host)
-        return f"ws://{host}:{scene.port}"
-
-    def stop_all(self) -> None:
-        with self._lock:
-            scenes, self._scenes = list(self._scenes.values()), {}
-        for scene in scenes:
-            scene.server.stop()

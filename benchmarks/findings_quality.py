@@ -1,0 +1,293 @@
+"""Findings quality benchmark: randomised sample flights ingested end to end, findings scored against ground truth.
+
+    nice -n 10 .venv/bin/python benchmarks/findings_quality.py [--frames 30] [--quick]
+
+Each flight is drawn from its seed (pipelines.sample.variation: lighting, paint, dirt, glare, seams and lap
+joints with steps, bright-edged scratches, rivet patterns, the panel's edge with a hangar wall behind it, motion
+blur, depth bias, correlated depth noise, dropouts and pose error), written as a native recording and ingested
+the way `iiw ingest` does it (server.flights.ingest.ingest_recording, default pipeline, a temporary SQLite
+database); its reported findings (what `iiw findings` exports) are scored with
+pipelines.geometry.evaluation.score_findings against every crack wholly in view in some frame: precision
+(matches over matches, duplicates and false findings), recall, duplicates, false findings by what they lie on
+(seam, scratch, paint chip, rivet, panel edge, background beyond the edge, nothing), mean 3D error, and lengths within 15 % for matched
+cracks over 20 mm; per standoff (0.5, 1, 1.5, 2 m). Every finding on the real TUM RGB-D recordings
+(tum_rgbd_fr1_desk_subset, tum_rgbd_fr3_cabinet_keyframes: no cracks) is a false alarm; their count is reported.
+
+Two seed sets are kept apart. DEVELOPMENT seeds may be looked at while tuning the pipeline. HELD-OUT seeds must
+not be: no parameter, threshold or model may be chosen by looking at their flights or figures; they only
+measure. Writes benchmarks/results/findings_quality.json and docs/images/findings-quality.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from datetime import date
+from pathlib import Path
+
+import cv2
+import numpy as np
+from machine import machine_description
+
+from iiw.pipelines.geometry.evaluation import FALSE_FINDING_CAUSES, score_findings, visible_defects
+from iiw.pipelines.recordings import open_recording, write_recording
+from iiw.pipelines.sample import Variation, generate_flight
+from iiw.pipelines.sample.options import RenderOptions
+from iiw.server.db import make_engine, session_factory, upgrade
+from iiw.server.findings.service import export_json
+from iiw.server.flights.ingest import ingest_recording
+from iiw.server.flights.service import get_flight
+
+DEVELOPMENT_SEEDS = tuple(range(1, 13))
+HELD_OUT_SEEDS = tuple(range(9001, 9011))
+SETS = {"development": DEVELOPMENT_SEEDS, "held-out": HELD_OUT_SEEDS}
+STANDOFFS_M = (0.5, 1.0, 1.5, 2.0)
+TUM_RECORDINGS = ("tum_rgbd_fr1_desk_subset", "tum_rgbd_fr3_cabinet_keyframes")
+LENGTH_TOLERANCE = 0.15
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_DATA = ROOT.parent / "shared" / "data"
+
+
+def ingest_findings(factory, data_dir: Path, recording_path: Path, **open_options) -> tuple[list[dict], float]:
+    """Ingest a recording as `iiw ingest` does; its reported findings and the ingest's seconds per frame."""
+    recording = open_recording(recording_path, **open_options)
+    started = time.perf_counter()
+    flight_id = ingest_recording(factory, recording=recording, data_dir=data_dir)
+    seconds = time.perf_counter() - started
+    with factory() as session:
+        findings = export_json(session, flight=get_flight(session, flight_id))["findings"]
+    return findings, seconds / recording.frame_count
+
+
+def run_flight(factory, work: Path, *, seed: int, seed_set: str, standoff_m: float, frames: int) -> dict:
+    trajectory = "line" if seed % 2 else "zigzag"
+    flight = generate_flight(
+        trajectory=trajectory,
+        seed=seed,
+        frames=frames,
+        options=RenderOptions(standoff_m=standoff_m),
+        variation=Variation.draw(seed),
+    )
+    folder = write_recording(
+        work / flight.name,
+        layout="native",
+        name=flight.name,
+        structure=flight.structure,
+        camera=flight.camera,
+        frames=flight.frames(),
+        ground_truth=flight.ground_truth,
+    )
+    findings, seconds_per_frame = ingest_findings(factory, work / "data", folder)
+    truth = flight.ground_truth
+    true_poses = flight.true_body_poses or flight.body_poses
+    cracks = [d for d in truth["defects"] if d["kind"] == "crack"]
+    shown = visible_defects(
+        cracks, camera=flight.camera, camera_to_world=[p @ flight.camera.camera_to_body for p in true_poses]
+    )
+    cracks_found = [f for f in findings if f["kind"] == "crack"]
+    score = score_findings(
+        [f["position"] for f in cracks_found],
+        [f.get("length_mm") for f in cracks_found],
+        ground_truth=truth,
+        shown=shown,
+    )
+    return {
+        "set": seed_set,
+        "seed": seed,
+        "trajectory": trajectory,
+        "standoff_m": standoff_m,
+        "frames": flight.frame_count,
+        "edge": truth["variation"].get("edge"),
+        "findings": len(findings),
+        "other_kinds": len(findings) - len(cracks_found),
+        "cracks_shown": score.cracks_shown,
+        "found": len(score.matched),
+        "duplicates": score.duplicates,
+        "partly_seen_cracks_found": score.partial,
+        "false_findings": score.false_findings,
+        "false_by_cause": score.false_by_cause,
+        "errors_mm": [float(e) * 1000 for e in score.errors_m],
+        "length_errors": list(score.length_errors),
+        "ingest_seconds_per_frame": seconds_per_frame,
+    }
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Figures pooled over a group of flights."""
+    found = sum(r["found"] for r in rows)
+    shown = sum(r["cracks_shown"] for r in rows)
+    duplicates = sum(r["duplicates"] for r in rows)
+    false = sum(r["false_findings"] for r in rows)
+    errors = [e for r in rows for e in r["errors_mm"]]
+    lengths = np.abs([e for r in rows for e in r["length_errors"]])
+    scored = found + duplicates + false
+    return {
+        "flights": len(rows),
+        "cracks_shown": shown,
+        "found": found,
+        "duplicates": duplicates,
+        "false_findings": false,
+        "false_by_cause": {c: sum(r["false_by_cause"][c] for r in rows) for c in FALSE_FINDING_CAUSES},
+        "precision": found / scored if scored else float("nan"),
+        "recall": found / shown if shown else float("nan"),
+        "false_findings_per_flight": false / len(rows) if rows else float("nan"),
+        "false_findings_per_true_crack_found": false / found if found else float("nan"),
+        "mean_error_mm": float(np.mean(errors)) if errors else float("nan"),
+        "lengths_measured": int(lengths.size),
+        "lengths_within_15_percent": float(np.mean(lengths <= LENGTH_TOLERANCE)) if lengths.size else float("nan"),
+    }
+
+
+def plot(summary: dict, path: Path) -> None:
+    """Precision and recall against standoff per seed set (left); false findings per flight by cause (right)."""
+    width, height = 1000, 420
+    image = np.full((height, width, 3), 255, np.uint8)
+    black, grey = (0, 0, 0), (205, 205, 205)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    left, top, right, bottom = 70, 50, 470, 360
+
+    def xy(standoff: float, value: float) -> tuple[int, int]:
+        x = left + (standoff - 0.3) / (2.2 - 0.3) * (right - left)
+        return int(round(x)), int(round(bottom - value * (bottom - top)))
+
+    for value in np.linspace(0, 1, 6):
+        _, y = xy(0.3, value)
+        cv2.line(image, (left, y), (right, y), grey, 1)
+        cv2.putText(image, f"{value:.1f}", (left - 40, y + 5), font, 0.45, black, 1, cv2.LINE_AA)
+    for standoff in STANDOFFS_M:
+        x, _ = xy(standoff, 0)
+        cv2.putText(image, f"{standoff:g} m", (x - 18, bottom + 22), font, 0.45, black, 1, cv2.LINE_AA)
+    cv2.rectangle(image, (left, top), (right, bottom), black, 1)
+    cv2.putText(image, "precision (solid), recall (dashed) vs standoff", (left, top - 18), font, 0.5, black, 1)
+    colours = {"development": (200, 120, 0), "held-out": (40, 40, 220)}  # BGR: blue, red
+    for seed_set, colour in colours.items():
+        for metric, dashed in (("precision", False), ("recall", True)):
+            points = [
+                xy(s, summary[seed_set]["by_standoff"][f"{s:g}"][metric])
+                for s in STANDOFFS_M
+                if np.isfinite(summary[seed_set]["by_standoff"][f"{s:g}"][metric])
+            ]
+            for a, b in zip(points[:-1], points[1:], strict=False):
+                if dashed:
+                    for t in np.linspace(0, 1, 9)[::2]:
+                        start = (np.array(a) + (np.array(b) - a) * t).astype(int)
+                        end = (np.array(a) + (np.array(b) - a) * min(t + 0.11, 1)).astype(int)
+                        cv2.line(image, tuple(int(v) for v in start), tuple(int(v) for v in end), colour, 2)
+                else:
+                    cv2.line(image, a, b, colour, 2, cv2.LINE_AA)
+            for p in points:
+                cv2.circle(image, p, 4, colour, -1, cv2.LINE_AA)
+    for k, (seed_set, colour) in enumerate(colours.items()):
+        cv2.putText(image, seed_set, (left + 10 + 150 * k, bottom + 45), font, 0.5, colour, 1, cv2.LINE_AA)
+    # Right: stacked bars of false findings per flight by cause.
+    bar_left, bar_right = 560, 900
+    causes = FALSE_FINDING_CAUSES
+    shades = [(60, 60, 60), (0, 160, 230), (180, 105, 255), (0, 140, 0), (200, 60, 160), (0, 200, 255), (170, 170, 170)]
+    peak = max(max(summary[s]["all"]["false_findings_per_flight"], 0.1) for s in colours)
+    scale = (bottom - top) / (peak * 1.15)
+    cv2.putText(image, "false findings per flight, by what they lie on", (bar_left - 20, top - 18), font, 0.5, black, 1)
+    for k, seed_set in enumerate(colours):
+        x0 = bar_left + 30 + k * 130
+        y = bottom
+        flights = summary[seed_set]["all"]["flights"] or 1
+        for cause, shade in zip(causes, shades, strict=True):
+            h = summary[seed_set]["all"]["false_by_cause"][cause] / flights * scale
+            cv2.rectangle(image, (x0, int(y - h)), (x0 + 80, int(y)), shade, -1)
+            y -= h
+        cv2.putText(image, seed_set, (x0, bottom + 22), font, 0.45, black, 1, cv2.LINE_AA)
+        value = summary[seed_set]["all"]["false_findings_per_flight"]
+        cv2.putText(image, f"{value:.1f}", (x0 + 20, int(y) - 6), font, 0.45, black, 1, cv2.LINE_AA)
+    for k, (cause, shade) in enumerate(zip(causes, shades, strict=True)):
+        cv2.rectangle(image, (bar_right - 10, top + 10 + 20 * k), (bar_right + 2, top + 22 + 20 * k), shade, -1)
+        cv2.putText(image, cause, (bar_right + 8, top + 21 + 20 * k), font, 0.42, black, 1, cv2.LINE_AA)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), image)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--frames", type=int, default=24, help="frames per flight (default 24)")
+    parser.add_argument(
+        "--seeds-per-set", type=int, default=4, help="the first N seeds of each set, each flown at every standoff"
+    )
+    parser.add_argument("--quick", action="store_true", help="smoke run: one seed of each set at 1 m, 8 frames")
+    parser.add_argument("--output", type=Path, default=ROOT / "benchmarks" / "results" / "findings_quality.json")
+    parser.add_argument("--plot", type=Path, default=ROOT / "docs" / "images" / "findings-quality.png")
+    args = parser.parse_args()
+    sets = {name: seeds[: 1 if args.quick else args.seeds_per_set] for name, seeds in SETS.items()}
+    standoffs = (1.0,) if args.quick else STANDOFFS_M
+    frames = 8 if args.quick else args.frames
+    started = time.perf_counter()
+    rows, tum = [], {}
+    with tempfile.TemporaryDirectory(prefix="iiw-findings-quality-") as temporary:
+        work = Path(temporary)
+        database_url = f"sqlite:///{work / 'iiw.db'}"
+        upgrade(database_url)
+        factory = session_factory(make_engine(database_url))
+        for seed_set, seeds in sets.items():
+            for seed in seeds:
+                for standoff in standoffs:
+                    row = run_flight(factory, work, seed=seed, seed_set=seed_set, standoff_m=standoff, frames=frames)
+                    rows.append(row)
+                    print(
+                        f"{seed_set:11s} seed {seed:5d} {row['trajectory']:6s} {standoff:g} m: "
+                        f"{row['found']}/{row['cracks_shown']} found, {row['duplicates']} duplicates, "
+                        f"{row['false_findings']} false {row['false_by_cause']}",
+                        flush=True,
+                    )
+        for name in TUM_RECORDINGS[:1] if args.quick else TUM_RECORDINGS:
+            folder = SHARED_DATA / name
+            if not folder.is_dir():
+                continue
+            findings, seconds = ingest_findings(factory, work / "data", folder, format="tum")
+            tum[name] = {"findings": len(findings), "ingest_seconds_per_frame": seconds}
+            print(f"{name}: {len(findings)} findings (every one a false alarm)", flush=True)
+    summary = {}
+    for seed_set in sets:
+        group = [r for r in rows if r["set"] == seed_set]
+        summary[seed_set] = {
+            "all": summarise(group),
+            "by_standoff": {f"{s:g}": summarise([r for r in group if r["standoff_m"] == s]) for s in standoffs},
+        }
+    result = {
+        "benchmark": "findings_quality",
+        "date": date.today().isoformat(),
+        "machine": machine_description(),
+        "quick": args.quick,
+        "frames_per_flight": frames,
+        "seed_sets": {
+            "development": {"seeds": list(sets["development"]), "use": "may be looked at while tuning"},
+            "held-out": {"seeds": list(sets["held-out"]), "use": "never looked at while tuning: measurement only"},
+        },
+        "scoring": {
+            "gate_m": 0.15,
+            "duplicate_or_cause_within_m": 0.02,
+            "precision": "matched / (matched + duplicates + false findings); findings on cracks never wholly "
+            "in view are left out",
+            "length_tolerance": LENGTH_TOLERANCE,
+            "min_measured_length_mm": 20.0,
+        },
+        "summary": summary,
+        "tum_no_crack_recordings": tum,
+        "flights": rows,
+        "seconds": time.perf_counter() - started,
+    }
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(result, indent=2) + "\n")
+    if standoffs == STANDOFFS_M:
+        plot(summary, args.plot)
+    for seed_set in sets:
+        s = summary[seed_set]["all"]
+        print(
+            f"{seed_set} seeds ({'tuning may look' if seed_set == 'development' else 'no tuning may look'}): "
+            f"precision {s['precision']:.2f}, recall {s['recall']:.2f}, {s['duplicates']} duplicates, "
+            f"{s['false_findings_per_flight']:.1f} false findings a flight {s['false_by_cause']}, "
+            f"mean 3D error {s['mean_error_mm']:.1f} mm, lengths within 15 % {s['lengths_within_15_percent']:.2f}"
+        )
+    print(f"wrote {args.output} in {result['seconds']:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,86 @@
+"""The features the calibration model reads from a finding's evidence: how many of the frames that could have
+seen it did, how sure the detector was, and how consistently its views place, size and orient it."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from iiw.pipelines.evidence.visibility import Evidence
+from iiw.pipelines.geometry.backproject import Observation
+
+FEATURE_NAMES = (
+    "log_frames_detected",
+    "log_frames_in_view",
+    "detected_share",
+    "log_frames_missed",
+    "max_score",
+    "mean_score",
+    "log_position_spread_mm",
+    "length_spread",
+    "width_spread",
+    "orientation_spread",
+    "log_length_mm",
+    "log_width_mm",
+)
+
+
+def evidence_features(
+    evidence: Evidence, *, members: Sequence[Observation], position: np.ndarray, length_m: float | None
+) -> np.ndarray:
+    """(len(FEATURE_NAMES),) float64 features of one finding.
+
+    members: the observations fused into it (at least one). position: (3,) its fused world position, metres.
+    length_m: its fused length (None when unmeasured: the members' median). Spreads are robust relative ones
+    (median absolute deviation over the median); they are 0 for a finding seen once, since one view cannot
+    disagree with itself, which the frame counts already say. Widths are the members' mean widths (0 where the
+    locator measures none).
+    """
+    scores = np.array([o.confidence for o in members], dtype=np.float64)
+    positions = np.array([o.position for o in members], dtype=np.float64)
+    lengths = np.array([o.length_m for o in members], dtype=np.float64)
+    widths = np.array([o.width_mean_m or 0.0 for o in members], dtype=np.float64)
+    # Frames where more than one member landed (a crack broken by the image border) count once.
+    detected = max(evidence.frames_detected, 1)
+    median_length = float(np.median(lengths))
+    return np.array(
+        [
+            np.log(detected),
+            np.log(max(evidence.frames_in_view, detected)),
+            detected / max(evidence.frames_in_view, detected),
+            np.log1p(len(evidence.missed)),
+            float(scores.max()),
+            float(scores.mean()),
+            np.log1p(1000.0 * float(np.median(np.linalg.norm(positions - position, axis=1)))),
+            _relative_spread(lengths),
+            _relative_spread(widths),
+            _orientation_spread(members),
+            np.log1p(1000.0 * (length_m if length_m is not None else median_length)),
+            np.log1p(1000.0 * float(np.median(widths))),
+        ]
+    )
+
+
+def _relative_spread(values: np.ndarray) -> float:
+    """Median absolute deviation over the median (0 when the median is 0)."""
+    median = float(np.median(values))
+    return float(np.median(np.abs(values - median))) / median if median > 0 else 0.0
+
+
+def _orientation_spread(members: Sequence[Observation]) -> float:
+    """1 - the mean resultant length of the members' line directions, sign-free (doubled angles in the plane of
+    the two main directions of their lines): 0 when all run the same way, near 1 when they point anywhere."""
+    directions = []
+    for o in members:
+        if o.polyline is not None and len(o.polyline) >= 2:
+            chord = np.asarray(o.polyline[-1], dtype=np.float64) - np.asarray(o.polyline[0], dtype=np.float64)
+            if np.linalg.norm(chord) > 0:
+                directions.append(chord / np.linalg.norm(chord))
+    if len(directions) < 2:
+        return 0.0
+    d = np.array(directions)
+    # The plane the directions span (the surface); within it, a direction and its opposite are one line.
+    _, _, axes = np.linalg.svd(d, full_matrices=False)
+    angles = np.arctan2(d @ axes[1], d @ axes[0])
+    return float(1.0 - np.hypot(np.mean(np.cos(2 * angles)), np.mean(np.sin(2 * angles))))

@@ -1,0 +1,124 @@
+"""The types every recording reader returns: a Recording (a validated folder or file) and what it is made of.
+
+A folder recording (native, TUM) lists one FrameSource per frame and decodes its image files on demand; a
+StreamedRecording (bags, RealSense, stereo, video) decodes its frames from one file as they are read.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.recordings.images import load_colour, load_depth
+
+Intrinsics = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class FrameSource:
+    """Where one frame's data lives: timestamp in seconds, colour and (optional) depth image paths,
+    and the (4, 4) float64 body-to-world pose already matched to the frame; right: the stereo right image."""
+
+    timestamp: float
+    colour: Path
+    depth: Path | None
+    body_to_world: np.ndarray
+    right: Path | None = None
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A validated recording folder.
+
+    path: the folder. format: the name of its entry in pipelines.recordings.formats.FORMATS. name: the manifest's
+    name, else the folder name. structure: {"kind", "identifier"} of the inspected structure. camera: intrinsics,
+    size, depth scale and camera-to-body rig. skipped: index lines dropped because their image file is absent.
+    ground_truth: the parsed ground_truth.json when the folder has one.
+    """
+
+    path: Path
+    format: str
+    name: str
+    structure: dict
+    camera: CameraModel
+    skipped: int
+    ground_truth: dict | None
+    sources: tuple[FrameSource, ...] = field(repr=False)
+
+    @property
+    def frame_count(self) -> int:
+        return len(self.sources)
+
+    def frames(self) -> Iterator[Frame]:
+        """Decode the frames in order; raises RecordingError naming any image that cannot be decoded."""
+        camera = self.camera
+        for index, source in enumerate(self.sources):
+            colour = load_colour(source.colour, width=camera.width, height=camera.height)
+            depth = None
+            if source.depth is not None:
+                depth = load_depth(
+                    source.depth, width=camera.width, height=camera.height, depth_scale=camera.depth_scale
+                )
+            right = None
+            if source.right is not None:
+                right = load_colour(source.right, width=camera.width, height=camera.height)
+            yield Frame(
+                index=index,
+                timestamp=source.timestamp,
+                colour=colour,
+                depth=depth,
+                body_to_world=source.body_to_world.copy(),
+                right=right,
+            )
+
+
+@dataclass(frozen=True)
+class RecordingOptions:
+    """What a file recording cannot say about itself.
+
+    colour_topic, depth_topic, right_topic, camera_info_topic, pose_topic: ROS topic names; None picks the only
+    candidate (or the ACIS / RealSense convention) and names the candidates when there is more than one.
+    body_frame: tf frame of the vehicle body, the child of the pose (default: the pose message's own child frame,
+    else 'base_link'). camera_to_body: (4, 4) rigid transform overriding the rig found in tf; with neither the pose
+    is taken as the camera's own. calibration: stereo calibration file (OpenCV YAML/JSON or KITTI calib.txt).
+    depth_scale: raw depth units per metre for 16-bit depth whose recording does not state it.
+    """
+
+    colour_topic: str | None = None
+    depth_topic: str | None = None
+    right_topic: str | None = None
+    camera_info_topic: str | None = None
+    pose_topic: str | None = None
+    body_frame: str | None = None
+    camera_to_body: np.ndarray | None = None
+    calibration: str | None = None
+    depth_scale: float | None = None
+
+
+@dataclass(frozen=True)
+class StreamedRecording(Recording):
+    """A Recording whose frames are decoded from one file as they are read.
+
+    A first pass over the file indexes it (timestamps, poses, calibration, never the image payloads kept) and
+    frames() decodes in a second pass, one frame at a time, so memory stays flat however long the recording is.
+    planned: the number of frames frames() yields. warnings: one line per problem that dropped or degraded
+    frames (their count is in `skipped`), e.g. a clock jump or frames without a pose. topics: the topic (or
+    stream) read for each role ('colour', 'depth', 'right', 'camera_info', 'pose'; None where there is none).
+    """
+
+    planned: int = 0
+    warnings: tuple[str, ...] = ()
+    topics: dict[str, str | None] = field(default_factory=dict)
+    reader: Callable[[], Iterator[Frame]] | None = field(default=None, repr=False)
+
+    @property
+    def frame_count(self) -> int:
+        return self.planned
+
+    def frames(self) -> Iterator[Frame]:
+        """Decode the frames in order; RecordingError names any message that cannot be decoded."""
+        return self.reader()
