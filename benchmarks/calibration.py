@@ -1,12 +1,13 @@
 """Calibration benchmark: is a finding's confidence the probability that it is real?
 
-    nice -n 10 .venv/bin/python benchmarks/calibration.py [--seeds 13 ... 24] [--frames 40] [--cache DIR]
+    nice -n 10 .venv/bin/python benchmarks/calibration.py [--seeds 13 ... 20] [--frames 40] [--cache DIR]
 
 The shipped calibration model (pipelines/evidence/calibration.json, fitted by training/fit_calibration.py on
 other seeds) is checked on the findings of sample flights of development seeds it was not fitted on
 (training/calibration_data.py: the default detector, fused, each finding labelled real within 20 mm of a true
 defect's line). Prints and writes the reliability diagram (per confidence bin: findings, mean confidence, share
-real), the expected calibration error, and precision and recall at the reporting threshold, for the calibrated
+real), the expected calibration error, and precision and recall at the reporting threshold (and, for the
+calibrated confidence, at the other candidate thresholds), for the calibrated
 confidence and, beside it, for the detections' maximum score that was the confidence before. Writes
 benchmarks/results/calibration.json.
 """
@@ -30,6 +31,8 @@ from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION  # noqa: E402
 from training.calibration_data import labelled_findings, located_flight, pooled  # noqa: E402
 
 BINS = 10
+# The thresholds the reporting threshold is chosen among: precision and recall of the calibrated confidence at each.
+CANDIDATE_THRESHOLDS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 
 
 def reliability(confidence: np.ndarray, real: np.ndarray) -> tuple[list[dict], float]:
@@ -67,7 +70,7 @@ def at_threshold(confidence: np.ndarray, real: np.ndarray, threshold: float) -> 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=list(range(13, 25)))
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(range(13, 21)))
     parser.add_argument("--frames", type=int, default=40)
     parser.add_argument("--cache", type=Path, default=Path("/tmp/iiw-calibration-flights"))
     args = parser.parse_args(argv)
@@ -86,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
             "at_threshold": at_threshold(confidence, data.real, threshold),
         }
         print(f"{name}: ECE {error:.3f}; at {threshold}: {result[name]['at_threshold']}")
+        if name == "calibrated":
+            result[name]["thresholds"] = [at_threshold(confidence, data.real, t) for t in CANDIDATE_THRESHOLDS]
         for row in rows:
             print(
                 f"  {row['bin'][0]:.1f}-{row['bin'][1]:.1f}  {row['findings']:4d}  mean {row['mean']:.2f}  real {row['real']:.2f}"

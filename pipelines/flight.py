@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ValidationError
@@ -71,7 +71,10 @@ class PipelineChoice:
         )
 
 
-def _validated(model: type[BaseModel], params: dict[str, Any], what: str) -> BaseModel:
+_Params = TypeVar("_Params", bound=BaseModel)
+
+
+def _validated(model: type[_Params], params: dict[str, Any], what: str) -> _Params:
     try:
         return model.model_validate(params)
     except ValidationError as error:
@@ -165,11 +168,11 @@ class FlightPipeline:
         ]
         observations = tuple(observation for _, observation, _ in located)
         frames = tuple(index for _, _, index in located)
-        findings = tuple(self._fuse_observations(observations, frames))
-        views = [result.view for result in results]
+        findings: tuple[FusedCrack | Cluster, ...] = tuple(self._fuse_observations(observations, frames))
+        views = [result.view for result in results if result.view is not None]
         assessments = (
             ()
-            if any(view is None for view in views)
+            if len(views) < len(results)
             else tuple(
                 assess_findings(
                     findings, observations=observations, frames=frames, views=views, params=self.localization
@@ -230,11 +233,16 @@ class FlightPipeline:
 
 def _fuse_rivets(results: Sequence[FrameResult]) -> list[FusedRivet]:
     """Located sightings fused across frames (one per frame at most); each one without depth alone."""
-    located, unlocated = [], []
+    located: list[tuple[int, int, int]] = []
+    unlocated: list[tuple[int, int, int]] = []
+    observations: list[Observation] = []  # of the located sightings, in order
     for position, result in enumerate(results):
         for number, sighting in enumerate(result.rivets):
-            (located if sighting.observation is not None else unlocated).append((position, number, result.index))
-    observations = [results[p].rivets[n].observation for p, n, _ in located]
+            if sighting.observation is None:
+                unlocated.append((position, number, result.index))
+            else:
+                located.append((position, number, result.index))
+                observations.append(sighting.observation)
     clusters = fuse_observations(observations, gate_m=RIVET_GATE_M, frames=[index for _, _, index in located])
     rivets = [
         FusedRivet(position=cluster.position, sightings=tuple(located[m][:2] for m in cluster.members))
@@ -294,8 +302,11 @@ class IncrementalFlight:
     def add_frame(self, frame: Frame, *, camera: CameraModel) -> FrameUpdate:
         """Process `frame` (the flight's next one) and fuse its located detections into the findings."""
         result = self.pipeline.process(frame, camera=camera)
-        fused = tuple(number for number, observation in enumerate(result.observations) if observation is not None)
-        update = self._fusion.add_frame([result.observations[n] for n in fused], frame=result.index)
+        located = [
+            (number, observation) for number, observation in enumerate(result.observations) if observation is not None
+        ]
+        fused = tuple(number for number, _ in located)
+        update = self._fusion.add_frame([observation for _, observation in located], frame=result.index)
         self._results.append(replace(result, stereo_depth=None))
         return FrameUpdate(result=result, fused=fused, changed=update.changed, removed=update.removed)
 

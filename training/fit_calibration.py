@@ -1,11 +1,12 @@
 """Fit the calibration model of finding confidence and write pipelines/evidence/calibration.json.
 
-    nice -n 10 .venv/bin/python training/fit_calibration.py [--seeds 1 ... 12] [--frames 40] [--cache DIR]
+    nice -n 10 .venv/bin/python training/fit_calibration.py [--seeds 1 ... 12 21 ... 40] [--frames 40] [--cache DIR]
 
 Logistic regression (Newton's method, a small L2 penalty, numpy only) of "the finding is real" on each finding's
 evidence features (pipelines.evidence.features), over the findings of the sample flights of the development
-seeds given (training/calibration_data.py: each flight detected and located once, cached). Held-out seeds
-(9001 and up) are refused: no fit may look at them. benchmarks/calibration.py checks the model on other seeds.
+seeds given (training/calibration_data.py: each flight detected and located once, cached; about a minute a
+flight on 2 cores the first time). Held-out seeds (9001 and up) are refused: no fit may look at them.
+benchmarks/calibration.py checks the model on seeds 13-20, which no fit looks at either.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from training.calibration_data import DETECTOR, labelled_findings, located_fligh
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRST_HELD_OUT_SEED = 9001
+# The development seeds the shipped model is fitted on; 13-20 are kept for benchmarks/calibration.py.
+FIT_SEEDS = [*range(1, 13), *range(21, 41)]
 # Penalty on the squared standardised weights: keeps a feature that separates the fit set perfectly from an
 # infinite weight.
 L2_PENALTY = 1.0
@@ -60,7 +63,7 @@ def fit_model(features: np.ndarray, real: np.ndarray, *, fitted_on: str) -> Cali
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=list(range(1, 13)))
+    parser.add_argument("--seeds", type=int, nargs="+", default=FIT_SEEDS)
     parser.add_argument("--frames", type=int, default=40)
     parser.add_argument("--cache", type=Path, default=Path("/tmp/iiw-calibration-flights"))
     parser.add_argument("--output", type=Path, default=ROOT / "pipelines" / "evidence" / CALIBRATION_FILE)
@@ -69,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     if held_out:
         parser.error(f"seeds {held_out} are held out for the final check; fit on development seeds only")
     data = pooled([labelled_findings(located_flight(s, frames=args.frames, cache_dir=args.cache)) for s in args.seeds])
-    seeds = f"{min(args.seeds)}-{max(args.seeds)}" if len(args.seeds) > 2 else ", ".join(map(str, args.seeds))
+    seeds = " ".join(map(str, sorted(args.seeds)))
     model = fit_model(
         data.features,
         data.real,

@@ -14,6 +14,7 @@ break 0007's trigger on review_events, which names the findings table.
 from __future__ import annotations
 
 import sqlalchemy as sa
+
 from alembic import op
 
 revision = '0010_finding_evidence'

@@ -5,8 +5,9 @@ the surface on both sides), taken as a fraction of the local surface brightness 
 and contrast do not matter; hysteresis at the larger of a fixed contrast and a multiple of the image's clutter;
 the centre line by non-maximum suppression across the line, keeping only lines no wider than a crack; long
 straight lines (panel seams) erased; fragments closer than a gap merged; groups kept when long enough, thin
-and elongated, not spanning the image, and not a straight stretch of a longer line (a seam, lap joint or rivet
-row whose line goes on dark beyond the group's ends).
+and elongated, not spanning the image, not a straight stretch of a longer line (a seam, lap joint or rivet
+row whose line goes on dark beyond the group's ends), not the rim of a rivet seen from close by (a tight
+circular arc) and not a chain of rivet heads seen from further off (mostly on round dark spots).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, model_validator
 
+from iiw.pipelines.detect.iiw.rivets import fit_circles
 from iiw.pipelines.detect.types import Detection, DetectorOutput
 from iiw.pipelines.images import require_image, to_grey
 from iiw.pipelines.params import slider
@@ -147,6 +149,46 @@ class BaselineParams(BaseModel):
         4.0, ge=1.0, le=100.0, step=0.5, help="Least skeleton length / mean width; compact blobs fall below"
     )
     min_confidence: float = slider(0.3, ge=0.0, le=1.0, step=0.01, help="Detections below this confidence are dropped")
+    min_rivet_roundness: float = slider(
+        0.35,
+        ge=0.1,
+        le=1.0,
+        step=0.05,
+        help="A dark spot whose curvature across its flattest direction is at least this fraction of that across "
+        "its steepest (1: a round spot, 0: a line) is a rivet head with its shaded rim",
+    )
+    max_rim_radius_px: float = slider(
+        8.0,
+        ge=0.0,
+        le=50.0,
+        step=0.5,
+        unit="px",
+        help="A detection whose centre line is an arc of a circle at most this large (a rivet's rim seen from close "
+        "by: 3.2 mm at 0.4 m is 5 px) is the shaded rim of a rivet, not a crack. 0 turns the test off",
+    )
+    max_rim_fit_error_px: float = slider(
+        1.0, ge=0.1, le=5.0, step=0.1, unit="px", help="...when its pixels lie this close (RMS) to that circle"
+    )
+    min_rim_arc_fraction: float = slider(
+        0.4,
+        ge=0.1,
+        le=1.0,
+        step=0.05,
+        unit="fraction",
+        help="...and its centre line runs round at least this fraction of the circle (a gentle curve fits a large "
+        "circle too)",
+    )
+    max_on_rivets_fraction: float = slider(
+        1.0,
+        ge=0.05,
+        le=1.0,
+        step=0.05,
+        unit="fraction",
+        help="A detection with more than this fraction of its centre line on round dark spots (rivet heads and "
+        "their rims) is a chain of rivet rims, not a crack; a crack from a rivet has only its first pixels there. "
+        "1, the default, turns the test off: beaded cracks (real crack photos) have round dark spots along them too, "
+        "so it suits closely riveted panels (try 0.5 with min_rivet_roundness 0.35), not every surface",
+    )
 
     @model_validator(mode="after")
     def _scales_in_order(self) -> BaselineParams:
@@ -196,8 +238,9 @@ def detect_baseline(image: np.ndarray, *, params: BaselineParams) -> DetectorOut
     area = np.bincount(groups[region | enclosed], minlength=group_count).astype(np.float64)
     elongation = length**2 / np.maximum(area, 1.0)
     on_centre = groups[centre]
-    strength = np.bincount(on_centre, weights=maps.response[centre], minlength=group_count)
-    strength /= np.maximum(np.bincount(on_centre, minlength=group_count), 1) * high
+    strength = np.bincount(on_centre, weights=maps.response[centre], minlength=group_count) / (
+        np.maximum(np.bincount(on_centre, minlength=group_count), 1) * high
+    )
 
     # The reported pixels: the region within a pixel of the centre line, so a wide response halo is left out.
     mask = region & cv2.dilate(centre.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & (groups > 0)
@@ -216,6 +259,15 @@ def detect_baseline(image: np.ndarray, *, params: BaselineParams) -> DetectorOut
         & (confidence >= params.min_confidence)
     )
     keep[0] = False
+    on_rivets = np.bincount(
+        on_centre,
+        weights=_near_rivet_heads(maps, low=params.hysteresis_ratio * high, reach=2.0 * sigmas[-1], params=params)[
+            centre
+        ],
+        minlength=group_count,
+    ) / np.maximum(np.bincount(on_centre, minlength=group_count), 1)
+    keep &= on_rivets <= params.max_on_rivets_fraction
+    keep &= ~_rivet_rims(np.where(centre, groups, 0), group_count, length=length, params=params)
     ids = groups[ys, xs]
     for g in np.flatnonzero(keep):
         if _continues_as_line(maps.response, xs[ids == g], ys[ids == g], high=high, params=params):
@@ -230,6 +282,32 @@ def detect_baseline(image: np.ndarray, *, params: BaselineParams) -> DetectorOut
         for g in np.flatnonzero(keep)
     ]
     return DetectorOutput(tuple(sorted(detections, key=lambda d: d.confidence, reverse=True)))
+
+
+def _rivet_rims(labels: np.ndarray, group_count: int, *, length: np.ndarray, params: BaselineParams) -> np.ndarray:
+    """(group_count,) bool: groups whose centre pixels (labels (H, W), group id, 0 elsewhere) fit a circle of
+    radius at most max_rim_radius_px within max_rim_fit_error_px RMS, round which their skeleton `length`
+    (group_count,) px runs for at least min_rim_arc_fraction: the rim of a rivet head, close by."""
+    rims = np.zeros(group_count, dtype=bool)
+    if params.max_rim_radius_px <= 0 or group_count <= 1:
+        return rims
+    arcs = fit_circles(labels, group_count - 1)
+    rims[1:] = (
+        (arcs.radius <= params.max_rim_radius_px)
+        & (arcs.error <= params.max_rim_fit_error_px)
+        & (length[1:] >= params.min_rim_arc_fraction * 2.0 * np.pi * arcs.radius)
+    )
+    return rims
+
+
+def _near_rivet_heads(maps: _RidgeMaps, *, low: float, reach: float, params: BaselineParams) -> np.ndarray:
+    """(H, W) bool: within `reach` px of a rivet head, a round dark spot (roundness at least
+    min_rivet_roundness) whose strength is a local maximum (3 x 3) of at least `low`. Seen from 0.5 to 2 m a
+    rivet's head and shaded rim blur into such a spot, a few pixels across; a crack is a line, not round, but for
+    its tips."""
+    peaks = (maps.spot >= low) & (maps.roundness >= params.min_rivet_roundness)
+    peaks &= maps.spot >= cv2.dilate(maps.spot, np.ones((3, 3), np.uint8))
+    return _grow(peaks, radius=math.ceil(reach))
 
 
 def _continues_as_line(
@@ -287,11 +365,16 @@ class _RidgeMaps(NamedTuple):
     """response: (H, W) float32 line depth >= 0, a fraction of the surface brightness, best over scales.
     across: (2, H, W) float32 unit vector (x, y) across the line at the best scale.
     darkness: (H, W) float32 how much darker than the surface each pixel is (finest scale), a fraction.
+    spot: (H, W) float32 dark-spot strength >= 0, a fraction of the surface brightness like response, best over
+    scales: the depth a spot's curvature across its flattest direction gives (zero on lines and bright spots).
+    roundness: (H, W) float32 that curvature over the one across the steepest direction, at the spot's scale.
     """
 
     response: np.ndarray
     across: np.ndarray
     darkness: np.ndarray
+    spot: np.ndarray
+    roundness: np.ndarray
 
 
 def _ridge_response(grey: np.ndarray, sigmas: np.ndarray) -> _RidgeMaps:
@@ -313,6 +396,8 @@ def _ridge_response(grey: np.ndarray, sigmas: np.ndarray) -> _RidgeMaps:
 
     columns, rows = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
     response = np.zeros_like(grey)
+    spot = np.zeros_like(grey)
+    roundness = np.zeros_like(grey)
     across = np.zeros((2, height, width), dtype=np.float32)
     border = cv2.BORDER_REFLECT
     darkness = None
@@ -355,7 +440,22 @@ def _ridge_response(grey: np.ndarray, sigmas: np.ndarray) -> _RidgeMaps:
         np.copyto(response, scale_response, where=wins)
         np.copyto(across[0], across_x, where=wins)
         np.copyto(across[1], across_y, where=wins)
-    return _RidgeMaps(response, across, darkness)
+        # A dark spot curves up in every direction: its smaller eigenvalue is positive, a line's about zero. It is
+        # darker than the surface along the line too, which the shoulders and tips of a line are not.
+        flattest = half_trace - radius
+        along_a = cv2.remap(
+            smoothed, columns - step * across_y, rows + step * across_x, cv2.INTER_LINEAR, borderMode=border
+        )
+        along_b = cv2.remap(
+            smoothed, columns + step * across_y, rows - step * across_x, cv2.INTER_LINEAR, borderMode=border
+        )
+        spot_depth = np.minimum(np.minimum(along_a, along_b), np.minimum(side_a, side_b)) - smoothed
+        scale_spot = np.minimum(np.float32(sigma**2 * _DEPTH_GAIN) * flattest, spot_depth) * inverse_background
+        wins = scale_spot > spot
+        np.copyto(spot, scale_spot, where=wins)
+        np.copyto(roundness, flattest / np.maximum(half_trace + radius, np.float32(1e-12)), where=wins)
+    assert darkness is not None  # set at the first scale, and sigmas[-1] above already needs one
+    return _RidgeMaps(response, across, darkness, spot, roundness)
 
 
 def _hysteresis(response: np.ndarray, *, low: float, high: float) -> np.ndarray:
@@ -430,7 +530,7 @@ def _straight_lines(mask: np.ndarray, *, min_length: float, thickness: int) -> n
     reach = float(width + height)
     for x_start, y_start, x_end, y_end in [] if lines is None else lines.reshape(-1, 4):
         start, end = np.array([x_start, y_start], dtype=np.float64), np.array([x_end, y_end], dtype=np.float64)
-        direction = (end - start) / max(np.linalg.norm(end - start), 1e-9)
+        direction = (end - start) / max(float(np.linalg.norm(end - start)), 1e-9)
         first, last = start - reach * direction, start + reach * direction
         cv2.line(band, (int(first[0]), int(first[1])), (int(last[0]), int(last[1])), 1, thickness)
     return band.astype(bool)

@@ -42,9 +42,9 @@ class BoxScorer:
     num_classes: int
     iou: float = 0.5
     operating_confidence: float = 0.25
-    _scores: list = field(default_factory=list)  # per class: list of arrays of scores
-    _hits: list = field(default_factory=list)
-    _labelled: np.ndarray | None = None
+    _scores: list[list[np.ndarray]] = field(init=False)  # per class: the score array of each image
+    _hits: list[list[np.ndarray]] = field(init=False)
+    _labelled: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self._scores = [[] for _ in range(self.num_classes)]

@@ -43,6 +43,9 @@ def finding_features(
     if len(frames) != len(observations):
         raise ParameterError(f"frames has {len(frames)} entries for {len(observations)} observations")
     found = []
+    # The structure inspected is the near surface: where the background shows (beyond a panel's edge) it can give
+    # more observations than the structure, so not their median but their near quartile.
+    flight_range_m = float(np.percentile([o.depth_m for o in observations], 25)) if observations else 1.0
     for finding in findings:
         polyline = getattr(finding, "polyline", None)
         line = np.asarray(finding.position, dtype=np.float64)[None] if polyline is None else np.asarray(polyline)
@@ -57,7 +60,11 @@ def finding_features(
         )
         members = [observations[m] for m in finding.members]
         features = evidence_features(
-            evidence, members=members, position=np.asarray(finding.position), length_m=finding.length_m
+            evidence,
+            members=members,
+            position=np.asarray(finding.position),
+            length_m=finding.length_m,
+            flight_range_m=flight_range_m,
         )
         found.append((evidence, features))
     return found

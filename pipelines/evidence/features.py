@@ -22,12 +22,21 @@ FEATURE_NAMES = (
     "width_spread",
     "orientation_spread",
     "log_length_mm",
+    "log_length_mm_squared",
     "log_width_mm",
+    "log_width_mrad",
+    "log_width_mrad_squared",
+    "log_relative_range",
 )
 
 
 def evidence_features(
-    evidence: Evidence, *, members: Sequence[Observation], position: np.ndarray, length_m: float | None
+    evidence: Evidence,
+    *,
+    members: Sequence[Observation],
+    position: np.ndarray,
+    length_m: float | None,
+    flight_range_m: float,
 ) -> np.ndarray:
     """(len(FEATURE_NAMES),) float64 features of one finding.
 
@@ -35,7 +44,10 @@ def evidence_features(
     length_m: its fused length (None when unmeasured: the members' median). Spreads are robust relative ones
     (median absolute deviation over the median); they are 0 for a finding seen once, since one view cannot
     disagree with itself, which the frame counts already say. Widths are the members' mean widths (0 where the
-    locator measures none).
+    locator measures none); the width in milliradians is the width over the range it was seen at (what decides
+    its size in pixels), and the squares let a model prefer a middle size to both extremes. flight_range_m: the
+    distance (metres) to the structure the flight inspects (assess: the near quartile of all its observations'
+    ranges); a finding seen much further away lies on something behind it.
     """
     scores = np.array([o.confidence for o in members], dtype=np.float64)
     positions = np.array([o.position for o in members], dtype=np.float64)
@@ -44,6 +56,9 @@ def evidence_features(
     # Frames where more than one member landed (a crack broken by the image border) count once.
     detected = max(evidence.frames_detected, 1)
     median_length = float(np.median(lengths))
+    ranges = np.array([o.depth_m for o in members], dtype=np.float64)
+    log_length = np.log1p(1000.0 * (length_m if length_m is not None else median_length))
+    log_width_mrad = np.log1p(1000.0 * float(np.median(widths / np.maximum(ranges, 1e-6))))
     return np.array(
         [
             np.log(detected),
@@ -56,8 +71,12 @@ def evidence_features(
             _relative_spread(lengths),
             _relative_spread(widths),
             _orientation_spread(members),
-            np.log1p(1000.0 * (length_m if length_m is not None else median_length)),
+            log_length,
+            log_length**2,
             np.log1p(1000.0 * float(np.median(widths))),
+            log_width_mrad,
+            log_width_mrad**2,
+            np.log(float(np.median(ranges)) / flight_range_m),
         ]
     )
 

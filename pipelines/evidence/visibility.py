@@ -144,7 +144,9 @@ def frame_verdict(
     inside &= v <= camera.height - 1 - margin_px
     if inside.mean() < _MIN_SHARE:
         return "outside"
-    if view.depth is not None and not _depth_agrees(view, u[inside], v[inside], z[inside], depth_noise_per_m2):
+    if view.depth is not None and not _depth_agrees(
+        view.depth, view.depth_step, u[inside], v[inside], z[inside], depth_noise_per_m2
+    ):
         return "occluded"
     focal = float(np.sqrt(camera.fx * camera.fy))
     if width_m is not None and width_m * focal / float(np.median(z)) < min_width_px:
@@ -152,10 +154,13 @@ def frame_verdict(
     return "in_view"
 
 
-def _depth_agrees(view: FrameView, u: np.ndarray, v: np.ndarray, z: np.ndarray, noise_per_m2: float) -> bool:
-    rows = np.clip(np.rint(v / view.depth_step).astype(int), 0, view.depth.shape[0] - 1)
-    cols = np.clip(np.rint(u / view.depth_step).astype(int), 0, view.depth.shape[1] - 1)
-    measured = view.depth[rows, cols].astype(np.float64)
+def _depth_agrees(
+    depth: np.ndarray, depth_step: int, u: np.ndarray, v: np.ndarray, z: np.ndarray, noise_per_m2: float
+) -> bool:
+    """Whether the kept depth (FrameView.depth, every depth_step-th pixel) agrees with the depths z at u, v."""
+    rows = np.clip(np.rint(v / depth_step).astype(int), 0, depth.shape[0] - 1)
+    cols = np.clip(np.rint(u / depth_step).astype(int), 0, depth.shape[1] - 1)
+    measured = depth[rows, cols].astype(np.float64)
     valid = measured > 0
     if not valid.any():
         return True  # nothing says otherwise

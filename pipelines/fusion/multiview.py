@@ -130,7 +130,7 @@ def _stretches_of_one_line(
     one stretch seen twice, the second."""
     across = np.eye(3) - np.outer(view, view)
     line = line @ across
-    spans = []
+    spans: list[list[tuple[float, float]]] = []
     for pieces in (pieces_a, pieces_b):
         spans.append([])
         for piece in pieces:

@@ -76,7 +76,7 @@ def visible_defects(
 
 
 def score_localization(
-    findings: Sequence[Sequence[float]], truths: Sequence[Sequence[float]], *, gate_m: float = 0.15
+    findings: Sequence[Sequence[float]] | np.ndarray, truths: Sequence[Sequence[float]], *, gate_m: float = 0.15
 ) -> LocalizationScore:
     """Match findings to true positions one-to-one, closest pairs first, accepting pairs within `gate_m` metres."""
     f = np.asarray(findings, dtype=np.float64).reshape(-1, 3)

@@ -11,6 +11,7 @@ import json
 import os
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -20,6 +21,10 @@ from iiw.pipelines.frames import CameraModel, Frame, StereoCalibration
 from iiw.pipelines.geometry.poses import matrix_to_quaternion
 from iiw.pipelines.recordings.staging import staged
 from iiw.pipelines.recordings.writers import Progress, pose_line
+
+if TYPE_CHECKING:
+    from rosbags import rosbag1, rosbag2
+    from rosbags.interfaces import Connection
 
 BAG_TIME_ORIGIN_S = 1_700_000_000.0
 ACIS_TOPICS = {
@@ -54,16 +59,18 @@ class _BagWriter:
             self.store.register(
                 get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage")
             )
+        self.writer: rosbag1.Writer | rosbag2.Writer
         if self.ros2:
-            from rosbags.rosbag2 import StoragePlugin, Writer
+            from rosbags.rosbag2 import StoragePlugin
+            from rosbags.rosbag2 import Writer as Ros2Writer
 
             plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-            self.writer = Writer(path, version=9, storage_plugin=plugin)
+            self.writer = Ros2Writer(path, version=9, storage_plugin=plugin)
         else:
-            from rosbags.rosbag1 import Writer
+            from rosbags.rosbag1 import Writer as Ros1Writer
 
-            self.writer = Writer(path)
-        self.connections: dict[str, object] = {}
+            self.writer = Ros1Writer(path)
+        self.connections: dict[str, Connection] = {}
 
     def __enter__(self):
         self.writer.open()
@@ -109,10 +116,12 @@ class _BagWriter:
             header=self.header(seconds, frame_id), format=fmt, data=encoded.reshape(-1)
         )
 
-    def camera_info(self, seconds: float, frame_id: str, camera: CameraModel, *, right: bool = False):
-        """CameraInfo of `camera`, or of its rectified right camera, whose P carries Tx = -fx B (REP 104)."""
-        lens: CameraModel | StereoCalibration = camera.right if right else camera
-        tx = -lens.fx * lens.baseline_m if right else 0.0
+    def camera_info(
+        self, seconds: float, frame_id: str, camera: CameraModel, *, right: StereoCalibration | None = None
+    ):
+        """CameraInfo of `camera`, or of its rectified `right` camera, whose P carries Tx = -fx B (REP 104)."""
+        lens: CameraModel | StereoCalibration = camera if right is None else right
+        tx = 0.0 if right is None else -right.fx * right.baseline_m
         k = np.array([lens.fx, 0, lens.cx, 0, lens.fy, lens.cy, 0, 0, 1], dtype=np.float64)
         p = np.array([lens.fx, 0, lens.cx, tx, 0, lens.fy, lens.cy, 0, 0, 0, 1, 0], dtype=np.float64)
         roi = self.t("sensor_msgs/msg/RegionOfInterest")(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
@@ -194,7 +203,7 @@ def write_ros_bag(
             if frame.right is not None:
                 if camera.right is None:
                     raise RecordingError(out, "frames have right images but the camera has no right calibration")
-                bag.write(RIGHT_TOPICS["camera_info"], bag.camera_info(t, RIGHT_FRAME, camera, right=True), t)
+                bag.write(RIGHT_TOPICS["camera_info"], bag.camera_info(t, RIGHT_FRAME, camera, right=camera.right), t)
                 bag.write(RIGHT_TOPICS["image"], bag.image(t, RIGHT_FRAME, frame.right, "rgb8"), t)
             if progress is not None:
                 progress(count)
@@ -261,7 +270,7 @@ def write_video(out: Path, *, frames: Iterable[Frame], fps: float = 10.0, progre
             for count, frame in enumerate(frames, start=1):
                 if writer is None:
                     height, width = frame.colour.shape[:2]
-                    writer = cv2.VideoWriter(str(staging), cv2.VideoWriter_fourcc(*codec), fps, (width, height))
+                    writer = cv2.VideoWriter(str(staging), cv2.VideoWriter.fourcc(*codec), fps, (width, height))
                     if not writer.isOpened():
                         raise RecordingError(out, f"OpenCV cannot write {codec} video here")
                 writer.write(cv2.cvtColor(frame.colour, cv2.COLOR_RGB2BGR))

@@ -263,4 +263,5 @@ def _checked_intrinsics(path: Path, intrinsics: Intrinsics) -> Intrinsics:
         raise RecordingError(path, f"intrinsics must be four numbers fx,fy,cx,cy, not {intrinsics!r}")
     if values[0] <= 0 or values[1] <= 0:
         raise RecordingError(path, f"intrinsics fx and fy must be positive, not {values[0]} and {values[1]}")
-    return tuple(float(v) for v in values)
+    fx, fy, cx, cy = (float(v) for v in values)
+    return fx, fy, cx, cy

@@ -3,19 +3,19 @@
 from __future__ import annotations
 
 import json
+import math
 import numbers
 from pathlib import Path
-
-import numpy as np
+from typing import TypeGuard
 
 from iiw.pipelines.errors import RecordingError
 
 DEFECT_KINDS = ("crack", "scratch", "paint-chip")
 
 
-def is_number(value: object) -> bool:
+def is_number(value: object) -> TypeGuard[float]:
     """True for a finite int or float that is not a bool (JSON true/false are not numbers here)."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool) and bool(np.isfinite(value))
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def read_json_object(path: Path) -> dict:

@@ -34,8 +34,11 @@ def _positive(path: Path, value: object, where: str, *, whole: bool = False) -> 
 
 def _rigid_transform(path: Path, value: object, where: str) -> np.ndarray:
     """(4, 4) float64 from a row-major nested list; it must be a rotation and translation."""
-    rows_ok = isinstance(value, list) and len(value) == 4
-    if not rows_ok or not all(isinstance(r, list) and len(r) == 4 and all(is_number(v) for v in r) for r in value):
+    if not (
+        isinstance(value, list)
+        and len(value) == 4
+        and all(isinstance(r, list) and len(r) == 4 and all(is_number(v) for v in r) for r in value)
+    ):
         raise RecordingError(path, f"{where} must be a 4x4 list of numbers")
     matrix = np.array(value, dtype=np.float64)
     rotation = matrix[:3, :3]

@@ -59,6 +59,11 @@ def image_encoding(message, msgtype: str) -> str:
     return message.encoding if msgtype == IMAGE else message.format
 
 
+def stated_size(message) -> tuple[int, int] | None:
+    """(width, height) stated by an Image; None for a CompressedImage, whose size is known only once decoded."""
+    return (int(message.width), int(message.height)) if hasattr(message, "width") else None
+
+
 def _raw_image(message) -> np.ndarray:
     """(H, W) or (H, W, C) array of a sensor_msgs/Image, honouring its row step and byte order."""
     encoding = message.encoding

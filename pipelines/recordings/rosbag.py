@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Literal, overload
 
 import numpy as np
 
@@ -35,6 +36,7 @@ from iiw.pipelines.recordings.ros_messages import (
     image_encoding,
     pose_of,
     stamp_seconds,
+    stated_size,
     transform_matrix,
 )
 from iiw.pipelines.recordings.streamed import clock_warnings
@@ -81,6 +83,34 @@ def message_error(path: Path, topic: str, number: int, error: MessageError) -> R
 
 
 # ---- choosing topics ---------------------------------------------------------------------------------------
+
+
+@overload
+def _choose(
+    source: BagSource,
+    wanted: str | None,
+    *,
+    role: str,
+    flag: str,
+    types: tuple[str, ...],
+    candidates: list[str],
+    preferred: tuple[str, ...],
+    required: Literal[True],
+) -> str: ...
+
+
+@overload
+def _choose(
+    source: BagSource,
+    wanted: str | None,
+    *,
+    role: str,
+    flag: str,
+    types: tuple[str, ...],
+    candidates: list[str],
+    preferred: tuple[str, ...],
+    required: Literal[False],
+) -> str | None: ...
 
 
 def _choose(
@@ -340,7 +370,7 @@ def index_bag(
                 _read_tf(message, index.tf_tree, path=source.path, topic=topic, number=number)
             elif topic == pose_topic and pose_type == TF:
                 tf_poses.extend(_read_tf(message, None, path=source.path, topic=topic, number=number))
-            elif topic == pose_topic:
+            elif topic == pose_topic and pose_type is not None:
                 stamp, pose, _parent, child = pose_of(message, pose_type)
                 index.pose_stamps.append(streams.stamp(topic, log_ns, message) if stamp is None else stamp)
                 index.pose_values.append(pose)
@@ -349,7 +379,7 @@ def index_bag(
                 index.extra[topic].append((log_ns, message))
         except MessageError as error:
             raise message_error(source.path, topic, number, error) from None
-    if pose_type == TF:
+    if pose_topic and pose_type == TF:
         _tf_track(index, tf_poses, body_frame=body_frame, path=source.path, topic=pose_topic)
     return index
 
@@ -509,20 +539,20 @@ def check_encodings(path: Path, streams: Streams, index: BagIndex, types: dict[s
     ):
         if not topic or topic not in index.first:
             continue
-        message, msgtype = index.first[topic], types[topic]
-        if msgtype == IMAGE and message.encoding not in allowed:
+        msgtype = types[topic]
+        encoding = image_encoding(index.first[topic], msgtype)
+        if msgtype == IMAGE and encoding not in allowed:
             raise RecordingError(
-                path, f"topic {topic} has image encoding {message.encoding!r}; IIW reads {', '.join(allowed)} there"
+                path, f"topic {topic} has image encoding {encoding!r}; IIW reads {', '.join(allowed)} there"
             )
         if (
             msgtype == COMPRESSED
             and topic == streams.depth
-            and not ("png" in message.format.lower() or "compresseddepth" in message.format.lower())
+            and not ("png" in encoding.lower() or "compresseddepth" in encoding.lower())
         ):
             raise RecordingError(
                 path,
-                f"topic {topic} is compressed as {image_encoding(message, msgtype)!r}; "
-                "depth must be PNG or compressedDepth (JPEG loses depth)",
+                f"topic {topic} is compressed as {encoding!r}; depth must be PNG or compressedDepth (JPEG loses depth)",
             )
 
 
@@ -594,7 +624,7 @@ def _camera(
         raise RecordingError(
             path, f"has no camera_info for {colour}; give --intrinsics fx,fy,cx,cy or --camera-info-topic"
         )
-    size = (int(first.width), int(first.height)) if hasattr(first, "width") else None
+    size = stated_size(first)
     if size is None:
         image = decode_colour(first, COMPRESSED)
         size = (image.shape[1], image.shape[0])

@@ -251,6 +251,7 @@ def _keyframe_sources(folder: Path) -> tuple[list[FrameSource], int]:
         found = ", ".join(p.name for p in pose_files) or "none"
         raise RecordingError(folder, f"needs exactly one groundtruth*.txt for its key-frames, found {found}")
     track = read_pose_file(pose_files[0], indexed=True)
+    assert track.indices is not None  # an indexed pose file always carries its key-frame indices
     colours = _files_by_index(folder / "rgb")
     depths = _files_by_index(folder / "depth")
     if not colours:

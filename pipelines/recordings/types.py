@@ -113,7 +113,7 @@ class StreamedRecording(Recording):
     planned: int = 0
     warnings: tuple[str, ...] = ()
     topics: dict[str, str | None] = field(default_factory=dict)
-    reader: Callable[[], Iterator[Frame]] | None = field(default=None, repr=False)
+    reader: Callable[[], Iterator[Frame]] = field(kw_only=True, repr=False)
 
     @property
     def frame_count(self) -> int:

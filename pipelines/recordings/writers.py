@@ -57,17 +57,20 @@ def write_native(
         listed, pose_lines = [], []
         for count, frame in enumerate(frames, start=1):
             stem = f"{count - 1:06d}.png"
-            entry = {"timestamp": round(float(frame.timestamp), 6), "colour": f"colour/{stem}"}
-            _write_colour(staging / entry["colour"], frame, camera)
+            colour_name = f"colour/{stem}"
+            entry: dict[str, float | str] = {"timestamp": round(float(frame.timestamp), 6), "colour": colour_name}
+            _write_colour(staging / colour_name, frame, camera)
             if frame.depth is not None:
-                entry["depth"] = f"depth/{stem}"
-                _write_depth(staging / entry["depth"], frame, camera, depth_scale=camera.depth_scale)
+                depth_name = f"depth/{stem}"
+                entry["depth"] = depth_name
+                _write_depth(staging / depth_name, frame, camera, depth_scale=camera.depth_scale)
             if camera.right is not None:
                 if frame.right is None:
                     raise RecordingError(out_dir, f"frame {frame.index} has no right image, but the camera is stereo")
                 (staging / "right").mkdir(exist_ok=True)
-                entry["right"] = f"right/{stem}"
-                _write_colour(staging / entry["right"], replace(frame, colour=frame.right), camera)
+                right_name = f"right/{stem}"
+                entry["right"] = right_name
+                _write_colour(staging / right_name, replace(frame, colour=frame.right), camera)
             listed.append(entry)
             pose_lines.append(pose_line(frame.timestamp, _checked_pose(frame, out_dir)))
             if progress is not None:
@@ -202,7 +205,7 @@ def _stereo(camera: CameraModel) -> dict | None:
     right = camera.right
     if right is None:
         return None
-    entry = {
+    entry: dict[str, float | list[float]] = {
         "fx": float(right.fx),
         "fy": float(right.fy),
         "cx": float(right.cx),

@@ -159,17 +159,15 @@ def generate_flight(
     if variation.lighting_gradient is not None:
         lighting["lighting_gradient"] = variation.lighting_gradient
     name = f"sample-{trajectory}-s{seed}{options.name_suffix()}"
-    varied = {}
+    true_body_poses: tuple[np.ndarray, ...] | None = None
+    knobs: tuple[FrameKnobs, ...] = ()
+    glare: np.ndarray | None = None
     if not variation.is_default:
         name += "-varied"
         truth["variation"] = json.loads(json.dumps(variation.to_json()))
-        varied = {
-            "variation": variation,
-            "surface": surface,
-            "true_body_poses": tuple(poses) if variation.pose_error is not None else None,
-            "knobs": draw_frame_knobs(variation, seed=seed, poses=poses, camera=camera),
-            "glare": draw_glare(variation, seed=seed, camera=camera),
-        }
+        true_body_poses = tuple(poses) if variation.pose_error is not None else None
+        knobs = draw_frame_knobs(variation, seed=seed, poses=poses, camera=camera)
+        glare = draw_glare(variation, seed=seed, camera=camera)
         poses = recorded_poses(variation, seed=seed, poses=poses)
     return SampleFlight(
         name=name,
@@ -189,5 +187,9 @@ def generate_flight(
             camera.width, camera.height, np.random.default_rng([seed, _ILLUMINATION_STREAM]), **lighting
         ),
         options=options,
-        **varied,
+        variation=variation,
+        surface=surface,
+        true_body_poses=true_body_poses,
+        knobs=knobs,
+        glare=glare,
     )

@@ -45,7 +45,7 @@ def sense_depth(
     *,
     rng: np.random.Generator,
     noise_per_m2: float = DEPTH_NOISE_PER_M2,
-    error_per_m2: np.ndarray | None = None,
+    error_per_m2: np.ndarray | np.float32 | float | None = None,
 ) -> np.ndarray:
     """(H, W) float32 exact depth, metres -> sensor depth: noise std noise_per_m2 z^2 (default 0.005), 1 mm
     steps, 0 in holes. error_per_m2: an (H, W) or scalar systematic error e, depth += e z^2 (bias, correlated

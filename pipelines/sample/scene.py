@@ -92,7 +92,7 @@ def render_surface_colour(
 ) -> np.ndarray:
     """(H, W, 3) uint8 RGB view of the panel texture on `surface`, the wall (or flat background) behind it."""
     size = (camera.width, camera.height)
-    if surface.wall is None:
+    if surface.wall is None or surface.wall_x is None:
         image = np.empty((camera.height, camera.width, 3), np.float32)
         image[:] = BACKGROUND_RGB
     else:

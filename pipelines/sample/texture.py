@@ -104,7 +104,9 @@ def _grime(rng: np.random.Generator, fraction: float) -> np.ndarray:
     """(H, W) float32 0..0.4 soft-edged grime cover over about `fraction` of the panel, faintly streaked."""
     coarse = rng.standard_normal((TEXTURE_HEIGHT // 40 + 2, TEXTURE_WIDTH // 40 + 2)).astype(np.float32)
     field = cv2.resize(coarse, (TEXTURE_WIDTH, TEXTURE_HEIGHT), interpolation=cv2.INTER_CUBIC)
-    streaks = cv2.GaussianBlur(rng.standard_normal(field.shape, dtype=np.float32), (0, 0), sigmaX=6.0, sigmaY=30.0)
+    streaks = cv2.GaussianBlur(
+        rng.standard_normal((TEXTURE_HEIGHT, TEXTURE_WIDTH), dtype=np.float32), (0, 0), sigmaX=6.0, sigmaY=30.0
+    )
     field += 0.4 * streaks / streaks.std()
     threshold = np.quantile(field, 1.0 - fraction)
     return np.clip((field - threshold) / 0.8, 0.0, 1.0) * 0.4

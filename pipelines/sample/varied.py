@@ -106,7 +106,7 @@ def sense_varied_depth(
 ) -> np.ndarray:
     """(H, W) float32 sensor depth of frame `index`: the default sensor's noise and holes, plus the frame's bias,
     the correlated noise field and the patch dropouts."""
-    error = None
+    error: np.ndarray | np.float32 | None = None
     if variation.depth_bias_per_m2 is not None:
         error = np.float32(knobs.depth_bias_per_m2)
     if variation.correlated_depth_noise_per_m2:

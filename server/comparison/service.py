@@ -57,9 +57,10 @@ def compare_with_earlier(
 ) -> tuple[list[Flight], list[Match]]:
     """Each finding of `flight` matched to the latest earlier flight that has a finding within `gate_m` metres."""
     earlier = earlier_flights(session, flight=flight)
-    candidates = [(f, list_findings(session, flight_id=f.id)) for f in earlier]
+    # Weak-evidence findings too: a crack seen faintly last time is not new when it is clear this time.
+    candidates = [(f, list_findings(session, flight_id=f.id, include_weak=True)) for f in earlier]
     matches = []
-    for finding in list_findings(session, flight_id=flight.id, sort="id"):
+    for finding in list_findings(session, flight_id=flight.id, sort="id", include_weak=True):
         here = np.array([finding.x, finding.y, finding.z])
         match = Match(finding.id, finding.length_mm)
         for other_flight, others in candidates:

@@ -31,7 +31,7 @@ def findings(
     status: Annotated[list[str], Query(description="Only these statuses (repeat the parameter)")] = [],  # noqa: B006
     min_length_mm: Annotated[float | None, Query(ge=0)] = None,
     max_length_mm: Annotated[float | None, Query(ge=0)] = None,
-    run: Annotated[int | None, Query(ge=1, description="Processing run number; default: the latest complete")] = None,
+    run: Annotated[int | None, Query(ge=1, description="Processing run number; default: the reported run")] = None,
     include_weak: WeakToo = False,
 ) -> list[FindingOut]:
     where = FindingFilter(

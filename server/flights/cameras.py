@@ -37,6 +37,9 @@ def camera_model(row: Camera) -> CameraModel:
     """The pipelines' camera model of a stored camera row."""
     right = None
     if row.right_baseline_m is not None:
+        # camera_row writes the right camera's columns together: all set for a stereo rig, all NULL otherwise.
+        assert row.right_fx is not None and row.right_fy is not None
+        assert row.right_cx is not None and row.right_cy is not None
         right = StereoCalibration(
             fx=row.right_fx,
             fy=row.right_fy,

@@ -96,7 +96,7 @@ class RecordedOut(BaseModel):
     )
 
     @classmethod
-    def of_flight(cls, session: Session, flight: Flight) -> RecordedOut:
+    def recorded(cls, session: Session, flight: Flight) -> RecordedOut:
         at, source = recorded_at(session, flight=flight)
         return cls(recorded_at=at, recorded_from=source)
 
@@ -112,7 +112,7 @@ class FlightListItem(FlightSummary, RecordedOut):
         counts, signoff = review_counts(session, flight=flight), signoff_summary(session, flight=flight)
         return cls(
             **FlightSummary.of(flight).model_dump(),
-            **RecordedOut.of_flight(session, flight).model_dump(),
+            **RecordedOut.recorded(session, flight).model_dump(),
             review=ReviewCountsOut(**vars(counts)),
             signoff=SignoffStateOut(**vars(signoff)),
         )
@@ -136,7 +136,7 @@ class FlightDetail(FlightSummary, RecordedOut):
         camera = flight.camera
         return cls(
             **FlightSummary.of(flight).model_dump(),
-            **RecordedOut.of_flight(session, flight).model_dump(),
+            **RecordedOut.recorded(session, flight).model_dump(),
             source_format=flight.source_format,
             camera=None
             if camera is None

@@ -35,14 +35,19 @@ def store_frame(
     if depth_png is None and frame.depth is not None:
         depth_png = encode_depth_png(frame.depth)
     colour_path, depth_path = store.save_encoded_frame(index, colour_jpeg=colour_jpeg, depth_png=depth_png)
-    right_jpeg = None if frame.right is None else encode_jpeg(frame.right)
-    right_path = None if right_jpeg is None else store.save_encoded_right(index, right_jpeg)
+    right_path, right = None, None
+    if frame.right is not None:
+        right_jpeg = encode_jpeg(frame.right)
+        right_path = store.save_encoded_right(index, right_jpeg)
+        right = decode_colour(right_jpeg, name=right_path)
+    # save_encoded_frame names a depth path exactly when it was given depth to store.
+    depth = None if depth_png is None or depth_path is None else decode_depth(depth_png, name=depth_path)
     stored = Frame(
         index=index,
         timestamp=frame.timestamp,
         colour=decode_colour(colour_jpeg, name=colour_path),
-        depth=None if depth_png is None else decode_depth(depth_png, name=depth_path),
+        depth=depth,
         body_to_world=frame.body_to_world,
-        right=None if right_jpeg is None else decode_colour(right_jpeg, name=right_path),
+        right=right,
     )
     return StoredImages(colour_path=colour_path, depth_path=depth_path, right_path=right_path), stored

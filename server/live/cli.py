@@ -54,7 +54,10 @@ def _sign_in(url: str, user: str, password: str) -> str:
         raise BadInput(f"cannot reach the console at {url}: {error}") from None
     if response.status_code != 200:
         raise BadInput(f"login as {user!r} refused: {response.json().get('detail', response.status_code)}")
-    return response.cookies.get("iiw_session")
+    cookie = response.cookies.get("iiw_session")
+    if cookie is None:
+        raise BadInput(f"the console at {url} accepted the login but set no session cookie")
+    return cookie
 
 
 def stream_recording(

@@ -14,7 +14,7 @@ from pydantic import ValidationError
 from iiw.pipelines.frames import CameraModel, Frame
 from iiw.server.errors import BadInput
 from iiw.server.images import declared_size
-from iiw.server.live.schemas import FrameHeader
+from iiw.server.live.schemas import DepthPart, FrameHeader, ImagePart
 
 MAX_HEADER_BYTES = 64 * 1024
 
@@ -80,7 +80,7 @@ def decode_message(message: bytes, *, camera: CameraModel, index: int) -> tuple[
     header, offset = read_header(message)
     kept: dict[str, bytes] = {}
 
-    def take(part) -> np.ndarray:
+    def take(part: ImagePart | DepthPart) -> np.ndarray:
         nonlocal offset
         # Checked from the header before decoding: a small message can declare an image of gigabytes.
         declared = declared_size(memoryview(message)[offset : offset + part.bytes])

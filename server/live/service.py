@@ -28,6 +28,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from iiw.pipelines.flight import FlightFindings, FlightPipeline, IncrementalFlight, PipelineChoice
 from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.fusion.acis import Cluster
 from iiw.pipelines.fusion.multiview import FusedCrack
 from iiw.pipelines.geometry.structure import TsdfVolume
 from iiw.server.db import transaction
@@ -122,7 +123,7 @@ class LiveSession:
     def _write_findings(
         self,
         session: Session,
-        changes: list[tuple[int | None, FusedCrack]],
+        changes: list[tuple[int | None, FusedCrack | Cluster]],
         *,
         gone: list[int],
         settled: FlightFindings | None = None,
@@ -175,7 +176,7 @@ class LiveSession:
         rows = {self.finding_ids[f.members[0]]: set(f.members) for f in self.flight.findings}
         settled = self.flight.settle()
         unmatched = []
-        changes = []
+        changes: list[tuple[int | None, FusedCrack | Cluster]] = []
         for finding in settled.findings:
             same = next((row for row, members in rows.items() if members == set(finding.members)), None)
             if same is None:
@@ -190,13 +191,14 @@ class LiveSession:
             if not overlap:
                 row = None
             changes.append((row, finding))
-            rows.pop(row, None)
+            if row is not None:
+                del rows[row]
         with transaction(self.factory) as session:
             if changes or rows:
                 self._write_findings(session, changes, gone=list(rows), settled=settled)
             store_rivets(
                 session,
-                run=session.get(ProcessingRun, self.run_id),
+                run=session.get_one(ProcessingRun, self.run_id),
                 rivets=settled.rivets,
                 frame_ids=self.frame_ids,
                 results=self.flight.results,
@@ -237,8 +239,8 @@ class LiveSession:
 
     def _close(self, status: str, *, dropped: int, detail: str | None) -> None:
         with transaction(self.factory) as session:
-            flight = session.get(Flight, self.flight_id)
-            run = session.get(ProcessingRun, self.run_id)
+            flight = session.get_one(Flight, self.flight_id)
+            run = session.get_one(ProcessingRun, self.run_id)
             flight.status = run.status = status
             flight.status_detail = detail
             run.error = detail if status == "failed" else None

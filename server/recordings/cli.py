@@ -33,7 +33,9 @@ def add_recording_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--format", choices=FORMAT_CHOICES, default=AUTO, help=f"its format (default {AUTO}: told from the path)"
     )
-    parser.add_argument("--intrinsics", type=parse_intrinsics, metavar="FX,FY,CX,CY", help="camera intrinsics in pixels")
+    parser.add_argument(
+        "--intrinsics", type=parse_intrinsics, metavar="FX,FY,CX,CY", help="camera intrinsics in pixels"
+    )
     group = parser.add_argument_group("file recordings (ROS bags, RealSense, stereo, video)")
     group.add_argument("--colour-topic", help="ROS colour image topic (default: the only one, or the ACIS one)")
     group.add_argument("--depth-topic", help="ROS depth image topic, registered to colour (aligned_depth_to_color)")

@@ -47,8 +47,10 @@ def compare_runs(
     for run in (base_run, other_run):
         if run.status != "complete":
             raise BadInput(f"run {run.number} of flight {flight.name!r} is {run.status}; only complete runs compare")
-    before = list_findings(session, flight_id=flight.id, run=base, sort="id")
-    after = list_findings(session, flight_id=flight.id, run=other, sort="id")
+    # Every finding of both runs, weak ones too: a comparison shows what a change of chain or detector did, and a
+    # finding that drops below the reporting threshold in one run is not "lost" from the other.
+    before = list_findings(session, flight_id=flight.id, run=base, sort="id", include_weak=True)
+    after = list_findings(session, flight_id=flight.id, run=other, sort="id", include_weak=True)
     matched = match_by_position(before, after, gate_m=gate)
     paired_before = {id(p.base) for p in matched}
     paired_after = {id(p.other) for p in matched}

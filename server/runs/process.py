@@ -89,7 +89,7 @@ def execute_run(
     executor = executor or InProcessExecutor(FrameStorage(str(data_dir)))
     try:
         with factory() as session:
-            flight = session.get(Flight, started.flight_id)
+            flight = session.get_one(Flight, started.flight_id)
             camera = camera_model(flight.camera)
             frames = list(flight.frames)
         results = []
@@ -97,11 +97,11 @@ def execute_run(
         for done, result in enumerate(processed, start=1):
             results.append(result)
             with transaction(factory) as session:
-                session.get(ProcessingRun, started.run_id).frames_done = done
+                session.get_one(ProcessingRun, started.run_id).frames_done = done
             if progress is not None:
                 progress(done, len(frames))
         with transaction(factory) as session:
-            run = session.get(ProcessingRun, started.run_id)
+            run = session.get_one(ProcessingRun, started.run_id)
             store_results(
                 session,
                 run=run,
@@ -125,7 +125,7 @@ def _mark_failed(factory: sessionmaker[Session], *, run_id: int, error: BaseExce
     else:
         message = f"internal error ({type(error).__name__})"
     with transaction(factory) as session:
-        run = session.get(ProcessingRun, run_id)
+        run = session.get_one(ProcessingRun, run_id)
         run.status, run.error, run.completed_at = "failed", message, utcnow()
 
 

@@ -68,12 +68,12 @@ def start(
     )
     factory = request.app.state.session_factory
     with _starting:  # the count and the start together, so that parallel requests cannot both pass the cap
-        going = session.scalar(
+        going = session.execute(
             select(func.count())
             .select_from(ProcessingRun)
             .where(ProcessingRun.flight_id == flight.id, ProcessingRun.status == "running")
             .execution_options(populate_existing=True)
-        )
+        ).scalar_one()
         if going >= settings.max_runs_per_flight:
             raise TooBusy(
                 f"flight {flight.id} already has {going} run(s) going, the most at once (IIW_MAX_RUNS_PER_FLIGHT); "

@@ -306,6 +306,12 @@ def _scene_scale(content: SceneContent) -> float:
     return diagonal if diagonal > 0 else 1.0
 
 
+def _xyz(vector: np.ndarray) -> tuple[float, float, float]:
+    """A (3,) array as the plain (x, y, z) floats viser's camera and up-direction setters take."""
+    x, y, z = (float(v) for v in vector)
+    return x, y, z
+
+
 def _aim_initial_camera(server: viser.ViserServer, content: SceneContent) -> np.ndarray:
     """Look at the structure from behind the recording cameras, with image-up as up, as the inspector saw it.
 
@@ -317,9 +323,9 @@ def _aim_initial_camera(server: viser.ViserServer, content: SceneContent) -> np.
     up = -content.camera_to_world[:, :3, 1].mean(axis=0)
     if np.linalg.norm(up) > 1e-6:
         up = up / np.linalg.norm(up)
-        server.scene.set_up_direction(tuple(float(v) for v in up))
-    server.initial_camera.look_at = tuple(float(v) for v in target)
-    server.initial_camera.position = tuple(float(v) for v in target + 1.3 * (mean_camera - target))
+        server.scene.set_up_direction(_xyz(up))
+    server.initial_camera.look_at = _xyz(target)
+    server.initial_camera.position = _xyz(target + 1.3 * (mean_camera - target))
     towards_eye = mean_camera - target
     length = np.linalg.norm(towards_eye)
     return towards_eye / length if length > 1e-9 else np.array([0.0, 0.0, 1.0])

@@ -7,7 +7,9 @@ from pydantic import BaseModel, Field
 
 class SceneOut(BaseModel):
     url: str = Field(description="The scene's viewer, served and proxied by this app (same origin).")
-    port: int = Field(description="Port of the flight's own viser server (on loopback; it admits only this app's proxy).")
+    port: int = Field(
+        description="Port of the flight's own viser server (on loopback; it admits only this app's proxy)."
+    )
 
 
 class PickedOut(BaseModel):

@@ -29,7 +29,7 @@ class DetectorTally:
 
 def target_kind(verdicts: Iterable[SecondOpinionVerdict]) -> str:
     """The class the opinion asks about, as its verdicts recorded it."""
-    return next((v.evidence.get("target_kind") for v in verdicts if v.evidence.get("target_kind")), DEFAULT_TARGET_KIND)
+    return next((v.evidence["target_kind"] for v in verdicts if v.evidence.get("target_kind")), DEFAULT_TARGET_KIND)
 
 
 def tally(verdicts: Iterable[SecondOpinionVerdict], *, kind: str) -> list[DetectorTally]:

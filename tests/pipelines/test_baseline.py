@@ -324,3 +324,51 @@ def test_real_road_cracks_crackforest_pixel_precision_and_recall():
         score.add(predicted, expected, tolerance_px=2)
     assert score.precision >= 0.65, score
     assert score.recall >= 0.6, score
+
+
+def _rivet_row(shape, *, row: int, first: int, pitch: int, radius: float, count: int, shade: float) -> np.ndarray:
+    """(H, W) float32 surface with a row of `count` rivet heads `pitch` px apart from x = `first` on `row`: a head
+    25 grey levels brighter than the paint, its rim darker by `shade` on the side away from a light at the lower
+    right (a crescent of a little over half the circle, 2 px wide), as a rivet looks from about 0.5 m."""
+    surface = _surface(shape)
+    rows, columns = np.mgrid[: shape[0], : shape[1]]
+    for k in range(count):
+        centre_x = first + k * pitch
+        distance = np.hypot(columns - centre_x, rows - row)
+        angle = np.arctan2(rows - row, columns - centre_x)
+        surface[distance <= radius - 1] += 25.0
+        surface[(np.abs(distance - radius) <= 1.0) & (np.cos(angle - np.radians(225)) > -0.3)] -= shade
+    return surface
+
+
+RIVETS = {"row": 100, "first": 20, "pitch": 23, "radius": 4.0, "count": 13, "shade": 45.0}
+
+
+def test_a_row_of_rivets_with_shaded_rims_gives_no_crack():
+    image = _to_uint8(_rivet_row((240, 320), **RIVETS))
+    assert _detect(image) == []
+    # The rims are dark arcs a crack detector sees: only the rim and round-spot tests remove them.
+    assert len(_detect(image, max_rim_radius_px=0.0, max_on_rivets_fraction=1.0)) >= RIVETS["count"] // 3
+
+
+def test_a_radial_crack_from_one_of_those_rivets_is_still_found():
+    surface = _rivet_row((240, 320), **RIVETS)
+    # From the rim of the sixth rivet (centre x = 135), outwards and away from the row.
+    crack = _drawn_line(surface.shape, (138, 103), (160, 140), 2)
+    detections = _detect(_to_uint8(_darken(surface, crack, 50.0)))
+    assert len(detections) == 1
+    # The crack's box, which may take in the rim it starts from (up to the rivet's diameter up and left).
+    x0, y0, x1, y1 = detections[0].bbox
+    cx0, cy0, cx1, cy1 = _box_of(crack)
+    assert abs(x1 - cx1) <= 2 and abs(y1 - cy1) <= 2
+    assert cx0 - 2 * RIVETS["radius"] - 1 <= x0 <= cx0 + 1 and cy0 - 2 * RIVETS["radius"] - 1 <= y0 <= cy0 + 1
+
+
+def test_a_crack_curving_round_no_rivet_is_not_taken_for_a_rim():
+    surface = _surface()
+    # A quarter circle of 40 px radius: it fits a circle, but one far larger than a rivet's rim.
+    arc = np.zeros(surface.shape, dtype=np.uint8)
+    cv2.ellipse(arc, (120, 160), (40, 40), 0.0, 270, 360, 1, 2)
+    detections = _detect(_to_uint8(_darken(surface, arc.astype(bool), 50.0)))
+    assert len(detections) == 1
+    assert np.allclose(detections[0].bbox, _box_of(arc.astype(bool)), atol=2)

@@ -168,7 +168,9 @@ def test_features_by_hand():
     features = dict(
         zip(
             FEATURE_NAMES,
-            evidence_features(evidence, members=members, position=np.array([0.0, 0.0, 1.0]), length_m=0.12),
+            evidence_features(
+                evidence, members=members, position=np.array([0.0, 0.0, 1.0]), length_m=0.12, flight_range_m=0.5
+            ),
             strict=True,
         )
     )
@@ -184,6 +186,11 @@ def test_features_by_hand():
     assert features["log_width_mm"] == pytest.approx(np.log(6.0))
     assert features["orientation_spread"] == pytest.approx(2 / 3)
     assert features["log_length_mm"] == pytest.approx(np.log(121.0))
+    assert features["log_length_mm_squared"] == pytest.approx(np.log(121.0) ** 2)
+    # Widths 4, 5, 7 mm, each seen at 1 m: 4, 5, 7 mrad (median 5).
+    assert features["log_width_mrad"] == pytest.approx(np.log(6.0))
+    assert features["log_width_mrad_squared"] == pytest.approx(np.log(6.0) ** 2)
+    assert features["log_relative_range"] == pytest.approx(np.log(2.0))  # seen at 1 m, the flight at 0.5 m
 
 
 def _model(weights, bias=0.0) -> CalibrationModel:

@@ -30,6 +30,7 @@ FORMAT_OF_LAYOUT = {
 SUFFIX = {"ros1": ".bag", "realsense-bag": ".bag", "realsense-db3": ".db3", "video": ".mp4"}
 
 
+@pytest.mark.slow
 def test_every_layout_is_read_back_as_its_own_format(tmp_path):
     assert set(LAYOUTS) == set(FORMAT_OF_LAYOUT)
     flight = generate_flight(trajectory="line", seed=0, frames=2, options=RenderOptions(stereo_baseline_m=0.1))

@@ -195,6 +195,7 @@ def test_bad_knobs_raise_parameter_error(build):
         build()
 
 
+@pytest.mark.slow
 def test_sample_flight_command_randomises_from_its_seed(tmp_path, capsys):
     import json
 

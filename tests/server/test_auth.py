@@ -105,7 +105,9 @@ def test_roles_are_ordered_and_checked_per_route(migrated_settings):
         assert "password" not in made.text and "argon2" not in made.text
         assert {u["name"]: u["role"] for u in admin.get("/api/users").json()}["ines"] == "inspector"
         assert (
-            admin.post("/api/users", json={"name": "ines", "role": "viewer", "password": "long enough, surely"}).status_code
+            admin.post(
+                "/api/users", json={"name": "ines", "role": "viewer", "password": "long enough, surely"}
+            ).status_code
             == 409
         )
 

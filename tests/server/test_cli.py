@@ -113,6 +113,7 @@ def _bad_pose_line(recording: Path) -> None:
     ],
     ids=["missing-path", "empty-folder", "corrupt-png", "bad-pose-line"],
 )
+@pytest.mark.slow
 def test_bad_recordings_fail_with_one_line_and_leave_no_flight(tmp_path, sample_recording, damage, expected):
     url = f"sqlite:///{tmp_path / 'iiw.sqlite3'}"
     upgrade(url)
@@ -175,6 +176,7 @@ def test_detect_corrupt_image(tmp_path):
     assert "broken.png" in result.stderr and len(result.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_serve_refuses_a_database_behind_head(tmp_path):
     url = f"sqlite:///{tmp_path / 'external.sqlite3'}"
     make_engine(url).connect().close()

@@ -43,7 +43,8 @@ def inspector(console):
 
 
 def findings_of(client, flight_id, **params):
-    return client.get(f"/api/flights/{flight_id}/findings", params=params).json()
+    """Every finding the queue lists, the weak-evidence ones too."""
+    return client.get(f"/api/flights/{flight_id}/findings", params={"all": "true", **params}).json()
 
 
 def test_a_review_changes_status_bumps_the_version_and_is_in_the_history(console, inspector):
@@ -224,6 +225,7 @@ def test_a_finding_shows_its_frames_spread_detector_and_crops(console, inspector
         assert crop.shape[:2] == expected
 
 
+@pytest.mark.slow
 def test_a_second_opinion_runs_every_detector_on_every_frame_that_saw_it(console, inspector):
     _, flight_id = console
     finding = max(findings_of(inspector, flight_id), key=lambda f: f["confidence"])
@@ -249,6 +251,7 @@ def test_a_second_opinion_runs_every_detector_on_every_frame_that_saw_it(console
     assert [o["id"] for o in inspector.get(f"/api/findings/{finding['id']}/second-opinions").json()] == [opinion["id"]]
 
 
+@pytest.mark.slow
 def test_a_second_opinion_on_a_region_uses_the_frames_that_saw_it(console, inspector):
     _, flight_id = console
     finding = max(findings_of(inspector, flight_id), key=lambda f: f["observations"])
@@ -372,6 +375,7 @@ def test_findings_are_matched_across_flights_of_one_structure(console, inspector
             assert match["growth_mm"] == pytest.approx(5.0)
 
 
+@pytest.mark.slow
 def test_a_second_opinion_on_a_rivet_looks_where_the_rivet_was_seen(console, inspector):
     settings, flight_id = console
     finding = max(findings_of(inspector, flight_id), key=lambda f: f["confidence"])

@@ -55,6 +55,7 @@ def settings(tmp_path_factory, module_database_url):
     return Settings(data_dir=tmp_path_factory.mktemp("domain") / "data", database_url=module_database_url)
 
 
+@pytest.mark.slow
 def test_the_sample_flight_is_in_domain(settings, sample_recording):
     flight_id = ingest_into(settings, sample_recording)
     with api_client(settings, role="viewer") as viewer:
@@ -65,6 +66,7 @@ def test_the_sample_flight_is_in_domain(settings, sample_recording):
 
 
 @pytest.mark.skipif(not FR1_DESK.is_dir(), reason=f"shared data set {FR1_DESK.name} is not here")
+@pytest.mark.slow
 def test_an_office_recording_is_out_of_domain_and_its_report_says_so(settings):
     flight_id = ingest_into(settings, FR1_DESK)
     with api_client(settings, role="viewer") as viewer:

@@ -9,6 +9,7 @@ import re
 import pytest
 from sqlalchemy import select
 
+from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
 from iiw.server.db import make_engine, session_factory, transaction, upgrade
 from iiw.server.models import Finding
 from iiw.server.reviews.service import DISPOSITIONS
@@ -39,12 +40,14 @@ THUMBNAILS = """() => [...document.querySelectorAll('#evidence-strip .evidence-f
 # The line's drawn bounding box matches the API's pixels scaled onto the thumbnail within this (the stroke's
 # rounding and sub-pixel layout).
 DRAWN_TOLERANCE_PX = 1.5
+REPORT_THRESHOLD = DEFAULT_LOCALIZATION.report_threshold  # the sample flight's run keeps the default
 
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory, sample_recording, database_backend):
-    """(settings, flight_id, weak ids): the sample flight, its two least confident findings made weak evidence
-    (calibrated confidence 0.3 and 0.2, below the default reporting threshold of 0.5)."""
+    """(settings, flight_id, weak ids): the sample flight with its two least confident findings made weak evidence
+    (calibrated confidence 0.2 and 0.3); weak ids: every finding below the default reporting threshold, least
+    confident first."""
     from iiw.server.config import Settings
 
     if database_backend != "sqlite":
@@ -58,9 +61,9 @@ def console(tmp_path_factory, sample_recording, database_backend):
     with transaction(session_factory(engine)) as session:
         rows = session.scalars(select(Finding).where(Finding.flight_id == flight_id))
         findings = sorted(rows, key=lambda f: (f.confidence, f.id))
-        weak = [f.id for f in findings[:2]]
         for finding, confidence in zip(findings[:2], (0.2, 0.3), strict=True):
             finding.confidence = confidence
+        weak = [f.id for f in findings if f.confidence < REPORT_THRESHOLD]
     engine.dispose()
     return settings, flight_id, weak
 
@@ -80,7 +83,7 @@ def test_the_queue_hides_weak_evidence_until_asked_and_the_strip_shows_every_fra
         by_id = {f["id"]: f for f in every}
         most_confident_first = [f["id"] for f in sorted(every, key=lambda f: (-f["confidence"], f["id"]))]
         # Unasked, the queue omits weak evidence but for the weak finding an inspector reviewed.
-        expected_default = [i for i in most_confident_first if i != weak[1]]
+        expected_default = [i for i in most_confident_first if i not in weak[1:]]
 
         page = browser.new_page(role="inspector", viewport={"width": 1600, "height": 1300})
         page.goto(f"{live.url}/flights/{flight_id}")
@@ -104,11 +107,11 @@ def test_the_queue_hides_weak_evidence_until_asked_and_the_strip_shows_every_fra
         )
         assert page.evaluate(ROW_IDS) == most_confident_first
         weak_rows = page.locator("#findings tbody tr.weak")
-        assert sorted(int(weak_rows.nth(i).get_attribute("data-finding-id")) for i in range(2)) == sorted(weak)
-        assert weak_rows.count() == 2
+        assert sorted(int(weak_rows.nth(i).get_attribute("data-finding-id")) for i in range(len(weak))) == sorted(weak)
+        assert weak_rows.count() == len(weak)
         labels = page.locator("#findings tbody .weak-label")
-        assert [labels.nth(i).text_content() for i in range(labels.count())] == ["weak evidence"] * 2
-        assert all(weak_rows.nth(i).locator(".weak-label").count() == 1 for i in range(2))
+        assert [labels.nth(i).text_content() for i in range(labels.count())] == ["weak evidence"] * len(weak)
+        assert all(weak_rows.nth(i).locator(".weak-label").count() == 1 for i in range(len(weak)))
 
         # The finding that most frames missed: its strip has detected and missed thumbnails both, when it has any.
         chosen = max(every, key=lambda f: (len(f["evidence"]["missed"]), f["evidence"]["frames_in_view"]))

@@ -132,9 +132,7 @@ def test_weak_findings_are_listed_on_request_and_a_reviewed_one_keeps_its_review
     assert next(f for f in with_weak if f["id"] == weak)["weak_evidence"] is True
 
     version = next(f for f in every if f["id"] == weak)["version"]
-    response = inspector.patch(
-        f"/api/findings/{weak}/review", json={"version": version, "disposition": "false_alarm"}
-    )
+    response = inspector.patch(f"/api/findings/{weak}/review", json={"version": version, "disposition": "false_alarm"})
     assert response.status_code == 200, response.text
     shown = inspector.get(f"/api/flights/{flight_id}/findings", params={"sort": "id"}).json()
     assert [f["id"] for f in shown] == ids

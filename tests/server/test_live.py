@@ -178,7 +178,7 @@ def test_live_findings_show_in_the_console_and_the_3d_scene_as_frames_commit(sho
             first = json.loads(socket.receive_text())
             assert first["type"] == "processed" and first["findings"]
             # The console's findings of the live flight are the ones just committed.
-            listed = client.get(f"/api/flights/{flight_id}/findings").json()
+            listed = client.get(f"/api/flights/{flight_id}/findings", params={"all": "true"}).json()
             assert sorted(f["id"] for f in listed) == sorted(f["id"] for f in first["findings"])
             assert client.get(f"/api/flights/{flight_id}/scene").status_code == 200
             scene = client.app.state.scenes.running(flight_id)
@@ -206,6 +206,7 @@ def test_live_findings_show_in_the_console_and_the_3d_scene_as_frames_commit(sho
             assert json.loads(socket.receive_text())["type"] == "complete"
         wait_for(lambda: len(scene.point_cloud.points) > 0, timeout_s=10, what="the structure in the scene")
         with _factory(migrated_settings)() as session:
-            stored = export_json(session, flight=get_flight(session, flight_id))["findings"]
+            # The scene draws every finding, the weak-evidence ones too.
+            stored = export_json(session, flight=get_flight(session, flight_id), include_weak=True)["findings"]
         # (the export rounds positions to 0.01 mm)
         wait_for(lambda: markers_show(stored, atol=1e-5), timeout_s=10, what="the settled findings in the scene")

@@ -32,6 +32,7 @@ def _cracks_in_view(flight, recording):
     return cracks, visible_defects(cracks, camera=recording.camera, camera_to_world=poses)
 
 
+@pytest.mark.slow
 def test_a_stereo_only_recording_ingests_with_findings_on_the_cracks(migrated_settings, tmp_path):
     flight = generate_flight(
         trajectory="line", seed=7, frames=6, options=RenderOptions(stereo_baseline_m=0.095, depth=False)
@@ -157,6 +158,7 @@ def test_scene_draws_crack_lines_and_a_loaded_structure_model(migrated_settings,
         servers.stop_all()
 
 
+@pytest.mark.slow
 def test_cli_writes_a_stereo_only_flight_and_names_a_bad_structure_model(tmp_path):
     from tests.server.test_cli import run_iiw
 

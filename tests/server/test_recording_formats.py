@@ -62,7 +62,7 @@ def _findings(settings, path) -> list[dict]:
     factory = session_factory(make_engine(settings.resolved_database_url))
     flight_id = ingest_recording(factory, recording=open_recording(path), data_dir=settings.data_dir)
     with factory() as session:
-        return export_json(session, flight=get_flight(session, flight_id))["findings"]
+        return export_json(session, flight=get_flight(session, flight_id), include_weak=True)["findings"]
 
 
 @pytest.fixture(scope="module")
@@ -79,6 +79,7 @@ def native_findings(recordings, tmp_path_factory):
 
 
 @pytest.mark.parametrize("layout", FORMATS)
+@pytest.mark.slow
 def test_every_format_gives_the_native_findings_within_5_mm(layout, recordings, native_findings, migrated_settings):
     found = _findings(migrated_settings, recordings[layout])
     assert len(found) == len(native_findings)
@@ -104,12 +105,16 @@ def matched_distances(found: list[dict], reference: list[dict]) -> list[float]:
 
 
 def test_stereo_sequence_gives_the_native_findings_within_50_mm(recordings, native_findings, migrated_settings):
-    """Depth from the stereo matcher instead of the depth sensor: every finding lands within 50 mm."""
+    """Depth from the stereo matcher instead of the depth sensor: every native finding is found again within 50 mm,
+    and a finding away from all of them (a stereo mismatch) is only weak evidence, never reported."""
     found = _findings(migrated_settings, recordings["stereo"])
     assert len(found) >= len(native_findings) - 1
+    ours = np.array([f["position"] for f in found])
     theirs = np.array([f["position"] for f in native_findings])
+    assert max(np.linalg.norm(ours - f["position"], axis=1).min() for f in native_findings) <= 0.05
     for finding in found:
-        assert np.linalg.norm(theirs - finding["position"], axis=1).min() <= 0.05, finding
+        if np.linalg.norm(theirs - finding["position"], axis=1).min() > 0.05:
+            assert finding["weak_evidence"], finding
 
 
 def test_video_gives_detections_on_frames_but_no_3d_findings(recordings, migrated_settings):
@@ -123,7 +128,7 @@ def test_video_gives_detections_on_frames_but_no_3d_findings(recordings, migrate
         assert all(frame.depth_path is None for frame in flight.frames)
         assert sum(len(frame.detections) for frame in flight.frames) > 0
         assert all(d.x is None for frame in flight.frames for d in frame.detections)
-        assert export_json(session, flight=flight)["findings"] == []
+        assert export_json(session, flight=flight, include_weak=True)["findings"] == []
 
 
 @pytest.fixture
@@ -166,6 +171,7 @@ CORRUPT_CASES = {
 
 
 @pytest.mark.parametrize("case", list(CORRUPT_CASES))
+@pytest.mark.slow
 def test_corrupt_recordings_exit_non_zero_with_one_line_and_leave_the_database(
     case, recordings, iiw, migrated_settings, tmp_path
 ):

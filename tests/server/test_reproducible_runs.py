@@ -122,6 +122,7 @@ def _ingest_and_run_again(settings, recording) -> tuple[dict, dict, CameraModel]
         return _run_contents(session, runs[1].id), _run_contents(session, runs[2].id), stored_camera
 
 
+@pytest.mark.slow
 def test_a_distorted_flight_processed_again_finds_exactly_its_ingest(migrated_settings, tmp_path):
     recording = _recording(tmp_path, options=RenderOptions(), distortion=DISTORTION)
     assert recording.camera.distortion == pytest.approx(DISTORTION)
@@ -131,6 +132,7 @@ def test_a_distorted_flight_processed_again_finds_exactly_its_ingest(migrated_se
     assert again == first
 
 
+@pytest.mark.slow
 def test_a_stereo_only_flight_processed_again_finds_exactly_its_ingest(migrated_settings, tmp_path):
     recording = _recording(tmp_path, options=RenderOptions(stereo_baseline_m=0.095, depth=False))
     assert all(f.depth is None and f.right is not None for f in recording.frames())

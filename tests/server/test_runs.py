@@ -115,12 +115,14 @@ def test_a_run_keeps_its_provenance_and_becomes_the_flights_default_findings_onc
         assert detections and all(d.params["min_confidence"] == 0.4 for d in detections)
         # A new run is a candidate: the reported run's findings stay listed by default until it is promoted.
         reported = session.get_one(Flight, flight_id).reported_run
-        assert {f.run.number for f in list_findings(session, flight_id=flight_id)} <= {reported}
+        assert {f.run.number for f in list_findings(session, flight_id=flight_id, include_weak=True)} <= {reported}
         promote_run(session, flight=session.get_one(Flight, flight_id), number=number, actor="lead")
         session.commit()
-        latest = [f for f in list_findings(session, flight_id=flight_id) if f.not_found_again_in is None]
+        latest = [
+            f for f in list_findings(session, flight_id=flight_id, include_weak=True) if f.not_found_again_in is None
+        ]
         assert {f.run_id for f in latest} == {run.id}
-        first = list_findings(session, flight_id=flight_id, run=1)
+        first = list_findings(session, flight_id=flight_id, run=1, include_weak=True)
         assert first and {f.run.number for f in first} == {1}
         assert session.scalar(select(func.count(Finding.id)).where(Finding.flight_id == flight_id)) >= len(first) + len(
             latest
@@ -140,7 +142,7 @@ def test_a_stereo_chain_on_a_mono_flight_is_refused_before_a_run_starts(small_fl
 def test_a_failing_run_is_marked_failed_and_keeps_nothing(small_flight):
     settings, flight_id = small_flight
     with _factory(settings)() as session:
-        before = list_findings(session, flight_id=flight_id)
+        before = list_findings(session, flight_id=flight_id, include_weak=True)
         frame = session.scalars(select(FrameRow).where(FrameRow.flight_id == flight_id).order_by(FrameRow.index)).all()[
             -1
         ]
@@ -158,13 +160,13 @@ def test_a_failing_run_is_marked_failed_and_keeps_nothing(small_flight):
         ).first()
         assert failed.status == "failed" and "stored image is missing" in failed.error
         assert failed.frames_done == 2 and not failed.detections and not failed.findings
-        assert [f.id for f in list_findings(session, flight_id=flight_id)] == [f.id for f in before]
+        assert [f.id for f in list_findings(session, flight_id=flight_id, include_weak=True)] == [f.id for f in before]
 
 
 def test_comparing_runs_matches_findings_by_position(small_flight):
     settings, flight_id = small_flight
     with _factory(settings)() as session:
-        baseline = list_findings(session, flight_id=flight_id, run=1)
+        baseline = list_findings(session, flight_id=flight_id, run=1, include_weak=True)
         # Above the best detection of half the findings: their detections are all dropped (the margin covers the
         # small differences of detecting again on the stored, JPEG-compressed frames).
         best = sorted(max(d.confidence for d in f.detections) for f in baseline)
@@ -172,8 +174,8 @@ def test_comparing_runs_matches_findings_by_position(small_flight):
     strict = _reprocess(settings, flight_id, PipelineChoice(params={"min_confidence": floor}))
     with _factory(settings)() as session:
         flight = session.get(Flight, flight_id)
-        baseline = list_findings(session, flight_id=flight_id, run=1)
-        stricter = list_findings(session, flight_id=flight_id, run=strict)
+        baseline = list_findings(session, flight_id=flight_id, run=1, include_weak=True)
+        stricter = list_findings(session, flight_id=flight_id, run=strict, include_weak=True)
         result = compare_runs(session, flight=flight, base=1, other=strict)
         assert 0 < len(stricter) < len(baseline)
         gate = flight.fusion_gate_m
@@ -220,13 +222,16 @@ def test_the_api_starts_a_run_shows_its_progress_and_compares_it(small_flight):
         listed = client.get(f"/api/flights/{flight_id}/runs").json()
         assert [r["number"] for r in listed] == sorted(r["number"] for r in listed) and listed[0]["number"] == 1
         latest = client.get(f"/api/flights/{flight_id}/findings", params={"run": number}).json()
-        assert len(latest) == done["finding_count"] and done["reported"] is False
-        first = client.get(f"/api/flights/{flight_id}/findings", params={"run": 1}).json()
+        every = client.get(f"/api/flights/{flight_id}/findings", params={"run": number, "all": "true"}).json()
+        assert len(every) == done["finding_count"] and done["reported"] is False
+        assert {f["id"] for f in latest} == {f["id"] for f in every if not f["weak_evidence"]}
+        # A comparison takes every finding of both runs, weak ones included.
+        first = client.get(f"/api/flights/{flight_id}/findings", params={"run": 1, "all": "true"}).json()
         comparison = client.get(f"/api/flights/{flight_id}/runs/compare", params={"base": 1, "other": number})
         assert comparison.status_code == 200, comparison.text
         body = comparison.json()
         assert len(body["matched"]) + len(body["lost"]) == len(first)
-        assert len(body["matched"]) + len(body["gained"]) == len(latest)
+        assert len(body["matched"]) + len(body["gained"]) == len(every)
         assert client.get(f"/api/flights/{flight_id}/runs/99").status_code == 404
         bad = client.post(
             f"/api/flights/{flight_id}/runs", json={"chain": [{"name": "clahe", "params": {"clip_limit": 0}}]}
@@ -302,6 +307,7 @@ def test_cli_process_and_compare(small_flight):
         (("--detector", "baseline", "--param", "nonsense"), "--param expects key=value"),
     ],
 )
+@pytest.mark.slow
 def test_cli_process_errors_are_one_line(small_flight, args, message):
     settings, flight_id = small_flight
     result = _run_iiw("process", str(flight_id), *args, settings=settings)

@@ -16,8 +16,8 @@ pytestmark = browser_tests
 pytest.importorskip("playwright.sync_api")
 
 FRAMES = 6
-# A detector setting that keeps only the highest-contrast cracks: the candidate finds some of run 1's findings again.
-STRICT = {"contrast_threshold": 0.15}
+# Only cracks reaching further than the sample's do: a candidate with it finds none of the findings again.
+BLIND = {"min_length_px": 500.0}
 PATIENT = {"polling": 100, "timeout": 60000}
 SELECTED = "id => document.getElementById('finding-facts').innerText.includes(`F${id} ·`)"
 ROW = "#findings tbody tr[data-finding-id='{}']"
@@ -82,10 +82,47 @@ def _label(disposition: str) -> str:
     return DISPOSITIONS[disposition][0]
 
 
-def _nearest(found: list[dict], among: list[dict]) -> dict[int, dict]:
-    """Each finding of `found` (by id) with the finding of `among` nearest to it in position."""
+def _at_same_place(found: list[dict], among: list[dict]) -> dict[int, dict]:
+    """Each finding of `found` (by id) with the finding of `among` at its position (a run repeated exactly)."""
     where = np.array([f["position"] for f in among])
-    return {f["id"]: among[int(np.argmin(np.linalg.norm(where - f["position"], axis=1)))] for f in found}
+    pairs = {}
+    for finding in found:
+        distance = np.linalg.norm(where - finding["position"], axis=1)
+        assert distance.min() < 1e-9, f"F{finding['id']} has no finding at its place"
+        pairs[finding["id"]] = among[int(np.argmin(distance))]
+    return pairs
+
+
+def _listed_ids(page, ids: list[int]) -> None:
+    """Wait until the queue lists exactly these findings, in this order."""
+    page.wait_for_function(
+        "ids => JSON.stringify([...document.querySelectorAll('#findings tbody tr')]"
+        ".map(r => Number(r.dataset.findingId))) === JSON.stringify(ids)",
+        arg=ids,
+        **PATIENT,
+    )
+
+
+def _promote_in_page(page, number: int) -> str:
+    """Press the candidate's Promote and confirm; what the confirmation said."""
+    candidate = page.locator(f"#runs tbody tr[data-run='{number}']")
+    assert candidate.locator("td.role").inner_text() == "candidate"
+    candidate.locator("button.promote").click()
+    dialog = page.locator("#promote-dialog")
+    dialog.wait_for()
+    said = dialog.inner_text()
+    page.click("#promote-dialog-confirm")
+    page.wait_for_function(
+        "n => document.getElementById('run-message').textContent.startsWith(`Run ${n} is now the reported run`)",
+        arg=number,
+        **PATIENT,
+    )
+    page.wait_for_function(
+        "n => document.querySelector(`#runs tbody tr[data-run='${n}'] td.role`).textContent === 'reported'",
+        arg=number,
+        **PATIENT,
+    )
+    return said
 
 
 def _dispose_in_page(page, finding_id: int, key: str, disposition: str) -> None:
@@ -140,24 +177,21 @@ def test_an_inspectors_run_is_a_candidate_and_they_see_no_promote_or_signoff(run
         page.close()
 
 
-def test_a_lead_promotes_a_candidate_signs_off_and_sees_a_later_change(runs_console, browser):
+def test_a_lead_promotes_candidates_signs_off_and_sees_a_later_change(runs_console, browser):
     settings, recording = runs_console
     flight_id = ingest_into(settings, recording)
-    number = _candidate_run(settings, flight_id, **STRICT)
+    repeat = _candidate_run(settings, flight_id)  # the ingest's pipeline again: the same findings at the same places
+    blind = _candidate_run(settings, flight_id, **BLIND)
     with LiveServer(settings) as live:
         with live.http("inspector") as http:
             old = http.get(f"/api/flights/{flight_id}/findings").json()
-            new = http.get(f"/api/flights/{flight_id}/findings", params={"run": number}).json()
-            counterpart = _nearest(new, old)  # run 1's finding at each of the candidate's (found again)
-            found_again = {f["id"] for f in counterpart.values()}
-            assert len(found_again) == len(new) and 0 < len(new) < len(old) - 2
-            lost = [f for f in old if f["id"] not in found_again]
-            # Every finding found again is reviewed, and all but two of the lost: those two stay unreviewed.
+            repeated = http.get(f"/api/flights/{flight_id}/findings", params={"run": repeat}).json()
+            assert http.get(f"/api/flights/{flight_id}/findings", params={"run": blind, "all": "true"}).json() == []
+            assert len(old) >= 3
             chosen = {f["id"]: ("confirmed_crack", "needs_ndi")[i % 2] for i, f in enumerate(old)}
-            unreviewed = lost[-2:]
-            for finding in old:
-                if finding not in unreviewed:
-                    _review(http, finding, chosen[finding["id"]])
+            unreviewed = old[-2:]
+            for finding in old[:-2]:
+                _review(http, finding, chosen[finding["id"]])
 
         page = _open_flight(live, browser, flight_id, role="lead")
         button = page.locator("#signoff")
@@ -165,35 +199,34 @@ def test_a_lead_promotes_a_candidate_signs_off_and_sees_a_later_change(runs_cons
         assert page.inner_text("#signoff-pending") == "2 findings unreviewed"
         assert page.inner_text("#signoff-state") == "Not signed off"
 
-        candidate = page.locator(f"#runs tbody tr[data-run='{number}']")
-        assert candidate.locator("td.role").inner_text() == "candidate"
-        candidate.locator("button.promote").click()
-        dialog = page.locator("#promote-dialog")
-        dialog.wait_for()
-        said = dialog.inner_text()
+        said = _promote_in_page(page, repeat)
         assert f"reports {len(old)} findings now (run 1)" in said
-        assert f"run {number} reports {len(new)} finding" in said
+        assert f"run {repeat} reports {len(repeated)} findings" in said
         assert "carry over to the matching findings" in said and "not found again" in said
-        page.click("#promote-dialog-confirm")
-        page.wait_for_function(
-            "n => document.querySelectorAll('#findings tbody tr .not-found-label').length === n",
-            arg=len(lost),
-            **PATIENT,
-        )
-        assert page.locator(f"#runs tbody tr[data-run='{number}'] td.role").inner_text() == "reported"
-        assert f"{len(new)} reviews carried over, {len(lost)} not found again" in page.inner_text("#run-message")
-        for finding in new:  # the promoted run's findings, with the reviews of the findings they found again
+        assert f"{len(old) - 2} reviews carried over, 0 not found again" in page.inner_text("#run-message")
+        _listed_ids(page, [f["id"] for f in repeated])
+        counterpart = _at_same_place(repeated, old)
+        for finding in repeated:  # each has the review of run 1's finding at its place, or none as that had none
+            expected = chosen[counterpart[finding["id"]]["id"]]
+            reviewed = counterpart[finding["id"]] not in unreviewed
             cell = page.locator(f"{ROW.format(finding['id'])} .disposition").inner_text()
-            assert cell == _label(chosen[counterpart[finding["id"]]["id"]])
-        for finding in lost:
+            assert cell == (_label(expected) if reviewed else "–")
+        assert page.locator("#findings .not-found-label").count() == 0
+        assert button.is_disabled() and page.inner_text("#signoff-pending") == "2 findings unreviewed"
+
+        _promote_in_page(page, blind)  # finds nothing: every listed finding stays, not found again
+        _listed_ids(page, [f["id"] for f in repeated])
+        for finding in repeated:
             label = page.locator(f"{ROW.format(finding['id'])} .not-found-label").inner_text()
-            assert label.lower() == f"not found again in run {number}"
-        page.locator(ROW.format(lost[0]["id"])).click()
-        page.wait_for_function(SELECTED, arg=lost[0]["id"], **PATIENT)
-        assert f"not found again in run {number}" in page.inner_text("#finding-facts")
+            assert label.lower() == f"not found again in run {blind}"
+        first = repeated[0]["id"]
+        page.locator(ROW.format(first)).click()
+        page.wait_for_function(SELECTED, arg=first, **PATIENT)
+        assert f"{repeat}; not found again in run {blind}" in page.inner_text("#finding-facts")
 
         assert button.is_disabled() and page.inner_text("#signoff-pending") == "2 findings unreviewed"
-        for finding in unreviewed:
+        pending = [f for f in repeated if counterpart[f["id"]] in unreviewed]
+        for finding in pending:
             _dispose_in_page(page, finding["id"], "6", "false_alarm")
         page.wait_for_function("() => !document.getElementById('signoff').disabled", **PATIENT)
         assert page.locator("#signoff-pending").is_hidden()
@@ -202,20 +235,20 @@ def test_a_lead_promotes_a_candidate_signs_off_and_sees_a_later_change(runs_cons
         page.locator("#signoff-dialog").wait_for()
         statement = page.locator("#signoff-statement")
         assert statement.input_value().startswith("Inspection reviewed")
-        statement.fill("Reviewed on the console; the two cracks not found again were checked on the photos.")
+        statement.fill("Reviewed on the console; the findings not found again were checked on the photos.")
         page.click("#signoff-dialog-confirm")
         page.wait_for_function(
             "() => document.getElementById('signoff-state').textContent.startsWith('Signed off by')", **PATIENT
         )
         state = page.inner_text("#signoff-state")
-        assert re.fullmatch(rf"Signed off by {account_name('lead')} at .+ for run {number}", state), state
+        assert re.fullmatch(rf"Signed off by {account_name('lead')} at .+ for run {blind}", state), state
         assert page.locator("#signoff-changed").is_hidden()
         with live.http("lead") as http:
             (signed,) = http.get(f"/api/flights/{flight_id}/signoffs").json()
-        assert signed["statement"].startswith("Reviewed on the console") and signed["run"] == number
+        assert signed["statement"].startswith("Reviewed on the console") and signed["run"] == blind
         assert signed["changed"] is False
 
-        _dispose_in_page(page, unreviewed[0]["id"], "1", "confirmed_crack")
+        _dispose_in_page(page, pending[0]["id"], "1", "confirmed_crack")  # a review after the sign-off
         banner = page.locator("#signoff-changed")
         banner.wait_for(state="visible")
         assert "changed since sign-off" in banner.inner_text().lower()

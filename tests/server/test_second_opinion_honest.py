@@ -72,6 +72,7 @@ def console(tmp_path_factory, sample_recording, module_database_url):
     return settings, ingest_into(settings, sample_recording)
 
 
+@pytest.mark.slow
 def test_an_opinion_counts_only_crack_hits_and_shows_each_detectors_reliability(console):
     settings, flight_id = console
     with api_client(settings, role="inspector") as inspector:

@@ -49,6 +49,7 @@ def test_notes_and_user_names_land_in_the_report_as_text(own_flight):
 
 
 @pytest.mark.parametrize("path", ["report.csv", "report.json", "report.pdf", "findings.csv", "findings.json"])
+@pytest.mark.slow
 def test_any_flight_name_survives_as_a_download_name(own_flight, path):
     settings, flight_id = own_flight
     name = 'A320 — wing "left"\r\nX-Injected: yes'
@@ -63,6 +64,7 @@ def test_any_flight_name_survives_as_a_download_name(own_flight, path):
         assert unquote(encoded) == f'A320 — wing "left"X-Injected: yes-{path}'  # control characters dropped
 
 
+@pytest.mark.slow
 def test_a_flight_named_like_another_flights_id_does_not_hide_it(own_flight, sample_recording):
     settings, first = own_flight
     second = ingest_into(settings, sample_recording)

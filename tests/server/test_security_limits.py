@@ -111,15 +111,31 @@ def test_message_rates_are_capped():
 
 
 def test_a_scene_viewer_flooding_the_proxy_is_disconnected(ingested):
+    import msgspec
     import viser
+    from viser._messages import ViewerCameraMessage
 
     settings, flight_id = ingested
     flooded = settings.model_copy(update={"scene_max_messages_per_s": 5.0})
     with api_client(flooded, role="viewer") as client:
         with pytest.raises(WebSocketDisconnect) as closed:
             with client.websocket_connect(f"/scene/{flight_id}", subprotocols=[f"viser-v{viser.__version__}"]) as ws:
+                # A well-formed camera update, as a browser sends while the view is dragged: the proxy must cut
+                # the connection for its rate alone.
+                camera = ViewerCameraMessage(
+                    wxyz=(1.0, 0.0, 0.0, 0.0),
+                    position=(0.0, 0.0, 1.0),
+                    fov=1.0,
+                    near=0.01,
+                    far=100.0,
+                    image_height=480,
+                    image_width=640,
+                    look_at=(0.0, 0.0, 0.0),
+                    up_direction=(0.0, 0.0, 1.0),
+                )
+                update = msgspec.msgpack.encode(camera.as_serializable_dict())
                 for _ in range(200):
-                    ws.send_bytes(b"\x00")
+                    ws.send_bytes(update)
                 while True:
                     ws.receive_bytes()
         assert closed.value.code == 4429

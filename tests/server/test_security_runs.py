@@ -77,7 +77,8 @@ def test_an_inspectors_run_is_a_candidate_until_a_lead_promotes_it_and_sign_off_
             "run": None,
             "previous": 1,
             "carried": 0,
-            "not_found_again": len(reviewed),
+            # Every finding of run 1 is not found again, the weak ones nobody listed or reviewed included.
+            "not_found_again": len(_findings(lead, flight_id, run=1, all=True)),
         }
         # Run 2 found nothing: run 1's findings stay listed as not found again, with their reviews.
         after = _findings(lead, flight_id, sort="id")

@@ -100,6 +100,7 @@ def flight_count(settings: Settings) -> int:
 
 
 @pytest.mark.parametrize("packing", ["zip", "tar.gz"])
+@pytest.mark.slow
 def test_an_uploaded_archive_becomes_a_flight_with_every_frame(migrated_settings, small_recording, packing):
     body = zip_of(small_recording) if packing == "zip" else tar_of(small_recording)
     with api_client(migrated_settings) as client:
@@ -226,7 +227,7 @@ def test_a_hostile_archive_is_refused_with_one_clear_message(hostile_client, hos
 
 def test_a_body_over_the_size_limit_is_refused_before_it_is_read(hostile_client, hostile_settings):
     response = post(hostile_client, bytes(UPLOAD_LIMIT + 1))
-    assert response.status_code == 413 and "the limit is" in response.json()["detail"], response.text
+    assert response.status_code == 413 and "IIW_UPLOAD_MAX_BYTES" in response.json()["detail"], response.text
     assert leftovers(hostile_settings) == []
 
 
@@ -258,7 +259,7 @@ def test_a_chunked_body_is_counted_as_it_arrives(hostile_client, hostile_setting
     response = hostile_client.post(
         "/api/uploads", content=chunks(), headers={"Content-Type": "application/octet-stream"}
     )
-    assert response.status_code == 413 and "passed the limit" in response.json()["detail"], response.text
+    assert response.status_code == 413 and "IIW_UPLOAD_MAX_BYTES" in response.json()["detail"], response.text
     assert leftovers(hostile_settings) == []
 
 

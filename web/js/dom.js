@@ -26,6 +26,7 @@ export const fmt = {
       dateStyle: "medium",
       timeStyle: "short",
     }),
+  count: (n, word) => `${n} ${word}${n === 1 ? "" : "s"}`,
 };
 
 export const chip = (status) => el("span", { class: `chip status-${status.replace(/[^a-z-]/gi, "")}` }, status);

@@ -9,7 +9,7 @@
 
 import { api } from "./api.js";
 import { confirmDialog } from "./confirm-dialog.js";
-import { byId, el } from "./dom.js";
+import { byId, el, fmt } from "./dom.js";
 import { emit, on } from "./events.js";
 import { filterLabel } from "./filter-chain.js";
 import { atLeast } from "./user.js";
@@ -36,7 +36,7 @@ function runMessage(message, isError) {
   line.hidden = false;
 }
 
-const plural = (n, word) => `${n} ${word}${n === 1 ? "" : "s"}`;
+const plural = fmt.count;
 
 async function saveDefault(flight, chain) {
   try {

@@ -12,7 +12,7 @@ import { atLeast } from "./user.js";
 
 const STATEMENT = "Inspection reviewed and the findings' dispositions accepted.";
 
-const plural = (n, word) => `${n} ${word}${n === 1 ? "" : "s"}`;
+const plural = fmt.count;
 
 export async function showSignoff(flight, me) {
   const signoff = { flight, lead: atLeast(me, "lead"), findings: [], asked: 0 };

@@ -94,7 +94,7 @@ def train(
     b1 = np.zeros(hidden)
     w2 = rng.normal(0.0, 1.0 / np.sqrt(hidden), hidden)
     b2 = 0.0
-    velocity = [np.zeros_like(w1), np.zeros_like(b1), np.zeros_like(w2), 0.0]
+    velocity_w1, velocity_b1, velocity_w2, velocity_b2 = np.zeros_like(w1), np.zeros_like(b1), np.zeros_like(w2), 0.0
     for _ in range(epochs):
         h = _sigmoid(z @ w1 + b1)
         p = _sigmoid(h @ w2 + b2)
@@ -105,12 +105,14 @@ def train(
         delta_hidden = np.outer(delta_out, w2) * h * (1.0 - h)
         grad_w1 = z.T @ delta_hidden
         grad_b1 = delta_hidden.sum(axis=0)
-        for i, grad in enumerate((grad_w1, grad_b1, grad_w2, grad_b2)):
-            velocity[i] = momentum * velocity[i] - learning_rate * grad
-        w1 = w1 + velocity[0]
-        b1 = b1 + velocity[1]
-        w2 = w2 + velocity[2]
-        b2 = b2 + velocity[3]
+        velocity_w1 = momentum * velocity_w1 - learning_rate * grad_w1
+        velocity_b1 = momentum * velocity_b1 - learning_rate * grad_b1
+        velocity_w2 = momentum * velocity_w2 - learning_rate * grad_w2
+        velocity_b2 = momentum * velocity_b2 - learning_rate * grad_b2
+        w1 = w1 + velocity_w1
+        b1 = b1 + velocity_b1
+        w2 = w2 + velocity_w2
+        b2 = b2 + velocity_b2
     return Net(tuple(features), w1, b1, w2, float(b2), mean, scale)
 
 

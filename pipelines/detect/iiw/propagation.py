@@ -39,7 +39,7 @@ def link_to_coarser(
         return links
     height, width = fine_labels.shape
     limit = np.radians(max_angle_deg)
-    pixel_ids, seen = [], []
+    pixel_parts, seen_parts = [], []
     for dy in range(-radius, radius + 1):
         for dx in range(-radius, radius + 1):
             cy, cx = ys + dy, xs + dx
@@ -49,9 +49,9 @@ def link_to_coarser(
             ok = (label > 0) & (
                 angle_difference(fine_angle[ys[pixel], xs[pixel]], coarse_angle[cy[inside], cx[inside]]) < limit
             )
-            pixel_ids.append(pixel[ok])
-            seen.append(label[ok])
-    pixel_ids, seen = np.concatenate(pixel_ids), np.concatenate(seen).astype(np.int64)
+            pixel_parts.append(pixel[ok])
+            seen_parts.append(label[ok])
+    pixel_ids, seen = np.concatenate(pixel_parts), np.concatenate(seen_parts).astype(np.int64)
     if len(seen) == 0:
         return links
     coarse_total = int(coarse_labels.max()) + 1

@@ -54,7 +54,7 @@ class WaveletScale:
 
 def wavelet_transform(grey: np.ndarray, *, levels: int = len(SCALES)) -> list[WaveletScale]:
     """The dyadic wavelet transform of an (H, W) float32 grey image at scales 1, 2, ..., 2^(levels - 1)."""
-    smoothed = np.ascontiguousarray(grey, dtype=np.float32)
+    smoothed: np.ndarray = np.ascontiguousarray(grey, dtype=np.float32)
     identity = np.array([1.0], dtype=np.float32)
     out = []
     for level in range(levels):
@@ -131,7 +131,7 @@ def link_edges(points: np.ndarray, angle: np.ndarray, *, max_angle_deg: float) -
         return np.zeros(points.shape, dtype=np.int32), 0
     index[points] = np.arange(count)
     limit = np.radians(max_angle_deg)
-    sources, targets = [], []
+    source_parts, target_parts = [], []
     for dy, dx in _HALF_NEIGHBOURHOOD:
         y0, y1 = 0, height - dy
         x0, x1 = max(0, -dx), width - max(0, dx)
@@ -140,9 +140,9 @@ def link_edges(points: np.ndarray, angle: np.ndarray, *, max_angle_deg: float) -
         both = points[here] & points[there]
         turn = angle_difference(angle[here][both], angle[there][both])
         close = turn < limit
-        sources.append(index[here][both][close])
-        targets.append(index[there][both][close])
-    sources, targets = np.concatenate(sources), np.concatenate(targets)
+        source_parts.append(index[here][both][close])
+        target_parts.append(index[there][both][close])
+    sources, targets = np.concatenate(source_parts), np.concatenate(target_parts)
     graph = coo_matrix((np.ones(len(sources), dtype=np.int8), (sources, targets)), shape=(count, count))
     group_count, groups = connected_components(graph, directed=False)
     labels = np.zeros(points.shape, dtype=np.int32)
