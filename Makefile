@@ -51,6 +51,7 @@ lint: bootstrap | $(TYPECHECK_TREE)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
+	$(BIN)/python benchmarks/render_results.py --check
 
 clean:
 	rm -rf iiw-data .pytest_cache build

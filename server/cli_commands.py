@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from iiw.server.cli_support import open_database, progress_bar
+from iiw.server.cli_support import open_database, progress_bar, run_summary
 from iiw.server.config import Settings, get_settings
 from iiw.server.errors import BadInput
 
@@ -25,11 +25,7 @@ def _report_flight(factory, flight_id: int) -> None:
     with factory() as session:
         flight = get_flight(session, flight_id)
         run = flight.runs[-1]
-        print(
-            f"{flight.name}: {flight.frame_count} frames, {len(run.detections)} detections, "
-            f"{len(run.findings)} findings",
-            file=sys.stderr,
-        )
+        print(f"{flight.name}: {flight.frame_count} frames, {run_summary(run)}", file=sys.stderr)
 
 
 def sample_flight(args: argparse.Namespace) -> int:

@@ -16,6 +16,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from sqlalchemy.orm import Session, sessionmaker
 
 from iiw.server.config import Settings, get_settings
+from iiw.server.models import ProcessingRun
 
 
 def parse_intrinsics(text: str) -> tuple[float, float, float, float]:
@@ -74,3 +75,12 @@ def open_database(settings: Settings | None = None) -> sessionmaker[Session]:
     from iiw.server.db import prepare_database, session_factory
 
     return session_factory(prepare_database(settings or get_settings()))
+
+
+def run_summary(run: ProcessingRun) -> str:
+    """'N detections, K findings (W more of weak evidence)': what a run found, as the ingest and process commands
+    print it; the weak ones are below the run's reporting threshold and listed only with --all."""
+    from iiw.server.findings.service import weak_evidence
+
+    weak = sum(weak_evidence(finding) for finding in run.findings)
+    return f"{len(run.detections)} detections, {len(run.findings) - weak} findings ({weak} more of weak evidence)"

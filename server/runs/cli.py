@@ -10,7 +10,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from iiw.server.cli_support import open_database, progress_bar
+from iiw.server.cli_support import open_database, progress_bar, run_summary
 from iiw.server.config import get_settings
 from iiw.server.errors import BadInput
 
@@ -127,10 +127,7 @@ def process_flight(args: argparse.Namespace) -> int:
         from iiw.server.runs.service import get_run
 
         run = get_run(session, flight_id=flight.id, number=started.number)
-        print(
-            f"{flight.name} run {run.number}: {len(run.detections)} detections, {len(run.findings)} findings",
-            file=sys.stderr,
-        )
+        print(f"{flight.name} run {run.number}: {run_summary(run)}", file=sys.stderr)
     if args.promote:
         _promote(factory, flight_ref=flight.id, number=started.number)
     print(started.number)
