@@ -20,6 +20,10 @@ SIZES = {
 }
 SELECTED = "id => document.getElementById('finding-facts').innerText.includes(`F${id} ·`)"
 PATIENT = {"polling": 100, "timeout": 60000}
+ROWS_IN_ORDER = (
+    "ids => [...document.querySelectorAll('#findings tbody tr')].map(r => Number(r.dataset.findingId)).join() === "
+    "ids.join()"
+)
 SLIDER = "() => Number(document.getElementById('frame-slider').value)"
 
 
@@ -51,6 +55,8 @@ def test_keys_act_on_the_selected_finding_clear_and_undo(console, browser, size)
         page.goto(f"{live.url}/flights/{flight_id}")
         page.wait_for_function("n => document.querySelectorAll('#findings tbody tr').length === n", arg=len(queue))
         page.select_option("#findings-sort", "id")
+        # The queue reloads in the new order; a click before that lands on a row about to be replaced.
+        page.wait_for_function(ROWS_IN_ORDER, arg=[f["id"] for f in queue], **PATIENT)
         row = page.locator(f"#findings tbody tr[data-finding-id='{finding['id']}']")
         row.tap() if SIZES[size].get("has_touch") else row.click()
         page.wait_for_function(SELECTED, arg=finding["id"], **PATIENT)
