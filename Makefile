@@ -35,9 +35,10 @@ demo: bootstrap
 test: bootstrap system-packages
 	$(BIN)/python -m pytest -q
 
-# Everything but the tests marked slow (crash loops, fuzzers, browsers, Dask, live sessions, the wheel).
+# The inner loop: everything but the tests marked slow (crash loops, fuzzers, browsers, Dask, live sessions, the
+# wheel), on SQLite only; `make test` runs those and the PostgreSQL variants too.
 test-fast: bootstrap system-packages
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -m "not slow and not postgres"
 
 # mypy cannot read setup.py's package_dir: it sees the checked folders under their import names (iiw.server,
 # iiw.pipelines) through these links, so that cross-module types are the real ones (config in pyproject.toml).
