@@ -8,7 +8,6 @@ from starlette.concurrency import run_in_threadpool
 from iiw.server.api import SettingsDep
 from iiw.server.auth.access import requires
 from iiw.server.auth.service import Role
-from iiw.server.errors import BadInput
 from iiw.server.flights.service import get_flight
 from iiw.server.uploads.schemas import UploadedFlight
 from iiw.server.uploads.service import ingest_upload, receive
@@ -44,10 +43,7 @@ async def upload_recording(
     format: str = Query("auto", pattern=r"^[a-z0-9_-]{1,20}$", description="recording layout (default auto)"),
     allow_duplicate: bool = Query(False, description="ingest a recording already ingested once more (default 409)"),
 ) -> UploadedFlight:
-    declared = request.headers.get("content-length")
-    if declared is not None and not declared.isdigit():
-        raise BadInput(f"the Content-Length header {declared!r} is not a number of bytes")
-    upload = await receive(request.stream(), settings=settings, declared_size=int(declared) if declared else None)
+    upload = await receive(request.stream(), settings=settings)
     factory = request.app.state.session_factory
     flight_id = await run_in_threadpool(
         ingest_upload,

@@ -20,7 +20,7 @@ from iiw.pipelines.errors import RecordingError
 from iiw.pipelines.recordings import open_recording
 from iiw.pipelines.recordings.fingerprint import recording_fingerprint
 from iiw.server.config import Settings
-from iiw.server.errors import BadInput, TooLarge
+from iiw.server.errors import BadInput
 from iiw.server.flights.ingest import ingest_recording, sweep_partial_folders
 from iiw.server.images import check_image_files
 from iiw.server.recordings.service import check_duplicate
@@ -42,11 +42,9 @@ class StagedUpload:
         return self.staging / ARCHIVE_NAME
 
 
-async def receive(chunks: AsyncIterator[bytes], *, settings: Settings, declared_size: int | None) -> StagedUpload:
-    """Write the request body to a new staging folder, refusing (TooLarge) as soon as it passes the limit."""
-    limit = settings.upload_max_bytes
-    if declared_size is not None and declared_size > limit:
-        raise TooLarge(f"the upload is {declared_size} bytes; the limit is {limit} bytes (IIW_UPLOAD_MAX_BYTES)")
+async def receive(chunks: AsyncIterator[bytes], *, settings: Settings) -> StagedUpload:
+    """Write the request body to a new staging folder. Its size is bounded at the edge (server.edge.BodyLimit, with
+    IIW_UPLOAD_MAX_BYTES for this route), which stops the stream as soon as it passes the limit; the folder then goes."""
     uploads = settings.data_dir / "uploads"
     sweep_partial_folders(uploads)  # what killed uploads left, once stale
     staging = uploads / f"{uuid.uuid4().hex}.partial"
@@ -56,8 +54,6 @@ async def receive(chunks: AsyncIterator[bytes], *, settings: Settings, declared_
         with open(staging / ARCHIVE_NAME, "xb") as sink:
             async for chunk in chunks:
                 size += len(chunk)
-                if size > limit:
-                    raise TooLarge(f"the upload passed the limit of {limit} bytes (IIW_UPLOAD_MAX_BYTES)")
                 sink.write(chunk)
         if size == 0:
             raise BadInput("the upload is empty: send a zip or tar archive of a recording folder as the body")
