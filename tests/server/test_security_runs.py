@@ -110,7 +110,12 @@ def test_promoting_an_equal_run_carries_every_review_over_with_its_history(own_f
         reviewed = _review_all(lead, flight_id)
         signed = lead.post(f"/api/flights/{flight_id}/signoffs", json={}).json()
         run = _run_to_completion(lead, flight_id, {"promote": True})  # the ingest's chain and detector again
-        assert lead.get(f"/api/flights/{flight_id}/runs/{run}").json()["reported"] is True
+        # The run is marked complete, then promoted in its own transaction: wait for the promotion to land.
+        wait_for(
+            lambda: lead.get(f"/api/flights/{flight_id}/runs/{run}").json()["reported"] is True,
+            timeout_s=60,
+            what=f"run {run} to be promoted",
+        )
         after = _findings(lead, flight_id, sort="id")
         # The same defects, found again as new rows of run 2, carry the reviews one to one.
         assert len(after) == len(reviewed) and {f["run"] for f in after} == {run}
