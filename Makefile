@@ -18,6 +18,13 @@ $(STAMP): pyproject.toml | $(BIN)/python
 
 bootstrap: $(STAMP)
 
+# The training tests (a run stopped and resumed from its checkpoint) need torch, which nothing at run time imports,
+# so only `make test` installs the training extra.
+TRAIN_STAMP := $(VENV)/.train-installed
+$(TRAIN_STAMP): pyproject.toml | $(STAMP)
+	$(BIN)/pip install --quiet -e '.[test,train]'
+	touch $(TRAIN_STAMP)
+
 # Debian's chromium drives the browser tests; Playwright never downloads a browser.
 # WeasyPrint (PDF reports) needs Pango and a font.
 system-packages:
@@ -32,7 +39,7 @@ system-packages:
 demo: bootstrap
 	$(BIN)/iiw demo
 
-test: bootstrap system-packages
+test: bootstrap $(TRAIN_STAMP) system-packages
 	$(BIN)/python -m pytest -q
 
 # The inner loop: everything but the tests marked slow (crash loops, fuzzers, browsers, Dask, live sessions, the
@@ -58,15 +65,18 @@ clean:
 	rm -rf iiw-data .pytest_cache build
 
 # Retrain the shipped neural models (pipelines/models/*.md) on the CPU; torch comes from the `train` extra and
-# the data from ../shared/data. Checkpoints (.pt) land beside the ONNX files; they are not shipped.
+# the data from ../shared/data. Checkpoints, logs and curves land in build/runs/ (not shipped); running it again
+# resumes each run from its last checkpoint. On a CUDA machine: bash training/train_on_gpu.sh.
 .PHONY: models
 MODELS := pipelines/models
-TRAIN := nice -n 10 $(BIN)/python -m training
+RUNS := build/runs
+TRAIN := nice -n 19 $(BIN)/python -m training
 models: bootstrap
 	$(BIN)/pip install --quiet -e '.[train]'
-	$(TRAIN).train_crackseg --threads 1 --steps 600 --out $(MODELS)/crackseg.onnx
-	$(TRAIN).train_detector --threads 1 --se --epochs 4 --size 224 --out /tmp/iiw_skin_se_4.onnx
-	$(TRAIN).train_detector --threads 1 --se --epochs 4 --size 224 --init /tmp/iiw_skin_se_4.pt \
-		--out $(MODELS)/skin_defects_se.onnx
-	$(TRAIN).train_detector --threads 1 --no-se --epochs 4 --size 224 --out $(MODELS)/skin_defects_plain.onnx
-	rm -f $(MODELS)/*.pt
+	$(TRAIN).train_crackseg --steps 1100 --checkpoint-dir $(RUNS)/crackseg --resume --out $(MODELS)/crackseg.onnx
+	$(TRAIN).train_detector --se --epochs 4 --size 224 --checkpoint-dir $(RUNS)/skin_se_4 --resume \
+		--out $(RUNS)/skin_se_4.onnx
+	$(TRAIN).train_detector --se --epochs 4 --size 224 --init $(RUNS)/skin_se_4/last.pt \
+		--checkpoint-dir $(RUNS)/skin_se_8 --resume --out $(MODELS)/skin_defects_se.onnx
+	$(TRAIN).train_detector --no-se --epochs 4 --size 224 --checkpoint-dir $(RUNS)/skin_plain_4 --resume \
+		--out $(MODELS)/skin_defects_plain.onnx

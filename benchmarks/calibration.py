@@ -1,15 +1,15 @@
 """Calibration benchmark: is a finding's confidence the probability that it is real?
 
-    nice -n 10 .venv/bin/python benchmarks/calibration.py [--seeds 13 ... 20] [--frames 40] [--cache DIR]
+    nice -n 10 .venv/bin/python benchmarks/calibration.py [--seeds 13 ... 20] [--steps 1 2] [--cache DIR]
 
 The shipped calibration model (pipelines/evidence/calibration.json, fitted by training/fit_calibration.py on
 other seeds) is checked on the findings of sample flights of development seeds it was not fitted on
 (training/calibration_data.py: the default detector, fused, each finding labelled real within 20 mm of a true
-defect's line). Prints and writes the reliability diagram (per confidence bin: findings, mean confidence, share
-real), the expected calibration error, and precision and recall at the reporting threshold (and, for the
-calibrated confidence, at the other candidate thresholds), for the calibrated
-confidence and, beside it, for the detections' maximum score that was the confidence before. Writes
-benchmarks/results/calibration.json.
+defect's line), each flight whole (and with --steps 1 2 also as every second frame of it, a shorter flight).
+Prints and writes the reliability diagram (per confidence bin: findings, mean confidence, share real), the
+expected calibration error, and precision and recall at the reporting threshold (and, for the calibrated
+confidence, at the other candidate thresholds), for the calibrated confidence and, beside it, for the detections'
+maximum score that was the confidence before. Writes benchmarks/results/calibration.json.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 from iiw.pipelines.evidence import load_calibration  # noqa: E402
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION  # noqa: E402
-from training.calibration_data import labelled_findings, located_flight, pooled  # noqa: E402
+from training.calibration_data import FRAME_STEPS, every_nth, labelled_findings, located_flight, pooled  # noqa: E402
 
 BINS = 10
 # The thresholds the reporting threshold is chosen among: precision and recall of the calibrated confidence at each.
@@ -72,13 +72,22 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=list(range(13, 21)))
     parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument(
+        "--steps",
+        type=int,
+        nargs="+",
+        default=list(FRAME_STEPS),
+        help="each flight also as if every n-th frame alone had been taken (1: all; 2: 20 of 40)",
+    )
     parser.add_argument("--cache", type=Path, default=Path("/tmp/iiw-calibration-flights"))
     args = parser.parse_args(argv)
     model = load_calibration()
-    data = pooled([labelled_findings(located_flight(s, frames=args.frames, cache_dir=args.cache)) for s in args.seeds])
+    flights = [located_flight(s, frames=args.frames, cache_dir=args.cache) for s in args.seeds]
+    data = pooled([labelled_findings(every_nth(flight, step)) for flight in flights for step in args.steps])
     calibrated = model.probability(data.features)
     threshold = DEFAULT_LOCALIZATION.report_threshold
     result = {"date": date.today().isoformat(), "machine": machine_description(), "seeds": args.seeds}
+    result["frames"], result["frame_steps"] = args.frames, args.steps
     result["fitted_on"] = model.fitted_on
     result["findings"], result["real"] = len(data.real), int(data.real.sum())
     for name, confidence in (("calibrated", calibrated), ("detector_maximum", data.detector_confidence)):

@@ -13,12 +13,22 @@ import httpx
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def serve(data_dir: Path, database_url: str, port: int, *, viser_port: int = 8990) -> subprocess.Popen:
-    """Start `iiw serve` on `port` over `database_url` (migrated) and `data_dir`; returns once /api/health answers."""
+def serve(
+    data_dir: Path,
+    database_url: str,
+    port: int,
+    *,
+    viser_port: int = 8990,
+    settings: dict[str, str] | None = None,
+    start_timeout_s: float = 60.0,
+) -> subprocess.Popen:
+    """Start `iiw serve` on `port` over `database_url` (migrated) and `data_dir`; returns once /api/health answers.
+    settings: further IIW_ variables for the console (e.g. {"IIW_LIVE_WORKERS": "2"})."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("IIW_")}
     env.update(
         IIW_DATA_DIR=str(data_dir), IIW_DATABASE_URL=database_url, IIW_PORT=str(port), IIW_VISER_PORT=str(viser_port)
     )
+    env.update(settings or {})
     process = subprocess.Popen(
         [sys.executable, "-m", "iiw.server.cli", "serve", "--port", str(port)],
         cwd=ROOT,
@@ -26,7 +36,7 @@ def serve(data_dir: Path, database_url: str, port: int, *, viser_port: int = 899
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + start_timeout_s
     while time.monotonic() < deadline:
         try:
             if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=2).status_code < 500:

@@ -1,6 +1,6 @@
 """Findings quality benchmark: randomised sample flights ingested end to end, findings scored against ground truth.
 
-    nice -n 10 .venv/bin/python benchmarks/findings_quality.py [--frames 30] [--quick]
+    nice -n 10 .venv/bin/python benchmarks/findings_quality.py [--frames 30] [--quick] [--workers 2]
 
 Each flight is drawn from its seed (pipelines.sample.variation: lighting, paint, dirt, glare, seams and lap
 joints with steps, bright-edged scratches, rivet patterns, the panel's edge with a hangar wall behind it, motion
@@ -24,12 +24,16 @@ import argparse
 import json
 import tempfile
 import time
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from datetime import date
 from pathlib import Path
 
 import cv2
 import numpy as np
 from machine import machine_description
+from sqlalchemy.orm import sessionmaker
 
 from iiw.pipelines.geometry.evaluation import FALSE_FINDING_CAUSES, score_findings, visible_defects
 from iiw.pipelines.recordings import open_recording, write_recording
@@ -112,6 +116,32 @@ def run_flight(factory, work: Path, *, seed: int, seed_set: str, standoff_m: flo
         "length_errors": list(score.length_errors),
         "ingest_seconds_per_frame": seconds_per_frame,
     }
+
+
+@contextmanager
+def temporary_database() -> Iterator[tuple[sessionmaker, Path]]:
+    """A session factory on a fresh SQLite database in a temporary folder, and that folder."""
+    with tempfile.TemporaryDirectory(prefix="iiw-findings-quality-") as temporary:
+        work = Path(temporary)
+        database_url = f"sqlite:///{work / 'iiw.db'}"
+        upgrade(database_url)
+        yield session_factory(make_engine(database_url)), work
+
+
+def run_flights(jobs: list[dict]) -> list[dict]:
+    """run_flight for each job (its keyword arguments), on a database of their own (one worker's share)."""
+    rows = []
+    with temporary_database() as (factory, work):
+        for job in jobs:
+            row = run_flight(factory, work, **job)
+            rows.append(row)
+            print(
+                f"{row['set']:11s} seed {row['seed']:5d} {row['trajectory']:6s} {row['standoff_m']:g} m: "
+                f"{row['found']}/{row['cracks_shown']} found, {row['duplicates']} duplicates, "
+                f"{row['false_findings']} false {row['false_by_cause']}",
+                flush=True,
+            )
+    return rows
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -213,6 +243,7 @@ def main() -> None:
         "--seeds-per-set", type=int, default=4, help="the first N seeds of each set, each flown at every standoff"
     )
     parser.add_argument("--quick", action="store_true", help="smoke run: one seed of each set at 1 m, 8 frames")
+    parser.add_argument("--workers", type=int, default=1, help="processes flying the flights side by side")
     parser.add_argument("--output", type=Path, default=ROOT / "benchmarks" / "results" / "findings_quality.json")
     parser.add_argument("--plot", type=Path, default=ROOT / "docs" / "images" / "findings-quality.png")
     args = parser.parse_args()
@@ -220,30 +251,26 @@ def main() -> None:
     standoffs = (1.0,) if args.quick else STANDOFFS_M
     frames = 8 if args.quick else args.frames
     started = time.perf_counter()
-    rows, tum = [], {}
-    with tempfile.TemporaryDirectory(prefix="iiw-findings-quality-") as temporary:
-        work = Path(temporary)
-        database_url = f"sqlite:///{work / 'iiw.db'}"
-        upgrade(database_url)
-        factory = session_factory(make_engine(database_url))
-        for seed_set, seeds in sets.items():
-            for seed in seeds:
-                for standoff in standoffs:
-                    row = run_flight(factory, work, seed=seed, seed_set=seed_set, standoff_m=standoff, frames=frames)
-                    rows.append(row)
-                    print(
-                        f"{seed_set:11s} seed {seed:5d} {row['trajectory']:6s} {standoff:g} m: "
-                        f"{row['found']}/{row['cracks_shown']} found, {row['duplicates']} duplicates, "
-                        f"{row['false_findings']} false {row['false_by_cause']}",
-                        flush=True,
-                    )
-        for name in TUM_RECORDINGS[:1] if args.quick else TUM_RECORDINGS:
-            folder = SHARED_DATA / name
-            if not folder.is_dir():
-                continue
-            findings, seconds = ingest_findings(factory, work / "data", folder, format="tum")
-            tum[name] = {"findings": len(findings), "ingest_seconds_per_frame": seconds}
-            print(f"{name}: {len(findings)} findings (every one a false alarm)", flush=True)
+    jobs = [
+        {"seed": seed, "seed_set": seed_set, "standoff_m": standoff, "frames": frames}
+        for seed_set, seeds in sets.items()
+        for seed in seeds
+        for standoff in standoffs
+    ]
+    shares = [jobs[k :: args.workers] for k in range(args.workers)]
+    tum = {}
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        measured = [pool.submit(run_flights, share) for share in shares]
+        with temporary_database() as (factory, work):
+            for name in TUM_RECORDINGS[:1] if args.quick else TUM_RECORDINGS:
+                folder = SHARED_DATA / name
+                if not folder.is_dir():
+                    continue
+                findings, seconds = ingest_findings(factory, work / "data", folder, format="tum")
+                tum[name] = {"findings": len(findings), "ingest_seconds_per_frame": seconds}
+                print(f"{name}: {len(findings)} findings (every one a false alarm)", flush=True)
+        # Back in the order of the jobs, whichever worker flew them.
+        rows = [row for k in range(len(jobs)) for row in [measured[k % args.workers].result()[k // args.workers]]]
     summary = {}
     for seed_set in sets:
         group = [r for r in rows if r["set"] == seed_set]

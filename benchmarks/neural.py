@@ -8,7 +8,8 @@
 - Defects: per-class precision, recall (at the default confidence 0.25) and AP50 on aircraft_skin_ih_valid
   (never trained on) for the defect network with and without SE blocks, at their training input size.
 - Crack masks: pixel precision, recall and F1 (2 px tolerance) on the test part of each shared crack-mask set
-  (training/crack_sets.py; the crack model never saw it) for every registered crack detector.
+  (training/crack_sets.py; the crack model never saw it) for every registered crack detector, and for the
+  crack-mask models the literature's ODS and OIS F-measures over thresholds 0.05..0.95 (same tolerance).
 """
 
 from __future__ import annotations
@@ -29,13 +30,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from iiw.pipelines import registry  # noqa: E402
 from iiw.pipelines.detect.box_evaluation import BoxScorer  # noqa: E402
+from iiw.pipelines.detect.crackseg import SHIPPED_MODEL as SHIPPED_CRACK_MODEL  # noqa: E402
+from iiw.pipelines.detect.crackseg import crack_probability  # noqa: E402
 from iiw.pipelines.detect.evaluation import PixelScore  # noqa: E402
-from iiw.pipelines.detect.onnx_model import SHIPPED_MODELS  # noqa: E402
+from iiw.pipelines.detect.onnx_model import (  # noqa: E402
+    SHIPPED_MODELS,
+    load_model,
+    resolve_model_path,
+    use_model_folders,
+)
+from iiw.pipelines.detect.threshold_sweep import ThresholdSweep, f_measure  # noqa: E402
 from iiw.pipelines.recordings.images import load_still  # noqa: E402
 from iiw.server.config import Settings  # noqa: E402
 from training.crack_sets import crack_sets  # noqa: E402
 from training.skin_data import CLASS_NAMES, image_paths, read_labels  # noqa: E402
 
+MASK_DETECTORS = ("crackseg", "baseline", "iiw")
 DEFECT_MODELS = {"with SE": "skin_defects_se.onnx", "without SE": "skin_defects_plain.onnx"}
 # The classical detectors' settings for road and concrete photos, where cracks may cross the whole image.
 SEAM_LIMITS_LIFTED = {"max_span_fraction": 1.0, "max_length_px": 5000.0, "straight_line_px": 5000.0}
@@ -142,13 +152,17 @@ def defects(valid: Path, sizes: list[int], variants: list[str]) -> list[dict]:
     return rows
 
 
-def masks(shared_data: Path) -> list[dict]:
-    detectors = [("crackseg", {}, "crackseg")]
+def masks(shared_data: Path, crack_models: list[str], kinds: list[str]) -> list[dict]:
+    """Pixel F1 of the crack detectors of `kinds` on each set's test part; ODS/OIS too for the crack-mask models."""
+    detectors = [("crackseg", {"model": model}, f"crackseg ({model or 'shipped'})") for model in crack_models]
     for entry in registry.entries("detector"):
         if entry.name in ("baseline", "iiw"):
             detectors.append((entry.name, {}, f"{entry.name} (defaults)"))
+        if entry.name == "iiw":
+            detectors.append(("iiw", {"scope": "image"}, "iiw (scope image)"))
         if entry.name == "baseline":
             detectors.append(("baseline", SEAM_LIMITS_LIFTED, "baseline (seam limits lifted)"))
+    detectors = [detector for detector in detectors if detector[0] in kinds]
     rows = []
     for set_name, split in crack_sets(shared_data).items():
         items = split["test"]
@@ -157,30 +171,37 @@ def masks(shared_data: Path) -> list[dict]:
             entry = registry.get("detector", name)
             validated = entry.validate(params)
             score = PixelScore()
+            sweep = ThresholdSweep() if name == "crackseg" else None
             try:
                 for image, expected in loaded:
                     predicted = np.zeros(expected.shape, dtype=bool)
                     for detection in entry.run(image, validated).detections:
                         predicted |= detection.full_mask(*expected.shape)
                     score.add(predicted, expected, tolerance_px=2)
+                    if sweep is not None:
+                        model = load_model(resolve_model_path(validated.model, SHIPPED_CRACK_MODEL), threads=2)
+                        sweep.add(crack_probability(model, image, tile_px=validated.tile_px), expected)
             except Exception as error:  # another issue's detector still in the making must not stop the rest
                 rows.append({"set": set_name, "detector": label, "error": f"{type(error).__name__}: {error}"})
                 print(f"{set_name:18} {label:30}: failed ({type(error).__name__}: {error})")
                 continue
-            f1 = 2 * score.precision * score.recall / (score.precision + score.recall) if score.reported else 0.0
-            rows.append(
-                {
-                    "set": set_name,
-                    "test_images": len(items),
-                    "detector": label,
-                    "precision": round(score.precision, 4),
-                    "recall": round(score.recall, 4),
-                    "f1": round(f1, 4),
-                }
-            )
+            row = {
+                "set": set_name,
+                "test_images": len(items),
+                "detector": label,
+                "precision": round(score.precision, 4),
+                "recall": round(score.recall, 4),
+                "f1": round(f_measure(score), 4),
+            }
+            if sweep is not None:
+                ods, threshold = sweep.ods()
+                row |= {"ods": round(ods, 4), "ods_threshold": threshold, "ois": round(sweep.ois(), 4)}
+            rows.append(row)
+            extra = f" ODS {row['ods']:.3f} OIS {row['ois']:.3f}" if sweep is not None else ""
             print(
                 f"{set_name:18} {len(items):3} test images, {label:30}: P {score.precision:.3f} "
-                f"R {score.recall:.3f} F1 {f1:.3f}"
+                f"R {score.recall:.3f} F1 {row['f1']:.3f}{extra}",
+                flush=True,
             )
     return rows
 
@@ -200,15 +221,38 @@ def main() -> None:
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--skip-defects", action="store_true")
     parser.add_argument("--skip-masks", action="store_true")
+    parser.add_argument(
+        "--crack-models",
+        nargs="+",
+        default=[""],
+        help="crack-mask models to score, by name in the model folders ('' is the shipped one)",
+    )
+    parser.add_argument("--models-dir", type=Path, help="a folder of further models (as IIW_MODELS_DIR)")
+    parser.add_argument(
+        "--mask-detectors",
+        nargs="+",
+        choices=MASK_DETECTORS,
+        default=list(MASK_DETECTORS),
+        help="crack detectors to score on the masks; the other detectors' rows are kept from --out",
+    )
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name("results") / "neural.json")
     args = parser.parse_args()
+    if args.models_dir is not None:
+        use_model_folders(args.models_dir)
     valid = args.shared_data / "aircraft_skin_ih_valid"
     previous = json.loads(args.out.read_text()) if args.out.is_file() else {}
     result = {"date": date.today().isoformat(), "machine": machine_description()}
     result["speed"] = previous.get("speed") if args.skip_speed else speed(valid, args.speed_images)
     kept = [row for row in previous.get("defects") or [] if args.skip_defects or row["variant"] not in args.variants]
     result["defects"] = kept if args.skip_defects else kept + defects(valid, args.defect_sizes, args.variants)
-    result["crack_masks"] = previous.get("crack_masks") if args.skip_masks else masks(args.shared_data)
+    kept = [
+        row
+        for row in previous.get("crack_masks") or []
+        if args.skip_masks or row["detector"].split(" ", 1)[0] not in args.mask_detectors
+    ]
+    result["crack_masks"] = (
+        kept if args.skip_masks else kept + masks(args.shared_data, args.crack_models, args.mask_detectors)
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
 

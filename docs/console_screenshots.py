@@ -85,14 +85,16 @@ def main() -> None:
         if warning.count():
             warning.first.click()
             page.click("#flight-name")  # the keys go to the page again, not to the 3D view
-        save(page.screenshot(clip={"x": 0, "y": 0, "width": 1600, "height": 760}), "flight-page")
+        save(page.screenshot(), "flight-page")  # the whole working screen: queue, frame, 3D view, detail
 
-        # Triage from the keyboard: j selects the first finding, 1 confirms it and moves on, 6 dismisses the second.
+        # Triage from the keyboard: j selects the first finding, 1 confirms it, j moves on, 6 dismisses the second.
         page.keyboard.press("j")
         page.wait_for_function(SELECTED, arg=queue[0]["id"], **PATIENT)
         page.keyboard.press("1")
+        page.keyboard.press("j")
         page.wait_for_function(SELECTED, arg=queue[1]["id"], **PATIENT)
         page.keyboard.press("6")
+        page.keyboard.press("j")
         page.wait_for_function(SELECTED, arg=queue[2]["id"], **PATIENT)
         page.locator(f"#findings tbody tr[data-finding-id='{queue[0]['id']}']").click()
         page.wait_for_function(SELECTED, arg=queue[0]["id"], **PATIENT)
@@ -104,12 +106,13 @@ def main() -> None:
         page.wait_for_function("() => document.querySelectorAll('#history tbody tr').length >= 3", **PATIENT)
         page.wait_for_function("() => [...document.querySelectorAll('#crops img')].every(i => i.complete)")
         shoot(page, ".viewer", "frame-viewer")
-        shoot(page, ".lower", "triage", height=900)
+        shoot(page, ".workspace", "triage", height=900)
         shoot(page, "#review", "review")
         shoot(page, "#history", "history")
         page.wait_for_timeout(3000)  # the 3D view turns to the selected finding
         shoot(page, ".panel.scene", "scene", height=540)
 
+        page.click("#filter-panel > summary")  # the enhancement panel starts collapsed
         page.select_option("#filter-add", "high_frequency_emphasis")
         page.wait_for_function(
             "() => document.getElementById('filter-status').textContent.includes('high frequency emphasis')",

@@ -17,6 +17,10 @@ class RecordingError(PipelineError):
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")
 
+    def __reduce__(self):
+        # Raised in an ingest's worker process, it must unpickle in the coordinator with both its arguments.
+        return (type(self), (self.path, self.problem))
+
 
 class ParameterError(PipelineError):
     """Parameters given to a registered filter or detector do not validate."""

@@ -5,7 +5,8 @@ A FlightPipeline (built by PipelineChoice.resolve) puts every frame through the 
 rivets, with the fusion method its locator calls for. Ingest, re-processing runs, live sessions and the Dask
 executor all use it, in one of three modes:
 
-- whole flight: `run(frames, camera=...)`;
+- whole flight: `run(frames, camera=...)`, the frames its frame policy (pipelines.frame_policy) picks; `select`
+  is the same in frame order for a caller that processes the picked frames elsewhere (ingest's worker processes);
 - chunked (Dask): each worker calls `process_chunk(chunk, camera=...)`, the coordinator `fuse(results)`;
 - incremental (live): `incremental()` gives an IncrementalFlight whose `add_frame` returns what each frame changed,
   every finding keeping its key while it exists, and whose `settle()` is `fuse` over the frames so far.
@@ -13,7 +14,9 @@ executor all use it, in one of three modes:
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal, TypeVar
 
@@ -24,6 +27,7 @@ from iiw.pipelines import registry
 from iiw.pipelines.enhance.chain import FilterChain
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.evidence import Assessment, assess_findings
+from iiw.pipelines.frame_policy import FrameDecision, FramePolicyParams, FrameSelector, PosedDepth
 from iiw.pipelines.frames import CameraModel, Frame
 from iiw.pipelines.fusion.acis import Cluster, fuse_observations
 from iiw.pipelines.fusion.incremental import CrackFusion
@@ -51,6 +55,7 @@ class PipelineChoice:
 
     localization: LocalizationParams (locator, gates, fusion rules); missing ones take the model's defaults.
     stereo: StereoParams, for frames with a right image and no depth.
+    frame_policy: FramePolicyParams, which frames are processed.
     """
 
     detector: str = DEFAULT_DETECTOR
@@ -58,6 +63,7 @@ class PipelineChoice:
     chain: tuple[dict[str, Any], ...] = ()
     localization: dict[str, Any] = field(default_factory=dict)
     stereo: dict[str, Any] = field(default_factory=dict)
+    frame_policy: dict[str, Any] = field(default_factory=dict)
 
     def resolve(self) -> FlightPipeline:
         """The validated pipeline; ParameterError / UnknownPipelineError name what is wrong."""
@@ -68,10 +74,17 @@ class PipelineChoice:
             detector_params=detector.validate(self.params),
             localization=_validated(LocalizationParams, self.localization, "localization"),
             stereo=_validated(StereoParams, self.stereo, "stereo"),
+            frame_policy=_validated(FramePolicyParams, self.frame_policy, "frame_policy"),
         )
 
 
 _Params = TypeVar("_Params", bound=BaseModel)
+_Item = TypeVar("_Item")
+_Outcome = TypeVar("_Outcome")
+
+
+def _itself(result: FrameResult) -> FrameResult:
+    return result
 
 
 def _validated(model: type[_Params], params: dict[str, Any], what: str) -> _Params:
@@ -123,13 +136,14 @@ class FlightFindings:
 @dataclass(frozen=True)
 class FlightPipeline:
     """A validated PipelineChoice: the filter chain, the detector with its parameters, localization (locator,
-    gates, fusion rules) and stereo matching."""
+    gates, fusion rules), stereo matching and the frame policy."""
 
     chain: FilterChain
     detector: registry.Entry
     detector_params: BaseModel
     localization: LocalizationParams = field(default_factory=LocalizationParams)
     stereo: StereoParams = field(default_factory=StereoParams)
+    frame_policy: FramePolicyParams = field(default_factory=FramePolicyParams)
 
     @property
     def fusion_method(self) -> FusionMethod:
@@ -153,9 +167,53 @@ class FlightPipeline:
         return [self.process(frame, camera=camera) for frame in frames]
 
     def run(self, frames: Iterable[Frame], *, camera: CameraModel) -> tuple[list[FrameResult], FlightFindings]:
-        """A whole flight: every frame's result, in order, and their fusion."""
-        results = self.process_chunk(frames, camera=camera)
+        """A whole flight: the result of each frame the frame policy picks, in order, and their fusion."""
+
+        def process(frame: Frame) -> Future[FrameResult]:
+            done: Future[FrameResult] = Future()
+            done.set_result(self.process(frame, camera=camera))
+            return done
+
+        picked = self.select(((frame, frame) for frame in frames), camera=camera, submit=process, result_of=_itself)
+        results = [result for _, _, result in picked if result is not None]
         return results, self.fuse(results)
+
+    def select(
+        self,
+        frames: Iterable[tuple[PosedDepth, _Item]],
+        *,
+        camera: CameraModel,
+        submit: Callable[[_Item], Future[_Outcome]],
+        result_of: Callable[[_Outcome], FrameResult],
+    ) -> Iterator[tuple[_Item, FrameDecision, _Outcome | None]]:
+        """The frame policy over a flight, with the picked frames processed by `submit` (in parallel, if it likes).
+
+        frames: (frame, item) in frame order; the frame (a Frame or PosedFrame) is what the policy decides by, the
+        item what `submit` takes to process it. submit: starts processing an item, returns its Future; result_of:
+        the FrameResult in the outcome. Yields (item, decision, outcome or None for a skipped frame) in frame order.
+        Each decision waits for the outcomes the policy must have observed first (FrameSelector.observe_due), so
+        the decisions, and the outcomes, are the same however `submit` runs; at most lag_frames frames are in
+        flight.
+        """
+        selector = FrameSelector(self.frame_policy, camera=camera)
+        waiting: deque[tuple[PosedDepth, _Item, FrameDecision, Future[_Outcome] | None]] = deque()
+
+        def oldest() -> tuple[_Item, FrameDecision, _Outcome | None]:
+            frame, item, decision, future = waiting.popleft()
+            if future is None:
+                return item, decision, None
+            outcome = future.result()
+            selector.observe(frame, result_of(outcome))
+            return item, decision, outcome
+
+        for frame, item in frames:
+            due = selector.observe_due(frame.index)
+            while waiting and waiting[0][0].index <= due:
+                yield oldest()
+            decision = selector.decide(frame)
+            waiting.append((frame, item, decision, submit(item) if decision.process else None))
+        while waiting:
+            yield oldest()
 
     def fuse(self, results: Sequence[FrameResult]) -> FlightFindings:
         """Fuse the located detections and the rivet sightings of `results` (frames in order) into findings and
@@ -228,6 +286,10 @@ class FlightPipeline:
                 "schema": LocalizationParams.model_json_schema(),
             },
             "stereo": {"params": self.stereo.model_dump(), "schema": StereoParams.model_json_schema()},
+            "frame_policy": {
+                "params": self.frame_policy.model_dump(),
+                "schema": FramePolicyParams.model_json_schema(),
+            },
         }
 
 
@@ -301,7 +363,11 @@ class IncrementalFlight:
 
     def add_frame(self, frame: Frame, *, camera: CameraModel) -> FrameUpdate:
         """Process `frame` (the flight's next one) and fuse its located detections into the findings."""
-        result = self.pipeline.process(frame, camera=camera)
+        return self.add_result(self.pipeline.process(frame, camera=camera))
+
+    def add_result(self, result: FrameResult) -> FrameUpdate:
+        """Fuse the located detections of `result` (`pipeline.process` of the flight's next processed frame, done
+        anywhere: live sessions process frames in parallel and add their results in frame order)."""
         located = [
             (number, observation) for number, observation in enumerate(result.observations) if observation is not None
         ]

@@ -1,4 +1,5 @@
-"""The single list of filters and detectors. The API, the browser's sliders and stored provenance all read it."""
+"""The single list of filters, detectors and frame policies. The API, the browser's sliders and stored provenance all
+read it."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from pydantic import BaseModel, ValidationError
 
 from iiw.pipelines.errors import ParameterError, UnknownPipelineError
 
-Kind = Literal["filter", "detector"]
+Kind = Literal["filter", "detector", "frame_policy"]
 
 
 @dataclass(frozen=True)
@@ -20,7 +21,8 @@ class Entry:
 
     The function takes the image first, then keyword-only `params`, an instance of `params_model` (validated,
     so the function never re-checks ranges), and any further images it needs besides the first, named in
-    `inputs` (a stereo filter's "right"). A filter returns an image; a detector a DetectorOutput.
+    `inputs` (a stereo filter's "right"). A filter returns an image; a detector a DetectorOutput. A frame policy
+    takes the flight's CameraModel instead of an image and returns a FrameSelector (pipelines.frame_policy).
     """
 
     kind: Kind
@@ -96,6 +98,7 @@ def _load_builtin() -> None:
     # Importing the modules runs their @register lines.
     import iiw.pipelines.detect  # noqa: F401
     import iiw.pipelines.enhance  # noqa: F401
+    import iiw.pipelines.frame_policy  # noqa: F401
 
 
 def get(kind: Kind, name: str) -> Entry:

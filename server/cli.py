@@ -121,6 +121,27 @@ def _parser() -> argparse.ArgumentParser:
     from iiw.server.localization.cli import add_localization_arguments
 
     add_localization_arguments(ingest)
+    from typing import get_args
+
+    from iiw.pipelines.frame_policy import FramePolicyMode, FramePolicyParams
+
+    policy_default = FramePolicyParams().mode
+    ingest.add_argument(
+        "--frame-policy",
+        choices=get_args(FramePolicyMode),
+        default=policy_default,
+        help=f"which frames are processed (default {policy_default}; every frame is stored either way)",
+    )
+    ingest.add_argument(
+        "--frame-policy-params",
+        type=parse_json_object,
+        default={},
+        metavar="JSON",
+        help="the frame policy's other parameters (GET /api/pipelines lists them), e.g. '{\"views_per_candidate\": 8}'",
+    )
+    ingest.add_argument(
+        "--workers", type=int, metavar="N", help="processes that store and process frames (default: one per core)"
+    )
 
     from iiw.server.live.cli import add_stream_command
 

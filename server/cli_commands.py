@@ -25,7 +25,9 @@ def _report_flight(factory, flight_id: int) -> None:
     with factory() as session:
         flight = get_flight(session, flight_id)
         run = flight.runs[-1]
-        print(f"{flight.name}: {flight.frame_count} frames, {run_summary(run)}", file=sys.stderr)
+        processed = run.pipeline.get("frame_policy", {}).get("processed_frames")
+        skipped = "" if processed is None or len(processed) == flight.frame_count else f" ({len(processed)} processed)"
+        print(f"{flight.name}: {flight.frame_count} frames{skipped}, {run_summary(run)}", file=sys.stderr)
 
 
 def sample_flight(args: argparse.Namespace) -> int:
@@ -108,7 +110,10 @@ def ingest(args: argparse.Namespace) -> int:
         params=detector_params(args),
         localization={**args.localization, "gate_m": args.gate_mm / 1000.0, "locator": args.locator},
         stereo=args.stereo,
+        frame_policy={**args.frame_policy_params, "mode": args.frame_policy},
     )
+    if args.workers is not None and args.workers < 0:
+        raise BadInput(f"--workers must be 0 (this process) or more, not {args.workers}")
     structure_model = structure_model_from(args)
     factory = open_database(settings)
     fingerprint = recording_fingerprint(args.path)
@@ -131,6 +136,7 @@ def ingest(args: argparse.Namespace) -> int:
             progress=lambda done, _total: bar.update(task, completed=done),
             fingerprint=fingerprint,
             structure_model=structure_model,
+            workers=args.workers,
         )
     _report_flight(factory, flight_id)
     print(flight_id)

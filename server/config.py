@@ -38,6 +38,12 @@ class Settings(BaseSettings):
     live_max_frames_per_s: float = Field(
         60.0, gt=0, description="Most WebSocket messages a live vehicle may send per second (averaged over 2 s)."
     )
+    scene_max_points: int = Field(
+        200_000,
+        gt=0,
+        description="Most points of a flight's structure its 3D scene draws; a larger structure is thinned to this "
+        "many, one per voxel.",
+    )
     scene_max_messages_per_s: float = Field(
         200.0, gt=0, description="Most WebSocket messages one 3D-scene viewer may send per second (over 2 s)."
     )
@@ -69,11 +75,18 @@ class Settings(BaseSettings):
         "(default: the data dir itself, which every worker must then see at the same path).",
     )
     live_queue_frames: int = Field(
-        1,
+        60,
         gt=0,
         le=256,
-        description="Live sessions: frames waiting for processing; when another arrives, the oldest "
-        "waiting one is dropped (small, so that what the inspector sees stays within a second of the vehicle).",
+        description="Live sessions: stored frames waiting for the frame policy (2 s at 30 Hz, about 3 MB each at "
+        "848x480); a frame that finds the queue full is stored but not processed, and reported as dropped.",
+    )
+    live_workers: int = Field(
+        2,
+        ge=0,
+        le=16,
+        description="Live sessions: worker processes that process the frames the policy picks, several at once "
+        "(0: one at a time in the console's own process).",
     )
     shared_data_dir: Path = Field(
         default_factory=lambda: Path(__file__).resolve().parents[1].parent / "shared" / "data",

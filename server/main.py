@@ -58,9 +58,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         engine = prepare_database(settings)
         app.state.engine = engine
         app.state.session_factory = session_factory(engine)
-        app.state.scenes = SceneServers(host=settings.viser_host, first_port=settings.viser_port)
+        app.state.scenes = SceneServers(
+            host=settings.viser_host, first_port=settings.viser_port, max_points=settings.scene_max_points
+        )
         # A flight left "live" was being recorded by a server that stopped: keep its frames, mark it failed.
         fail_orphaned_sessions(app.state.session_factory)
+        app.state.live_sessions = {}  # flight id -> its open LiveSession, for the live status
         try:
             yield
         finally:

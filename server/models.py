@@ -95,6 +95,11 @@ class Flight(Base):
     # Whether the recording looks like a structure surface the detectors were built for (pipelines/domain.py,
     # DomainCheck.record()), computed at ingest; None when it was not checked.
     domain_check: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    # The report's header (server/reports/metadata.py, ReportMetadata) and the structure frame its positions are
+    # given in (server/structures/frame.py, StructureFrame: origin and axes in this flight's world), as entered per
+    # flight; None until entered (migration 0015_report_metadata).
+    report_metadata: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    structure_frame: Mapped[dict[str, Any] | None] = mapped_column(JSON)
 
     structure: Mapped[Structure] = relationship(back_populates="flights")
     runs: Mapped[list[ProcessingRun]] = relationship(
@@ -224,6 +229,9 @@ class Finding(Base):
     y: Mapped[float] = mapped_column(Float)
     z: Mapped[float] = mapped_column(Float)
     length_mm: Mapped[float | None] = mapped_column(Float)
+    # 1-sigma of length_mm: the robust spread of the per-view lengths it was fused from
+    # (pipelines.fusion.multiview.FusedCrack.length_sigma_m); None from one view, the ACIS method, or before 0013.
+    length_sigma_mm: Mapped[float | None] = mapped_column(Float)
     # The calibrated probability that the finding is real, from its evidence (pipelines.evidence); the most
     # confident of its detections' own scores beside it.
     confidence: Mapped[float] = mapped_column(Float)

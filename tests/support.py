@@ -34,6 +34,12 @@ browser_tests = [
     pytest.mark.slow,
     pytest.mark.skipif(not CHROMIUM.exists(), reason=f"Debian's chromium is not installed at {CHROMIUM}"),
 ]
+# The three screens issue 18's inspector used: new_page(**BROWSER_SIZES[size]); the tablet is driven by touch.
+BROWSER_SIZES = {
+    "1600x1000": {"viewport": {"width": 1600, "height": 1000}},
+    "1280x720": {"viewport": {"width": 1280, "height": 720}},
+    "1024x768-touch": {"viewport": {"width": 1024, "height": 768}, "has_touch": True},
+}
 
 
 TEST_PASSWORD = "correct horse battery staple"

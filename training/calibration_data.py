@@ -3,13 +3,19 @@
 Each flight is a randomised sample flight (pipelines.sample.Variation: lighting, paint, seams, scratches, panel
 edges, depth bias and dropout, pose error, all drawn from the seed), its trajectory and standoff chosen by the seed
 too. It is rendered, run through the default detector and located once, and cached (one pickle per flight under
-the cache folder, so that a refit takes seconds); it is then fused, each finding's evidence assessed, and the
-finding labelled real when its position lies within MATCH_DISTANCE_M of a true crack's line (cracks are the
-defects; scratches, paint chips, seams and edges are what a false finding fires on).
+the cache folder, named by the detector's parameters too, so that a refit takes seconds and a changed detector is
+run afresh). How many frames saw a finding is evidence, so a fit must see short flights as well as long ones (or a
+crack seen in all 24 frames of a short flight reads as weakly as a false finding of a long one): every_nth gives
+the flight that took every n-th of those frames, the same path flown with fewer frames. Each flight is then fused,
+each finding's evidence assessed, and the finding labelled real when its position lies within MATCH_DISTANCE_M of
+a true crack's line (cracks are the defects; scratches, paint chips, seams and edges are what a false finding
+fires on).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +38,10 @@ DETECTOR = "baseline"
 MATCH_DISTANCE_M = 0.02
 _TRAJECTORIES = ("line", "zigzag")
 _STANDOFFS_M = (0.5, 1.0, 1.5, 2.0, 0.75)
+# The shipped model is fitted and checked on whole flights (step 1). Steps 1 2 add each flight as every second
+# frame of it, a shorter flight: with whole 40-frame flights alone, a crack seen in all 24 frames of a 24-frame
+# flight reads weaker than one seen in 40 of 40 (found on development seeds at 1.5 m).
+FRAME_STEPS = (1,)
 
 
 @dataclass(frozen=True)
@@ -87,14 +97,16 @@ def flight_options(seed: int) -> tuple[str, RenderOptions]:
 def located_flight(seed: int, *, frames: int, cache_dir: Path) -> LocatedFlight:
     """The flight of `seed`, from the cache when it holds it."""
     trajectory, options = flight_options(seed)
-    path = cache_dir / f"{DETECTOR}-random-{trajectory}-{seed}-{frames}-{options.name_suffix() or 'default'}.pickle"
+    detector = registry.get("detector", DETECTOR)
+    params = detector.validate({})
+    version = hashlib.sha256(json.dumps(params.model_dump(), sort_keys=True).encode()).hexdigest()[:10]
+    suffix = options.name_suffix() or "default"
+    path = cache_dir / f"{DETECTOR}-{version}-random-{trajectory}-{seed}-{frames}-{suffix}.pickle"
     if path.is_file():
         return LocatedFlight.of_cache(pickle.loads(path.read_bytes()))
     flight = generate_flight(
         trajectory=trajectory, seed=seed, frames=frames, options=options, variation=Variation.draw(seed)
     )
-    detector = registry.get("detector", DETECTOR)
-    params = detector.validate({})
     localization = LocalizationParams(depth_noise_per_m2=options.depth_noise_per_m2)
     views, observations, frame_of = [], [], []
     for frame in flight.frames():
@@ -122,6 +134,23 @@ def located_flight(seed: int, *, frames: int, cache_dir: Path) -> LocatedFlight:
     cache_dir.mkdir(parents=True, exist_ok=True)
     path.write_bytes(pickle.dumps(located.cached()))
     return located
+
+
+def every_nth(flight: LocatedFlight, step: int) -> LocatedFlight:
+    """The flight as if only every `step`-th of its frames (the first, then every step-th after it) had been
+    taken: their views and observations. step 1 gives the flight itself."""
+    if step < 1:
+        raise ValueError(f"step must be at least 1, not {step}")
+    kept = {view.index for view in flight.views[::step]}
+    members = [k for k, frame in enumerate(flight.frames) if frame in kept]
+    return LocatedFlight(
+        name=flight.name if step == 1 else f"{flight.name}-every-{step}",
+        camera=flight.camera,
+        views=[view for view in flight.views if view.index in kept],
+        observations=[flight.observations[k] for k in members],
+        frames=[flight.frames[k] for k in members],
+        defects=flight.defects,
+    )
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,8 @@ scores the test part with the same split the training left out.
 
 Each shared folder is itself only the development half of its set (the held-out half is elsewhere and never
 used); within it, a third of the source photos (chosen by a hash of the photo's name, so the split never
-changes) are kept for testing and the rest train the crack-mask model.
+changes) are kept for testing and the rest train the crack-mask model. Training may set a share of its own
+photos aside for validation (chosen by a second hash), to pick its checkpoint without looking at the test part.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ _SETS = (
     ("lmm_shadowcrack", "lmm_crack_patches/shadowcrack", "*.jpg", lambda stem: stem.rsplit("-", 1)[0]),
 )
 TEST_FRACTION = 1 / 3
+_DISTRACTOR_GREY = 204
 
 
 @dataclass(frozen=True)
@@ -43,9 +45,20 @@ class CrackItem:
             raise FileNotFoundError(f"cannot read {self.image} or {self.mask}")
         return np.ascontiguousarray(bgr[..., ::-1]), mask > 127
 
+    def distractors(self) -> np.ndarray | None:
+        """(H, W) bool pixels the set labels as a look-alike that is not a crack (UAV75's planking joints, grey
+        204 in its original labels), or None where the set has no such label."""
+        original = self.mask.parent.parent / "labels_orig" / self.mask.name
+        if not original.is_file():
+            return None
+        label = cv2.imread(str(original), cv2.IMREAD_COLOR)
+        return None if label is None else np.all(label == _DISTRACTOR_GREY, axis=2)
 
-def crack_sets(shared_data: Path) -> dict[str, dict[str, list[CrackItem]]]:
-    """{set name: {"train": [...], "test": [...]}} for every shared crack-mask set present."""
+
+def crack_sets(shared_data: Path, *, validation_fraction: float = 0.0) -> dict[str, dict[str, list[CrackItem]]]:
+    """{set name: {"train": [...], "test": [...], "validation": [...]}} for every shared crack-mask set present;
+    "validation" holds `validation_fraction` of the train photos (rounded down, so a set of few photos keeps
+    them all for training), which then leave "train"."""
     out = {}
     for name, folder, pattern, photo_of in _SETS:
         root = shared_data / folder
@@ -56,8 +69,13 @@ def crack_sets(shared_data: Path) -> dict[str, dict[str, list[CrackItem]]]:
         ]
         photos = sorted({photo_of(item.image.stem) for item in items}, key=lambda p: (zlib.crc32(p.encode()), p))
         test_photos = set(photos[: math.ceil(len(photos) * TEST_FRACTION)])
+        train_photos = sorted(
+            (p for p in photos if p not in test_photos), key=lambda p: (zlib.crc32(f"validation {p}".encode()), p)
+        )
+        validation_photos = set(train_photos[: int(len(train_photos) * validation_fraction)])
         out[name] = {
-            "train": [item for item in items if photo_of(item.image.stem) not in test_photos],
+            "train": [item for item in items if photo_of(item.image.stem) in set(train_photos) - validation_photos],
+            "validation": [item for item in items if photo_of(item.image.stem) in validation_photos],
             "test": [item for item in items if photo_of(item.image.stem) in test_photos],
         }
     return out

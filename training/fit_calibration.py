@@ -1,11 +1,13 @@
 """Fit the calibration model of finding confidence and write pipelines/evidence/calibration.json.
 
-    nice -n 10 .venv/bin/python training/fit_calibration.py [--seeds 1 ... 12 21 ... 40] [--frames 40] [--cache DIR]
+    nice -n 10 .venv/bin/python training/fit_calibration.py [--seeds 1 ... 12 21 ... 40] [--steps 1 2] [--cache DIR]
 
 Logistic regression (Newton's method, a small L2 penalty, numpy only) of "the finding is real" on each finding's
 evidence features (pipelines.evidence.features), over the findings of the sample flights of the development
 seeds given (training/calibration_data.py: each flight detected and located once, cached; about a minute a
-flight on 2 cores the first time). Held-out seeds (9001 and up) are refused: no fit may look at them.
+flight on 2 cores the first time), each flight whole and, with --steps 1 2, also as every second frame of it, so
+that the model knows short flights as well as long ones. Held-out seeds (9001 and up) are refused: no fit may
+look at them.
 benchmarks/calibration.py checks the model on seeds 13-20, which no fit looks at either.
 """
 
@@ -22,7 +24,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from iiw.pipelines.evidence.calibration import CALIBRATION_FILE, CalibrationModel  # noqa: E402
 from iiw.pipelines.evidence.features import FEATURE_NAMES  # noqa: E402
-from training.calibration_data import DETECTOR, labelled_findings, located_flight, pooled  # noqa: E402
+from training.calibration_data import (  # noqa: E402
+    DETECTOR,
+    FRAME_STEPS,
+    every_nth,
+    labelled_findings,
+    located_flight,
+    pooled,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRST_HELD_OUT_SEED = 9001
@@ -65,19 +74,29 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=FIT_SEEDS)
     parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument(
+        "--steps",
+        type=int,
+        nargs="+",
+        default=list(FRAME_STEPS),
+        help="each flight also as if every n-th frame alone had been taken (1: all; 2: 20 of 40)",
+    )
     parser.add_argument("--cache", type=Path, default=Path("/tmp/iiw-calibration-flights"))
     parser.add_argument("--output", type=Path, default=ROOT / "pipelines" / "evidence" / CALIBRATION_FILE)
     args = parser.parse_args(argv)
     held_out = [s for s in args.seeds if s >= FIRST_HELD_OUT_SEED]
     if held_out:
         parser.error(f"seeds {held_out} are held out for the final check; fit on development seeds only")
-    data = pooled([labelled_findings(located_flight(s, frames=args.frames, cache_dir=args.cache)) for s in args.seeds])
+    flights = [located_flight(s, frames=args.frames, cache_dir=args.cache) for s in args.seeds]
+    data = pooled([labelled_findings(every_nth(flight, step)) for flight in flights for step in args.steps])
     seeds = " ".join(map(str, sorted(args.seeds)))
+    steps = [step for step in args.steps if step != 1]
+    thinned = f", and each as every n-th frame of it for n = {' '.join(map(str, steps))}" if steps else ""
     model = fit_model(
         data.features,
         data.real,
         fitted_on=f"{len(data.real)} findings ({int(data.real.sum())} real) of the {DETECTOR} detector on "
-        f"{len(args.seeds)} sample flights of seeds {seeds}, {args.frames} frames each",
+        f"{len(args.seeds)} sample flights of seeds {seeds}, {args.frames} frames each{thinned}",
     )
     args.output.write_text(json.dumps(model.to_json(), indent=2) + "\n", encoding="utf-8")
     print(model.fitted_on)

@@ -46,7 +46,8 @@ def load_set(folder: Path, size: int, cache_dir: Path = Path("/tmp/iiw_train_cac
     cache = cache_dir / f"skin_{folder.name}_{size}_{key}.npz"
     if cache.exists():
         data = np.load(cache, allow_pickle=True)
-        return data["images"], list(data["boxes"])
+        # An object array of equally long label arrays is stored as one 3-D object array: cast each image's back.
+        return data["images"], [np.asarray(b, dtype=np.float32).reshape(-1, 5) for b in data["boxes"]]
     images = np.zeros((len(paths), size, size, 3), dtype=np.uint8)
     boxes = []
     for i, path in enumerate(paths):

@@ -1,11 +1,21 @@
-"""Train the aircraft-skin defect detector (with or without SE blocks) on the CPU and export it to ONNX.
+"""Train the aircraft-skin defect detector (with or without SE blocks) and export it to ONNX.
 
-    nice -n 10 .venv/bin/python -m training.train_detector --se --epochs 4 --size 224 --out pipelines/models/skin_defects_se.onnx
+    nice -n 19 .venv/bin/python -m training.train_detector --se --epochs 4 --size 224 \
+        --checkpoint-dir /work/train/skin_se --out pipelines/models/skin_defects_se.onnx
+    ... the same with --resume                       # goes on from the last checkpoint (same batches, same schedule)
+    .venv/bin/python -m training.train_detector --checkpoint-dir /work/train/skin_se --export-only --out X.onnx
+    python -m training.train_detector --device cuda --epochs 60 --size 640 --batch 32 \
+        --checkpoint-dir runs/skin --out skin_defects_se.onnx              # on a GPU: one command trains and exports
 
-Training set: aircraft_skin_ih_train only (the validation set is for the benchmark). Assignment is FCOS-like:
-each ground-truth box goes to the stride that suits its size; cells whose centre lies inside the box and
-within 1.5 strides of its centre are its positives. Losses: sigmoid focal loss on the class scores, GIoU on
-the positives' boxes. A checkpoint is written after every epoch; --export-only turns the last one into ONNX.
+Training set: aircraft_skin_ih_train only. Assignment is FCOS-like: each ground-truth box goes to the stride that
+suits its size; cells whose centre lies inside the box and within 1.5 strides of its centre are its positives.
+Losses: sigmoid focal loss on the class scores, GIoU on the positives' boxes. Learning rate: warm-up then cosine
+over all --epochs, a function of the step alone. Each epoch's order is drawn from (seed, epoch), the
+augmentations from the generator the checkpoint keeps, so a resumed run repeats the uninterrupted one.
+
+The checkpoint folder holds last.pt (every --checkpoint-every steps, at a stop and at the end), best.pt (best
+validation mAP50), log.jsonl and curves.png. Validation after every epoch: mAP50 and crack AP50 on the first
+--val-images photos of aircraft_skin_ih_valid at the training size (the benchmark scores them all).
 """
 
 from __future__ import annotations
@@ -13,14 +23,26 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
+from iiw.pipelines.detect.box_evaluation import BoxScorer
+from iiw.pipelines.detect.yolo import nms
 from iiw.server.config import Settings
+from training.checkpoints import (
+    BEST,
+    LAST,
+    Run,
+    RunState,
+    add_run_arguments,
+    load_checkpoint,
+    pick_device,
+    saved_config,
+    warmup_cosine,
+)
 from training.onnx_export import export_onnx
 from training.skin_data import CLASS_NAMES, load_set
 from training.skin_net import STRIDES, SkinDetector, decode_level
@@ -28,6 +50,8 @@ from training.skin_net import STRIDES, SkinDetector, decode_level
 # Largest box side (input pixels) handled by each stride; larger boxes go to the next one.
 SIZE_LIMITS = (64.0, 128.0, math.inf)
 CENTRE_RADIUS_STRIDES = 1.5
+# The configuration a resumed run must share with its checkpoint (the schedule's length, --epochs, may change).
+FIXED = ("se", "size", "batch", "lr", "seed")
 
 
 def assign(boxes: list[np.ndarray], size: int, num_classes: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -126,37 +150,65 @@ def to_tensor(images: np.ndarray, rng: np.random.Generator) -> torch.Tensor:
     return ((x - 0.5) * gain + 0.5 + bias).clamp(0, 1)
 
 
-def train(args: argparse.Namespace) -> None:
+def validate(model: SkinDetector, images: np.ndarray, boxes: list, device: torch.device) -> dict[str, float]:
+    """mAP50 over the labelled classes and crack AP50 on (N, size, size, 3) images with normalised labels."""
+    model.eval()
+    size = images.shape[1]
+    scorer = BoxScorer(num_classes=len(CLASS_NAMES))
+    with torch.no_grad():
+        for start in range(0, len(images), 16):
+            x = torch.from_numpy(np.ascontiguousarray(images[start : start + 16])).permute(0, 3, 1, 2)
+            output = model(x.float().to(device) / 255.0).cpu().numpy()
+            for rows, labels in zip(output, boxes[start : start + 16], strict=True):
+                xywh, class_scores = rows[:4].T, rows[4:].T
+                classes = class_scores.argmax(1)
+                scores = class_scores[np.arange(len(classes)), classes]
+                keep = np.flatnonzero(scores >= 0.01)
+                xyxy = np.concatenate([xywh[keep, :2] - xywh[keep, 2:] / 2, xywh[keep, :2] + xywh[keep, 2:] / 2], 1)
+                kept = nms(xyxy, scores[keep], classes[keep], iou_threshold=0.5)[:300]
+                scorer.add(
+                    xyxy[kept], scores[keep][kept], classes[keep][kept], labels[:, 1:] * size, labels[:, 0].astype(int)
+                )
+    model.train()
+    per_class = scorer.score()
+    present = [score.ap for score in per_class if score.labelled]
+    return {
+        "val_map50": float(np.mean(present)) if present else 0.0,
+        "val_ap50_crack": per_class[CLASS_NAMES.index("crack")].ap,
+    }
+
+
+def train(args: argparse.Namespace) -> RunState:
+    """Run (or resume) the training described by `args`; returns where it stopped."""
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
+    device = pick_device(args.device)
     rng = np.random.default_rng(args.seed)
     images, boxes = load_set(args.data / "aircraft_skin_ih_train", args.size)
+    valid_images, valid_boxes = load_set(args.data / "aircraft_skin_ih_valid", args.size)
+    valid_images, valid_boxes = valid_images[: args.val_images], valid_boxes[: args.val_images]
     model = SkinDetector(len(CLASS_NAMES), se=args.se)
     if args.init:
         # Weights only: a further run with its own schedule, on top of an earlier one.
-        model.load_state_dict(torch.load(args.init)["model"])
+        load_checkpoint(args.init, model=model, optimiser=None, rng=None)
     optimiser = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=5e-4)
     steps_per_epoch = math.ceil(len(images) / args.batch)
-    total = steps_per_epoch * args.epochs
-    schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, max_lr=args.lr, total_steps=total, pct_start=0.05)
-    checkpoint = args.out.with_suffix(".pt")
-    start_epoch = 0
-    if args.resume and checkpoint.exists():
-        state = torch.load(checkpoint)
-        model.load_state_dict(state["model"])
-        optimiser.load_state_dict(state["optimiser"])
-        schedule.load_state_dict(state["schedule"])
-        start_epoch = state["epoch"] + 1
-    started = time.time()
-    for epoch in range(start_epoch, args.epochs):
+    args.steps = steps_per_epoch * args.epochs
+    config = {key: getattr(args, key) for key in FIXED} | {"epochs": args.epochs, "init": str(args.init or "")}
+    run = Run(args, script="train_detector", model=model, optimiser=optimiser, rng=rng, config=config, fixed=FIXED)
+    model.to(device)
+    with run:
         model.train()
-        order = rng.permutation(len(images))
-        totals = np.zeros(2)
-        for step in range(steps_per_epoch):
-            batch = order[step * args.batch : (step + 1) * args.batch]
-            batch_images, batch_boxes = augment(images[batch], [boxes[i] for i in batch], rng)
-            x = to_tensor(batch_images, rng)
-            cls_t, box_t, positive = assign(batch_boxes, args.size, len(CLASS_NAMES))
+        while run.go_on():
+            epoch, within_epoch = divmod(run.state.step, steps_per_epoch)
+            order = np.random.default_rng([args.seed, epoch]).permutation(len(images))
+            chosen = order[within_epoch * args.batch : (within_epoch + 1) * args.batch]
+            lr = warmup_cosine(run.state.step, args.steps, args.lr)
+            for group in optimiser.param_groups:
+                group["lr"] = lr
+            batch_images, batch_boxes = augment(images[chosen], [boxes[i] for i in chosen], rng)
+            x = to_tensor(batch_images, rng).to(device)
+            cls_t, box_t, positive = (t.to(device) for t in assign(batch_boxes, args.size, len(CLASS_NAMES)))
             logits, pred_boxes = predictions(model, x)
             count = max(int(positive.sum()), 1)
             cls_loss = torchvision_free_focal(logits, cls_t) / count
@@ -166,31 +218,23 @@ def train(args: argparse.Namespace) -> None:
             loss.backward()
             nn.utils.clip_grad_norm_(model.parameters(), 10.0)
             optimiser.step()
-            schedule.step()
-            totals += (cls_loss.item(), box_loss.item())
-            if step % 20 == 0:
+            run.state.step += 1
+            step = run.state.step
+            if step % args.log_every == 0:
+                run.record(loss=loss.item(), cls_loss=cls_loss.item(), box_loss=box_loss.item(), lr=lr)
                 print(
-                    f"epoch {epoch} step {step}/{steps_per_epoch} cls {cls_loss.item():.3f} box {box_loss.item():.3f} "
-                    f"{time.time() - started:.0f}s",
+                    f"epoch {epoch} step {step}/{args.steps} cls {cls_loss.item():.3f} box {box_loss.item():.3f} "
+                    f"{run.seconds:.0f}s",
                     flush=True,
                 )
-        print(
-            f"epoch {epoch} done: cls {totals[0] / steps_per_epoch:.3f} box {totals[1] / steps_per_epoch:.3f} "
-            f"{time.time() - started:.0f}s",
-            flush=True,
-        )
-        torch.save(
-            {
-                "model": model.state_dict(),
-                "optimiser": optimiser.state_dict(),
-                "schedule": schedule.state_dict(),
-                "epoch": epoch,
-                "args": vars(args) | {"data": str(args.data), "out": str(args.out)},
-                "seconds": time.time() - started,
-            },
-            checkpoint,
-        )
-    export(model, args, time.time() - started)
+            if len(valid_images) and (step % steps_per_epoch == 0 or step == args.steps):
+                scores = validate(model, valid_images, valid_boxes, device)
+                run.record(**scores)
+                print(f"epoch {epoch} done: " + " ".join(f"{k} {v:.4f}" for k, v in scores.items()), flush=True)
+                run.validated(scores["val_map50"])
+            if step % args.checkpoint_every == 0:
+                run.checkpoint(LAST)
+    return run.state
 
 
 def torchvision_free_focal(logits: torch.Tensor, target: torch.Tensor, alpha: float = 0.25, gamma: float = 2.0):
@@ -202,60 +246,64 @@ def torchvision_free_focal(logits: torch.Tensor, target: torch.Tensor, alpha: fl
     return (weight * ce).sum()
 
 
-def export(model: SkinDetector, args: argparse.Namespace, seconds: float) -> None:
+def export(folder: Path, out: Path) -> None:
+    """Export best.pt (last.pt where no validation ran) of a checkpoint folder to ONNX at `out`."""
+    path = folder / BEST if (folder / BEST).is_file() else folder / LAST
+    config = saved_config(path)
+    model = SkinDetector(len(CLASS_NAMES), se=config["se"])
+    state, _ = load_checkpoint(path, model=model, optimiser=None, rng=None)
     model.eval()
+    size = config["size"]
     metadata = {
-        "imgsz": str([args.size, args.size]),
+        "imgsz": str([size, size]),
         "names": str(dict(enumerate(CLASS_NAMES))),
         "stride": str(max(STRIDES)),
         "task": "detect",
-        "description": f"IIW aircraft-skin defect detector ({'with' if args.se else 'without'} SE blocks)",
+        "description": f"IIW aircraft-skin defect detector ({'with' if config['se'] else 'without'} SE blocks)",
         "training": json.dumps(
-            {
-                "epochs": args.epochs,
-                "size": args.size,
-                "batch": args.batch,
-                "lr": args.lr,
-                "seed": args.seed,
-                "se": args.se,
-                "seconds": round(seconds),
-                "init": str(args.init) if getattr(args, "init", None) else None,
-            }
+            config
+            | {"checkpoint": path.name, "step": state.step, "seconds": round(state.seconds)}
+            | {"validation_map50": round(state.best_score, 4) if math.isfinite(state.best_score) else None}
         ),
     }
     export_onnx(
         model,
-        torch.zeros(1, 3, args.size, args.size),
-        args.out,
+        torch.zeros(1, 3, size, size),
+        out,
         metadata,
         dynamic_axes={"images": {2: "height", 3: "width"}, "output0": {2: "anchors"}},
     )
-    print(f"exported {args.out} ({args.out.stat().st_size / 1e6:.2f} MB)")
+    print(f"exported {path} (step {state.step}) to {out} ({out.stat().st_size / 1e6:.2f} MB)")
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", type=Path, default=Settings().shared_data_dir)
+    add_run_arguments(parser)
     parser.add_argument("--se", action=argparse.BooleanOptionalAction, default=True)
-    parser.add_argument("--epochs", type=int, default=10)
+    parser.add_argument("--epochs", type=int, default=10, help="length of the schedule (the whole run)")
     parser.add_argument("--size", type=int, default=256, help="training input size (px, square)")
     parser.add_argument("--batch", type=int, default=32)
     parser.add_argument("--lr", type=float, default=4e-3)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on a shared machine)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--resume", action="store_true", help="continue from the checkpoint beside --out")
+    parser.add_argument("--val-images", type=int, default=200, help="validation photos scored after each epoch")
+    parser.add_argument("--log-every", type=int, default=20)
     parser.add_argument("--init", type=Path, help="start from this checkpoint's weights (a further run)")
-    parser.add_argument("--export-only", action="store_true", help="export the checkpoint beside --out and stop")
-    parser.add_argument("--out", type=Path, required=True)
-    args = parser.parse_args()
+    parser.add_argument("--export-only", action="store_true", help="export the folder's best checkpoint and stop")
+    parser.add_argument("--out", type=Path, help="ONNX file written from the best checkpoint when the run stops")
+    return parser
+
+
+def main() -> None:
+    args = parser().parse_args()
     if args.export_only:
-        state = torch.load(args.out.with_suffix(".pt"))
-        model = SkinDetector(len(CLASS_NAMES), se=state["args"]["se"])
-        model.load_state_dict(state["model"])
-        args.se, args.epochs = state["args"]["se"], state["epoch"] + 1
-        export(model, args, state["seconds"])
+        if args.out is None:
+            raise SystemExit("train_detector: error: --export-only needs --out")
+        export(args.checkpoint_dir, args.out)
         return
     train(args)
+    if args.out is not None:
+        export(args.checkpoint_dir, args.out)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
-"""Crack masks from IIW's shipped crack-segmentation network (a small U-Net, training/train_crackseg.py), run
-through onnxruntime in overlapping tiles so that an image of any size is seen at its own resolution.
+"""Crack masks from IIW's shipped crack-segmentation network (a U-Net, training/train_crackseg.py; model card
+pipelines/models/crackseg.md), run through onnxruntime in overlapping tiles so that an image of any size is seen
+at its own resolution.
 
 Each connected group of crack pixels is one detection whose mask is the crack's own pixels, so localization
 (pipelines/geometry/sizing.py) measures its length along the skeleton and its widths in millimetres from them,
@@ -27,8 +28,8 @@ from iiw.pipelines.params import slider
 from iiw.pipelines.registry import register
 
 SHIPPED_MODEL = "crackseg.onnx"
-# The network down-samples three times, so tile sides are multiples of 8.
-_MULTIPLE = 8
+# Tile sides are multiples of the network's total down-sampling, its metadata `stride` (8 where it names none).
+_DEFAULT_STRIDE = 8
 # Tiles overlap by this much, and each pixel takes the mean of the tiles that see it, so that a crack crossing
 # a tile's edge is seen with context on both sides.
 _OVERLAP_PX = 32
@@ -88,17 +89,22 @@ def crack_probability(loaded: LoadedModel, rgb: np.ndarray, *, tile_px: int) -> 
         raise ModelError(
             loaded.path,
             f"takes a fixed {loaded.input_hw[1]}x{loaded.input_hw[0]} input; a crack-mask "
-            "model must take any size (a multiple of 8)",
+            "model must take any size (a multiple of its stride)",
         )
-    tile = max(_MULTIPLE, tile_px // _MULTIPLE * _MULTIPLE)
-    # Pad to whole multiples of 8 (reflecting, so the border looks like surface, not a black edge).
-    padded_h = math.ceil(height / _MULTIPLE) * _MULTIPLE
-    padded_w = math.ceil(width / _MULTIPLE) * _MULTIPLE
+    multiple = loaded.metadata.get("stride", _DEFAULT_STRIDE)
+    if not isinstance(multiple, int) or not 1 <= multiple <= 256:
+        raise ModelError(
+            loaded.path, f"metadata 'stride' must be a whole number of pixels 1..256, got {multiple!r:.40}"
+        )
+    tile = max(multiple, tile_px // multiple * multiple)
+    # Pad to whole multiples of the stride (reflecting, so the border looks like surface, not a black edge).
+    padded_h = math.ceil(height / multiple) * multiple
+    padded_w = math.ceil(width / multiple) * multiple
     padded = cv2.copyMakeBorder(rgb, 0, padded_h - height, 0, padded_w - width, cv2.BORDER_REFLECT_101)
     total = np.zeros((padded_h, padded_w), dtype=np.float32)
     seen = np.zeros((padded_h, padded_w), dtype=np.float32)
-    for y0 in _starts(padded_h, tile):
-        for x0 in _starts(padded_w, tile):
+    for y0 in _starts(padded_h, tile, multiple):
+        for x0 in _starts(padded_w, tile, multiple):
             window = padded[y0 : y0 + tile, x0 : x0 + tile]
             batch = window.transpose(2, 0, 1)[None].astype(np.float32) / 255.0
             output = loaded.run(batch)[0]
@@ -113,11 +119,11 @@ def crack_probability(loaded: LoadedModel, rgb: np.ndarray, *, tile_px: int) -> 
     return (total / seen)[:height, :width]
 
 
-def _starts(length: int, tile: int) -> list[int]:
+def _starts(length: int, tile: int, multiple: int = _DEFAULT_STRIDE) -> list[int]:
     """Tile starts covering 0..length with tiles of `tile` (the last flush with the end), overlapping by at
-    least _OVERLAP_PX where there is more than one; multiples of 8 except the last."""
+    least _OVERLAP_PX where there is more than one; multiples of `multiple` except the last."""
     if length <= tile:
         return [0]
-    step = max(_MULTIPLE, (tile - _OVERLAP_PX) // _MULTIPLE * _MULTIPLE)
+    step = max(multiple, (tile - _OVERLAP_PX) // multiple * multiple)
     starts = list(range(0, length - tile, step))
     return starts + [length - tile]

@@ -3,12 +3,13 @@ point cloud."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.frames import CameraModel
 from iiw.pipelines.geometry.backproject import pixel_to_camera
-from iiw.pipelines.geometry.poses import transform_points
 
 
 def _sum_by(groups: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
@@ -29,6 +30,29 @@ def _pack(voxels: np.ndarray) -> np.ndarray:
 def _unpack(keys: np.ndarray) -> np.ndarray:
     mask = (1 << _AXIS_BITS) - 1
     return np.column_stack([(keys >> (2 * _AXIS_BITS)) & mask, (keys >> _AXIS_BITS) & mask, keys & mask]) - _AXIS_OFFSET
+
+
+@dataclass(frozen=True)
+class FrameVoxels:
+    """One frame's contribution to a TsdfVolume: sorted unique packed voxel keys (N,) int64, and per voxel the mean
+    signed distance (N,) float32 (in truncation units), mean colour (N, 3) float32, the sum (N, 3) float32 and count
+    (N,) float32 of the measured surface points in it."""
+
+    keys: np.ndarray
+    distance: np.ndarray
+    colour: np.ndarray
+    surface_sum: np.ndarray
+    surface_count: np.ndarray
+
+    @classmethod
+    def empty(cls) -> FrameVoxels:
+        return cls(
+            keys=np.empty(0, np.int64),
+            distance=np.empty(0, np.float32),
+            colour=np.empty((0, 3), np.float32),
+            surface_sum=np.empty((0, 3), np.float32),
+            surface_count=np.empty(0, np.float32),
+        )
 
 
 class TsdfVolume:
@@ -77,52 +101,65 @@ class TsdfVolume:
         return len(self._keys)
 
     def add(self, depth: np.ndarray, colour: np.ndarray, *, camera: CameraModel, camera_to_world: np.ndarray) -> None:
-        """Fuse one frame. depth: (H, W) float32 metres, 0 where missing. colour: (H, W, 3) uint8 RGB.
-        camera_to_world: (4, 4) pose of the camera in the world."""
+        """Fuse one frame: merge(frame_voxels(...)). depth: (H, W) float32 metres, 0 where missing. colour:
+        (H, W, 3) uint8 RGB. camera_to_world: (4, 4) pose of the camera in the world."""
+        self.merge(self.frame_voxels(depth, colour, camera=camera, camera_to_world=camera_to_world))
+
+    def frame_voxels(
+        self, depth: np.ndarray, colour: np.ndarray, *, camera: CameraModel, camera_to_world: np.ndarray
+    ) -> FrameVoxels:
+        """What one frame adds to a volume of these settings (arguments as `add`), without changing the volume:
+        the costly part of `add`, which a worker can compute for the volume's owner to `merge` in frame order."""
         if depth.ndim != 2 or colour.shape != (*depth.shape, 3):
             raise ParameterError(
                 f"depth must be (H, W) and colour (H, W, 3) of the same size, not {depth.shape} and {colour.shape}"
             )
-        self._frames += 1
         sampled = depth[:: self.stride, :: self.stride]
         rows, cols = np.nonzero(sampled > 0)
         if rows.size == 0:
-            return
+            return FrameVoxels.empty()
         v, u = rows * self.stride, cols * self.stride
         z = sampled[rows, cols].astype(np.float64)
-        surface = pixel_to_camera(u, v, z, camera=camera)
+        # Each ray's surface point in world axes relative to the camera centre; the points along the ray through
+        # the band are that vector scaled to depth z + step (one transform per ray, not per sample).
+        pose = np.asarray(camera_to_world, dtype=np.float64)
+        ray = pixel_to_camera(u, v, z, camera=camera) @ pose[:3, :3].T
         steps = np.arange(-self.truncation_m, self.truncation_m + 1e-9, self.voxel_m)
         steps -= steps[np.argmin(np.abs(steps))]  # one step exactly on the measured surface
-        # Points along each ray through the band: the camera point scaled to depth z + step.
         scale = (z[:, None] + steps[None, :]) / z[:, None]
-        points = (surface[:, None, :] * scale[..., None]).reshape(-1, 3)
-        distance = np.broadcast_to(-steps / self.truncation_m, scale.shape).reshape(-1)
-        keep = scale.reshape(-1) > 0
-        world = transform_points(camera_to_world, points[keep])
+        keep = (scale > 0).reshape(-1)
+        world = (ray[:, None, :] * scale[..., None]).reshape(-1, 3)[keep] + pose[:3, 3]
         keys = _pack(np.floor(world / self.voxel_m).astype(np.int64))
-        distance = distance[keep]
-        sample_colour = np.repeat(colour[v, u].astype(np.float32), len(steps), axis=0)[keep]
+        distance = np.broadcast_to(-steps / self.truncation_m, scale.shape).reshape(-1)[keep]
+        ray_of_sample = np.repeat(np.arange(len(z)), len(steps))[keep]
         on_surface = (distance == 0.0).astype(np.float64)
         unique, inverse = np.unique(keys, return_inverse=True)
         n = len(unique)
         counts = np.bincount(inverse, minlength=n).astype(np.float32)
         frame_distance = (np.bincount(inverse, weights=distance, minlength=n) / counts).astype(np.float32)
-        frame_colour = (
-            np.column_stack([np.bincount(inverse, weights=sample_colour[:, k], minlength=n) for k in range(3)])
-            / counts[:, None]
-        )
-        surface_sum = np.column_stack(
-            [np.bincount(inverse, weights=world[:, k] * on_surface, minlength=n) for k in range(3)]
-        )
+        frame_colour = _sum_by(inverse, colour[v, u].astype(np.float64)[ray_of_sample], n) / counts[:, None]
+        surface_sum = _sum_by(inverse, world * on_surface[:, None], n)
         surface_count = np.bincount(inverse, weights=on_surface, minlength=n)
-        self._merge(
-            unique,
-            frame_distance,
-            np.ones(n, np.float32),
-            frame_colour.astype(np.float32),
-            surface_sum.astype(np.float32),
-            surface_count.astype(np.float32),
+        return FrameVoxels(
+            keys=unique,
+            distance=frame_distance,
+            colour=frame_colour.astype(np.float32),
+            surface_sum=surface_sum.astype(np.float32),
+            surface_count=surface_count.astype(np.float32),
         )
+
+    def merge(self, voxels: FrameVoxels) -> None:
+        """Fuse one frame's FrameVoxels (from frame_voxels of a volume with the same settings)."""
+        self._frames += 1
+        if len(voxels.keys):
+            self._merge(
+                voxels.keys,
+                voxels.distance,
+                np.ones(len(voxels.keys), np.float32),
+                voxels.colour,
+                voxels.surface_sum,
+                voxels.surface_count,
+            )
 
     def _merge(
         self,
@@ -133,14 +170,14 @@ class TsdfVolume:
         surface_sum: np.ndarray,
         surface_count: np.ndarray,
     ) -> None:
+        """Fold one frame's voxels (sorted unique `keys`) into the volume: known voxels averaged in place, new ones
+        inserted where they sort (np.insert, linear in the volume, rather than sorting it again)."""
         where = np.searchsorted(self._keys, keys)
-        where_clipped = np.minimum(where, max(len(self._keys) - 1, 0))
-        known = (
-            (len(self._keys) > 0) & (self._keys[where_clipped] == keys)
-            if len(self._keys)
-            else np.zeros(len(keys), dtype=bool)
-        )
-        at = where_clipped[known]
+        if len(self._keys):
+            known = self._keys[np.minimum(where, len(self._keys) - 1)] == keys
+        else:
+            known = np.zeros(len(keys), dtype=bool)
+        at = where[known]
         w_old, w_new = self._weight[at], weight[known]
         total = w_old + w_new
         self._distance[at] = (self._distance[at] * w_old + distance[known] * w_new) / total
@@ -150,15 +187,15 @@ class TsdfVolume:
         self._surface_sum[at] += surface_sum[known]
         self._surface_count[at] += surface_count[known]
         fresh = ~known
-        keys_all = np.concatenate([self._keys, keys[fresh]])
-        order = np.argsort(keys_all, kind="stable")
-        self._keys = keys_all[order]
-        self._distance = np.concatenate([self._distance, distance[fresh]])[order]
-        self._weight = np.concatenate([self._weight, weight[fresh]])[order]
-        self._colour = np.concatenate([self._colour, colour[fresh]])[order]
-        self._updated = np.concatenate([self._updated, np.full(int(fresh.sum()), self._frames)])[order]
-        self._surface_sum = np.concatenate([self._surface_sum, surface_sum[fresh]])[order]
-        self._surface_count = np.concatenate([self._surface_count, surface_count[fresh]])[order]
+        if fresh.any():
+            into = where[fresh]
+            self._keys = np.insert(self._keys, into, keys[fresh])
+            self._distance = np.insert(self._distance, into, distance[fresh])
+            self._weight = np.insert(self._weight, into, weight[fresh])
+            self._colour = np.insert(self._colour, into, colour[fresh], axis=0)
+            self._updated = np.insert(self._updated, into, self._frames)
+            self._surface_sum = np.insert(self._surface_sum, into, surface_sum[fresh], axis=0)
+            self._surface_count = np.insert(self._surface_count, into, surface_count[fresh])
         if len(self._keys) > self.max_voxels:
             # Keep the most recently updated voxels; of one frame's, those nearest the surface.
             keep = np.lexsort((np.abs(self._distance), -self._updated))[: self.max_voxels]

@@ -55,25 +55,36 @@ class Recording:
 
     def frames(self) -> Iterator[Frame]:
         """Decode the frames in order; raises RecordingError naming any image that cannot be decoded."""
+        for index in range(len(self.sources)):
+            yield self.frame(index)
+
+    def frame(self, index: int) -> Frame:
+        """Decode frame `index` alone (workers of a parallel ingest decode a folder's frames apart)."""
         camera = self.camera
-        for index, source in enumerate(self.sources):
-            colour = load_colour(source.colour, width=camera.width, height=camera.height)
-            depth = None
-            if source.depth is not None:
-                depth = load_depth(
-                    source.depth, width=camera.width, height=camera.height, depth_scale=camera.depth_scale
-                )
-            right = None
-            if source.right is not None:
-                right = load_colour(source.right, width=camera.width, height=camera.height)
-            yield Frame(
-                index=index,
-                timestamp=source.timestamp,
-                colour=colour,
-                depth=depth,
-                body_to_world=source.body_to_world.copy(),
-                right=right,
-            )
+        source = self.sources[index]
+        colour = load_colour(source.colour, width=camera.width, height=camera.height)
+        depth = None
+        if source.depth is not None:
+            depth = load_depth(source.depth, width=camera.width, height=camera.height, depth_scale=camera.depth_scale)
+        right = None
+        if source.right is not None:
+            right = load_colour(source.right, width=camera.width, height=camera.height)
+        return Frame(
+            index=index,
+            timestamp=source.timestamp,
+            colour=colour,
+            depth=depth,
+            body_to_world=source.body_to_world.copy(),
+            right=right,
+        )
+
+    def millimetre_depth_file(self, index: int) -> Path | None:
+        """Frame `index`'s depth file when it is a 16-bit PNG in millimetres (depth_scale 1000), which is how a
+        flight stores depth: such a file can be stored as it is. None otherwise."""
+        path = self.sources[index].depth
+        if path is None or self.camera.depth_scale != 1000.0 or path.suffix.lower() != ".png":
+            return None
+        return path
 
 
 @dataclass(frozen=True)

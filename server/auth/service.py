@@ -18,7 +18,7 @@ from sqlalchemy import CursorResult, delete, func, select
 from sqlalchemy.orm import Session
 
 from iiw.server.auth.passwords import check_password
-from iiw.server.auth.throttle import Backoff, claim_try, forget
+from iiw.server.auth.throttle import Backoff, claim_try, forget, refund
 from iiw.server.errors import BadInput, Conflict, DomainError, NotFound
 from iiw.server.models import AuthSession, LoginAttempt, User
 
@@ -150,7 +150,8 @@ def sign_in(session: Session, *, name: str, password: str, client: str, backoff:
     now = _now()
     claim_try(session, key=f"name:{name.strip().lower()[:100]}", now=now, backoff=backoff)
     client_backoff = Backoff(free=backoff.free * CLIENT_ALLOWANCE, max_delay_s=backoff.max_delay_s)
-    claim_try(session, key=f"client:{client[:100]}", now=now, backoff=client_backoff)
+    client_key = f"client:{client[:100]}"
+    client_tries = claim_try(session, key=client_key, now=now, backoff=client_backoff)
     user = find_user(session, name)
     try:
         _hasher.verify(user.password_hash if user else _DUMMY_HASH, password)
@@ -162,6 +163,7 @@ def sign_in(session: Session, *, name: str, password: str, client: str, backoff:
         session.flush()
         raise Unauthenticated("wrong user name or password")
     forget(session, key=f"name:{name.strip().lower()[:100]}", now=now)
+    refund(session, key=client_key, claimed=client_tries, now=now)
     if _hasher.check_needs_rehash(user.password_hash):
         user.password_hash = _hasher.hash(password)
     token, csrf = secrets.token_urlsafe(32), secrets.token_urlsafe(32)

@@ -52,8 +52,9 @@ def _aware(moment: datetime) -> datetime:
     return moment if moment.tzinfo else moment.replace(tzinfo=UTC)
 
 
-def claim_try(session: Session, *, key: str, now: datetime, backoff: Backoff) -> None:
-    """Count one sign-in try against `key`, or raise TooManyAttempts saying how long to wait. The caller commits."""
+def claim_try(session: Session, *, key: str, now: datetime, backoff: Backoff) -> int:
+    """Count one sign-in try against `key` and return the count it made, or raise TooManyAttempts saying how long
+    to wait. The caller commits."""
     for _ in range(CLAIM_TRIES):
         row = session.execute(
             select(LoginThrottle.failures, LoginThrottle.next_try_at).where(LoginThrottle.key == key)
@@ -77,7 +78,7 @@ def claim_try(session: Session, *, key: str, now: datetime, backoff: Backoff) ->
             ),
         )
         if claimed.rowcount == 1:
-            return
+            return tries
     raise TooManyAttempts("too many sign-ins at once; try again in 1 s", retry_after_s=1)
 
 
@@ -87,6 +88,28 @@ def forget(session: Session, *, key: str, now: datetime) -> None:
         update(LoginThrottle)
         .where(LoginThrottle.key == key)
         .values(failures=0, next_try_at=now)
+        .execution_options(synchronize_session=False)
+    )
+
+
+def refund(session: Session, *, key: str, claimed: int, now: datetime) -> None:
+    """A successful sign-in gives back the try it claimed against `key` (claim_try made the count `claimed`).
+
+    Used for client addresses: colleagues behind one NAT who sign in rightly never use up the address's tries,
+    while failed tries from it stay counted, so signing in to one's own account cannot clear a guesser's count.
+    When no other try came in meanwhile, the wait this claim set goes too (the claim only succeeded because the
+    key's earlier wait had passed); otherwise only the count is given back.
+    """
+    session.execute(
+        update(LoginThrottle)
+        .where(LoginThrottle.key == key, LoginThrottle.failures == claimed)
+        .values(failures=claimed - 1, next_try_at=now)
+        .execution_options(synchronize_session=False)
+    )
+    session.execute(
+        update(LoginThrottle)
+        .where(LoginThrottle.key == key, LoginThrottle.failures > claimed)
+        .values(failures=LoginThrottle.failures - 1)
         .execution_options(synchronize_session=False)
     )
 

@@ -10,7 +10,7 @@ from iiw.pipelines.registry import Entry
 
 
 class PipelineEntryOut(BaseModel):
-    kind: str = Field(description="'filter' or 'detector'.")
+    kind: str = Field(description="'filter', 'detector' or 'frame_policy' (which frames a flight processes).")
     name: str
     summary: str
     params: dict[str, Any] = Field(description="JSON schema of the parameters, with slider step and unit.")

@@ -1,4 +1,4 @@
-"""GET a flight's findings matched against the same structure's earlier flights."""
+"""GET a flight's findings matched against an earlier flight of the same structure."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 
 from iiw.server.api import SessionDep
-from iiw.server.comparison.schemas import ComparisonOut, EarlierFlightOut, MatchOut
-from iiw.server.comparison.service import DEFAULT_GATE_M, compare_with_earlier
+from iiw.server.comparison.schemas import ComparisonOut
+from iiw.server.comparison.service import compare_flights
 from iiw.server.flights.service import get_flight
 
 router = APIRouter(tags=["across inspections"])
@@ -17,16 +17,19 @@ router = APIRouter(tags=["across inspections"])
 @router.get(
     "/api/flights/{flight_id}/comparison",
     response_model=ComparisonOut,
-    summary="Findings matched by position with the structure's earlier flights: growth and new ones",
+    summary="Findings matched with an earlier flight of the structure: found again, not found again, new, growth",
 )
 def comparison(
-    flight_id: str, session: SessionDep, gate_mm: Annotated[float, Query(gt=0, le=1000)] = DEFAULT_GATE_M * 1000
+    flight_id: str,
+    session: SessionDep,
+    earlier: Annotated[int | None, Query(description="The earlier flight's id (default: the latest).")] = None,
+    gate_mm: Annotated[
+        float | None, Query(gt=0, le=1000, description="Matching distance (default: the flight's fusion gate).")
+    ] = None,
 ) -> ComparisonOut:
-    earlier, matches = compare_with_earlier(session, flight=get_flight(session, flight_id), gate_m=gate_mm / 1000)
-    return ComparisonOut(
-        gate_mm=gate_mm,
-        earlier_flights=[EarlierFlightOut(id=f.id, name=f.name) for f in earlier],
-        new_count=sum(m.new for m in matches),
-        matched_count=sum(not m.new for m in matches),
-        matches=[MatchOut.of(m) for m in matches],
+    flight = get_flight(session, flight_id)
+    return ComparisonOut.of(
+        compare_flights(
+            session, flight=flight, earlier_id=earlier, gate_m=None if gate_mm is None else gate_mm / 1000.0
+        )
     )

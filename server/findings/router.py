@@ -7,11 +7,18 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Response
 from fastapi.responses import JSONResponse
 
-from iiw.server.api import SessionDep
+from iiw.server.api import TOTAL_HEADER, PageDep, SessionDep
 from iiw.server.exports import attachment
 from iiw.server.findings.evidence import evidence_frames
 from iiw.server.findings.schemas import FindingDetail, FindingOut
-from iiw.server.findings.service import FindingFilter, SortKey, export_csv, export_json, get_finding, list_findings
+from iiw.server.findings.service import (
+    FindingFilter,
+    SortKey,
+    export_csv,
+    export_json,
+    findings_page,
+    get_finding,
+)
 from iiw.server.flights.service import get_flight
 
 router = APIRouter(tags=["findings"])
@@ -21,10 +28,17 @@ WeakToo = Annotated[
 ]
 
 
-@router.get("/api/flights/{flight_id}/findings", response_model=list[FindingOut], summary="A flight's findings")
+@router.get(
+    "/api/flights/{flight_id}/findings",
+    response_model=list[FindingOut],
+    summary="A flight's findings, a page at a time (the first thousand unless limit and offset say otherwise)",
+    responses={200: {"headers": {TOTAL_HEADER: {"description": "How many findings the whole list holds."}}}},
+)
 def findings(
     flight_id: str,
     session: SessionDep,
+    response: Response,
+    page: PageDep,
     sort: SortKey = "confidence",
     min_confidence: Annotated[float | None, Query(ge=0, le=1, description="Only findings at least this sure")] = None,
     kind: Annotated[list[str], Query(description="Only these classes (repeat the parameter)")] = [],  # noqa: B006
@@ -42,8 +56,18 @@ def findings(
         max_length_mm=max_length_mm,
     )
     flight = get_flight(session, flight_id)
-    found = list_findings(session, flight_id=flight.id, sort=sort, where=where, run=run, include_weak=include_weak)
-    return [FindingOut.of(f) for f in found]
+    found = findings_page(
+        session,
+        flight_id=flight.id,
+        limit=page.limit,
+        offset=page.offset,
+        sort=sort,
+        where=where,
+        run=run,
+        include_weak=include_weak,
+    )
+    response.headers[TOTAL_HEADER] = str(found.total)
+    return [FindingOut.of(f) for f in found.findings]
 
 
 @router.get("/api/flights/{flight_id}/findings.json", summary="Export a flight's findings as JSON")

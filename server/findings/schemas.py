@@ -41,6 +41,11 @@ class FindingOut(BaseModel):
     )
     observations: int = Field(description="Number of detections fused into the finding.")
     length_mm: float | None
+    length_sigma_mm: float | None = Field(
+        None,
+        description="1-sigma uncertainty of length_mm: the robust spread of the lengths its views measured "
+        "(null from a single view, the ACIS method, or a finding stored before it was kept).",
+    )
     covariance: list[list[float]] | None = Field(
         None, description="3x3 covariance of the position, m^2 (IIW localization; null from the ACIS method)."
     )
@@ -78,6 +83,7 @@ class FindingOut(BaseModel):
             evidence=finding.evidence,
             observations=finding.observation_count,
             length_mm=finding.length_mm,
+            length_sigma_mm=finding.length_sigma_mm,
             covariance=finding.covariance,
             position_sigma_mm=position_sigma_mm(finding),
             width_max_mm=finding.width_max_mm,

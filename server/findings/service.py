@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from sqlalchemy import or_, select
+from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session
 
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
@@ -25,6 +25,7 @@ EXPORT_COLUMNS = (
     "confidence",
     "observations",
     "length_mm",
+    "length_sigma_mm",
     "status",
     "sigma_x_mm",
     "sigma_y_mm",
@@ -103,6 +104,41 @@ def list_findings(
     or above its reporting threshold) and those an inspector has reviewed, unless include_weak: a weak finding is
     kept, and once reviewed, listed with its review. A finding a live session merged away is never listed.
     """
+    conditions = _listed(session, flight_id=flight_id, run=run, where=where, include_weak=include_weak)
+    return list(session.scalars(select(Finding).where(*conditions).order_by(*_ORDER[sort])))
+
+
+@dataclass(frozen=True)
+class FindingsPage:
+    """One page of a findings list: its `findings`, and `total`, how many the whole list holds."""
+
+    findings: list[Finding]
+    total: int
+
+
+def findings_page(
+    session: Session,
+    *,
+    flight_id: int,
+    limit: int,
+    offset: int = 0,
+    sort: SortKey = "confidence",
+    run: int | None = None,
+    where: FindingFilter | None = None,
+    include_weak: bool = False,
+) -> FindingsPage:
+    """At most `limit` findings of list_findings' list (same arguments), from place `offset` on, with the list's
+    length. Every order ends on the finding id, so pages taken one after another neither repeat nor skip one."""
+    conditions = _listed(session, flight_id=flight_id, run=run, where=where, include_weak=include_weak)
+    total = session.scalar(select(func.count(Finding.id)).where(*conditions)) or 0
+    query = select(Finding).where(*conditions).order_by(*_ORDER[sort]).limit(limit).offset(offset)
+    return FindingsPage(findings=list(session.scalars(query)), total=total)
+
+
+def _listed(
+    session: Session, *, flight_id: int, run: int | None, where: FindingFilter | None, include_weak: bool
+) -> list:
+    """The conditions that pick list_findings' findings."""
     flight = session.get(Flight, flight_id)
     if flight is None:
         raise NotFound(f"no flight with id {flight_id}")
@@ -118,7 +154,7 @@ def list_findings(
     if not include_weak and run_id is not None:
         threshold = report_threshold(session.get_one(ProcessingRun, run_id))
         conditions.append(or_(Finding.confidence >= threshold, Finding.disposition.is_not(None)))
-    return list(session.scalars(select(Finding).where(*conditions).order_by(*_ORDER[sort])))
+    return conditions
 
 
 def get_finding(session: Session, *, finding_id: int) -> Finding:
@@ -140,6 +176,7 @@ def finding_record(finding: Finding) -> dict[str, Any]:
         "evidence": finding.evidence,
         "observations": finding.observation_count,
         "length_mm": None if finding.length_mm is None else round(finding.length_mm, 1),
+        "length_sigma_mm": _rounded(finding.length_sigma_mm, 2),
         "status": finding.status,
         "position_sigma_mm": position_sigma_mm(finding),
         "width_max_mm": _rounded(finding.width_max_mm, 2),
@@ -186,6 +223,7 @@ def export_csv(session: Session, *, flight: Flight, include_weak: bool = False) 
                 record["confidence"],
                 record["observations"],
                 record["length_mm"],
+                record["length_sigma_mm"],
                 record["status"],
                 *(None if v is None else round(v, 2) for v in sigmas),
                 record["width_max_mm"],

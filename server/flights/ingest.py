@@ -1,7 +1,12 @@
-"""Ingest: read a recording, store its frames, process each (pipelines.processing), fuse, store it all at once.
+"""Ingest: read a recording, store every frame, process the frames the run's frame policy picks, fuse, commit once.
+
+Frames stream through: worker processes (server.flights.frame_workers) store them and process the picked ones on
+every core, the results come back in frame order and are written as they come (server.runs.writer: rows flushed
+in batches and let go of), so memory stays flat however long the recording. Only what fusion needs of each
+processed frame (its located detections and coarse depth) is kept until the end.
 
 The whole flight, with its processing run 1, is written in one transaction and its artefact folder is renamed
-into place just before the commit, so a failed or interrupted ingest leaves no flight behind (at most an
+into place just before the commit, so a failed, interrupted or killed ingest leaves no flight behind (at most an
 orphaned temporary folder, which the next ingest sweeps away).
 """
 
@@ -11,21 +16,22 @@ import shutil
 import time
 import uuid
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from iiw.pipelines.domain import domain_check, surface_fit
+from iiw.pipelines.domain import domain_check
 from iiw.pipelines.flight import PipelineChoice
 from iiw.pipelines.geometry.structure import TsdfVolume
 from iiw.pipelines.recordings import Recording
 from iiw.pipelines.recordings.structure_model import StructureModel
 from iiw.server.db import transaction
+from iiw.server.flights.frame_workers import FrameWorkers
 from iiw.server.flights.service import create_flight
-from iiw.server.flights.stored import store_frame
 from iiw.server.frames.storage import FlightStore
-from iiw.server.models import Frame, utcnow
-from iiw.server.runs.results import store_results
+from iiw.server.models import utcnow
+from iiw.server.runs.writer import RunWriter
 
 TEMPORARY_SUFFIX = ".partial"
 STALE_PARTIAL_S = 3600.0
@@ -41,15 +47,18 @@ def ingest_recording(
     progress: Callable[[int, int], None] | None = None,
     fingerprint: str | None = None,
     structure_model: StructureModel | None = None,
+    workers: int | None = None,
 ) -> int:
     """Store `recording` as a new complete flight and return its id. Nothing is kept if any step fails.
     structure_model: a model of the structure, already in the world frame, kept for the 3D scene.
 
     Each frame is stored first and what is processed is the stored frame read back, so run 1 finds what any
-    later run of the same pipeline over the stored frames finds.
+    later run of the same pipeline over the stored frames finds. Which frames are processed is the choice's frame
+    policy (pipelines.frame_policy); every frame is stored. The run's provenance lists the frames processed.
 
     fingerprint: the recording's content hash (pipelines.recordings.fingerprint), stored so that a second
     ingest of the same recording can be reported (server.recordings.service.check_duplicate).
+    workers: processes that store and process frames (server.flights.frame_workers.FrameWorkers; 0: this one).
     """
     pipeline = choice.resolve()
     flights_dir = data_dir / "flights"
@@ -73,46 +82,47 @@ def ingest_recording(
                 frame_count=recording.frame_count,
                 fingerprint=fingerprint,
             )
+            writer = RunWriter(session, run=run, pipeline=pipeline)
             structure = TsdfVolume()
             results = []
             surfaces = []
-            for frame in recording.frames():
-                images, stored = store_frame(store, frame, index=frame.index)
-                flight.frames.append(
-                    Frame(
-                        index=frame.index,
-                        timestamp=frame.timestamp,
-                        body_to_world=frame.body_to_world.tolist(),
-                        colour_path=images.colour_path,
-                        depth_path=images.depth_path,
-                        right_path=images.right_path,
-                    )
+            frames = 0
+            with FrameWorkers(
+                recording=recording, store=store, pipeline=pipeline, structure=structure, workers=workers
+            ) as pool:
+                picked = pipeline.select(
+                    ((encoded.posed(), encoded) for encoded in pool.stored()),
+                    camera=camera,
+                    submit=pool.process,
+                    result_of=lambda processed: processed.result,
                 )
-                result = pipeline.process(stored, camera=camera)
-                results.append(result)
-                depth = stored.depth if stored.depth is not None else result.stereo_depth
-                if depth is not None:
-                    structure.add(depth, stored.colour, camera=camera, camera_to_world=stored.camera_to_world(camera))
-                    surfaces.append(surface_fit(depth, fx=camera.fx, fy=camera.fy, cx=camera.cx, cy=camera.cy))
-                if progress is not None:
-                    progress(frame.index + 1, recording.frame_count)
+                for encoded, _decision, processed in picked:
+                    writer.add_frame(encoded)
+                    frames += 1
+                    if processed is not None:
+                        writer.add_result(processed.result)
+                        # Fusion reads observations, rivets and coarse depth; the rows hold the detections.
+                        results.append(replace(processed.result, detections=()))
+                        structure.merge(processed.voxels)
+                        if processed.surface is not None:
+                            surfaces.append(processed.surface)
+                    if progress is not None:
+                        progress(frames, recording.frame_count)
             store.save_structure(structure.points(), structure.colours())
             if structure_model is not None:
                 store.save_structure_model(structure_model.vertices, structure_model.faces)
-            session.flush()
-            store_results(
-                session,
-                run=run,
-                pipeline=pipeline,
-                frame_ids=[row.id for row in flight.frames],
-                results=results,
-                fused=pipeline.fuse(results),
-            )
-            flight.frame_count = recording.frame_count
+            writer.finish(results=results, fused=pipeline.fuse(results))
+            provenance = dict(run.pipeline)
+            provenance["frame_policy"] = {
+                **provenance["frame_policy"],
+                "processed_frames": [result.index for result in results],
+            }
+            run.pipeline = provenance
+            flight.frame_count = frames
             flight.domain_check = domain_check(surfaces).record()
             flight.status = run.status = "complete"
             flight.completed_at = run.completed_at = utcnow()
-            run.frames_done = recording.frame_count
+            run.frames_done = frames
             session.flush()
             flight_id = flight.id
             store.root.rename(final_root)

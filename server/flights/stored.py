@@ -9,8 +9,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from iiw.pipelines.frame_policy import PosedFrame
 from iiw.pipelines.frames import Frame
-from iiw.server.frames.storage import FlightStore, decode_colour, decode_depth, encode_depth_png, encode_jpeg
+from iiw.server.frames.storage import (
+    FlightStore,
+    decode_colour,
+    decode_depth_millimetres,
+    depth_millimetres,
+    encode_depth_millimetres,
+    encode_jpeg,
+)
 
 
 @dataclass(frozen=True)
@@ -22,32 +32,93 @@ class StoredImages:
     right_path: str | None
 
 
-def store_frame(
-    store: FlightStore, frame: Frame, *, index: int, colour_jpeg: bytes | None = None, depth_png: bytes | None = None
-) -> tuple[StoredImages, Frame]:
-    """Write `frame` as the flight's frame `index` and return where its images went and the frame as it was
-    stored (images decoded from the bytes written; index, time and pose as given).
+@dataclass(frozen=True)
+class EncodedFrame:
+    """A frame as it was stored, before its images are decoded again: what ingest hands between processes.
+
+    index, timestamp (s), body_to_world ((4, 4) float64): as given. images: where they went. colour_jpeg,
+    right_jpeg: the stored JPEG bytes (right None for a mono frame). depth_mm: (H, W) uint16 millimetres exactly as
+    stored (0 where missing), None without depth.
+    """
+
+    index: int
+    timestamp: float
+    body_to_world: np.ndarray
+    images: StoredImages
+    colour_jpeg: bytes
+    right_jpeg: bytes | None
+    depth_mm: np.ndarray | None
+
+    def depth(self) -> np.ndarray | None:
+        """(H, W) float32 metres as a stored depth PNG decodes (decode_depth), None without depth."""
+        return None if self.depth_mm is None else self.depth_mm.astype(np.float32) / np.float32(1000.0)
+
+    def posed(self) -> PosedFrame:
+        """The frame without its images: what a frame policy decides by."""
+        return PosedFrame(
+            index=self.index, timestamp=self.timestamp, depth=self.depth(), body_to_world=self.body_to_world
+        )
+
+    def decoded(self) -> Frame:
+        """The frame as every later run reads it back: its stored images decoded."""
+        right = None
+        if self.right_jpeg is not None:
+            assert self.images.right_path is not None
+            right = decode_colour(self.right_jpeg, name=self.images.right_path)
+        return Frame(
+            index=self.index,
+            timestamp=self.timestamp,
+            colour=decode_colour(self.colour_jpeg, name=self.images.colour_path),
+            depth=self.depth(),
+            body_to_world=self.body_to_world,
+            right=right,
+        )
+
+
+def write_frame(
+    store: FlightStore,
+    frame: Frame,
+    *,
+    index: int,
+    colour_jpeg: bytes | None = None,
+    depth_png: bytes | None = None,
+    exact_depth_png: bytes | None = None,
+) -> EncodedFrame:
+    """Write `frame` as the flight's frame `index`; returns it as stored (images not decoded again).
 
     colour_jpeg, depth_png: the frame's images already in stored form (as a live message may carry them), written
-    as they are instead of being encoded again.
+    as they are instead of being encoded again; the stored depth is decoded from depth_png.
+    exact_depth_png: a millimetre PNG known to hold exactly frame.depth (a recording's own millimetre depth file),
+    written as it is; neither encoded (a 16-bit PNG costs 30 ms) nor decoded.
     """
     colour_jpeg = colour_jpeg or encode_jpeg(frame.colour)
-    if depth_png is None and frame.depth is not None:
-        depth_png = encode_depth_png(frame.depth)
+    depth_mm = None
+    if depth_png is not None:
+        depth_mm = decode_depth_millimetres(depth_png, name=store.depth_path(index))
+    elif frame.depth is not None:
+        depth_mm = depth_millimetres(frame.depth)
+        depth_png = exact_depth_png or encode_depth_millimetres(depth_mm)
     colour_path, depth_path = store.save_encoded_frame(index, colour_jpeg=colour_jpeg, depth_png=depth_png)
-    right_path, right = None, None
+    right_path, right_jpeg = None, None
     if frame.right is not None:
         right_jpeg = encode_jpeg(frame.right)
         right_path = store.save_encoded_right(index, right_jpeg)
-        right = decode_colour(right_jpeg, name=right_path)
-    # save_encoded_frame names a depth path exactly when it was given depth to store.
-    depth = None if depth_png is None or depth_path is None else decode_depth(depth_png, name=depth_path)
-    stored = Frame(
+    return EncodedFrame(
         index=index,
         timestamp=frame.timestamp,
-        colour=decode_colour(colour_jpeg, name=colour_path),
-        depth=depth,
         body_to_world=frame.body_to_world,
-        right=right,
+        images=StoredImages(colour_path=colour_path, depth_path=depth_path, right_path=right_path),
+        colour_jpeg=colour_jpeg,
+        right_jpeg=right_jpeg,
+        # save_encoded_frame names a depth path exactly when it was given depth to store.
+        depth_mm=None if depth_path is None else depth_mm,
     )
-    return StoredImages(colour_path=colour_path, depth_path=depth_path, right_path=right_path), stored
+
+
+def store_frame(
+    store: FlightStore, frame: Frame, *, index: int, colour_jpeg: bytes | None = None, depth_png: bytes | None = None
+) -> tuple[StoredImages, Frame]:
+    """Write `frame` as the flight's frame `index` (write_frame) and return where its images went and the frame as
+    it was stored (images decoded from the bytes written; index, time and pose as given)."""
+    encoded = write_frame(store, frame, index=index, colour_jpeg=colour_jpeg, depth_png=depth_png)
+    return encoded.images, encoded.decoded()

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response
+from typing import Annotated
 
-from iiw.server.api import SessionDep, SettingsDep
+from fastapi import APIRouter, Query, Response
+
+from iiw.server.api import TOTAL_HEADER, PageDep, SessionDep, SettingsDep
 from iiw.server.flights.service import get_flight
-from iiw.server.frames.schemas import DetectionOut, FrameOut
+from iiw.server.frames.schemas import DetectionOut, FrameOut, FrameTimelineOut
 from iiw.server.frames.service import (
     camera_position,
     detection_counts,
+    frame_count,
     frame_detections,
     frame_jpeg,
+    frame_timeline,
     get_frame,
     list_frames,
     overlay_jpeg,
@@ -19,12 +23,20 @@ from iiw.server.frames.service import (
 
 router = APIRouter(prefix="/api/flights/{flight_id}/frames", tags=["frames"])
 JPEG = {"content": {"image/jpeg": {}}, "description": "JPEG image"}
+MAX_TIMELINE_BINS = 4000  # more than a screen has pixels across
 
 
-@router.get("", response_model=list[FrameOut], summary="The frames of a flight, in order")
-def frames(flight_id: str, session: SessionDep) -> list[FrameOut]:
+@router.get(
+    "",
+    response_model=list[FrameOut],
+    summary="The frames of a flight, in order, a page at a time (the first thousand unless limit and offset say "
+    "otherwise)",
+    responses={200: {"headers": {TOTAL_HEADER: {"description": "How many frames the flight has stored."}}}},
+)
+def frames(flight_id: str, session: SessionDep, response: Response, page: PageDep) -> list[FrameOut]:
     flight = get_flight(session, flight_id)
     counts = detection_counts(session, flight_id=flight.id)
+    response.headers[TOTAL_HEADER] = str(frame_count(session, flight_id=flight.id))
     return [
         FrameOut(
             index=frame.index,
@@ -32,8 +44,18 @@ def frames(flight_id: str, session: SessionDep) -> list[FrameOut]:
             position=None if flight.camera is None else camera_position(frame, flight.camera),
             detection_count=counts.get(frame.index, 0),
         )
-        for frame in list_frames(session, flight_id=flight.id)
+        for frame in list_frames(session, flight_id=flight.id, limit=page.limit, offset=page.offset)
     ]
+
+
+@router.get("/timeline", response_model=FrameTimelineOut, summary="A flight's frames in brief, for its timeline")
+def timeline(
+    flight_id: str,
+    session: SessionDep,
+    bins: Annotated[int, Query(ge=1, le=MAX_TIMELINE_BINS, description="Most stretches of frames")] = 1000,
+) -> FrameTimelineOut:
+    flight = get_flight(session, flight_id)
+    return FrameTimelineOut.of(frame_timeline(session, flight_id=flight.id, bins=bins))
 
 
 @router.get("/{index}/image", response_class=Response, responses={200: JPEG}, summary="The stored colour frame")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel, Field
 
-from iiw.server.frames.service import FrameDetection
+from iiw.server.frames.service import FrameDetection, FrameTimeline
 
 
 class FrameOut(BaseModel):
@@ -12,6 +12,42 @@ class FrameOut(BaseModel):
     timestamp: float = Field(description="Seconds.")
     position: list[float] | None = Field(description="Camera position in the world, metres; None without a camera.")
     detection_count: int
+
+
+class TimelineBinOut(BaseModel):
+    first: int = Field(description="Place (0-based, among the flight's stored frames in order) of its first frame.")
+    last: int = Field(description="Place of its last frame (inclusive).")
+    detections: int = Field(description="Detections of the reported run in its frames.")
+    peak: int = Field(description="The most detections in one of its frames.")
+
+
+class FrameTimelineOut(BaseModel):
+    """A flight's frames in brief, for a timeline of any length: no record per frame (those come a page at a
+    time from the frame list)."""
+
+    count: int = Field(description="Frames stored.")
+    index_ranges: list[tuple[int, int]] = Field(
+        description="[first, last] recording indices (inclusive) of each run of consecutive stored frames, in order."
+    )
+    first_timestamp: float | None = Field(description="Seconds, the first frame's; None without frames.")
+    last_timestamp: float | None = Field(description="Seconds, the last frame's.")
+    bins: list[TimelineBinOut] = Field(
+        description="Consecutive stretches of frames covering them all in order, at most as many as asked for "
+        "(one per frame when there are no more)."
+    )
+
+    @classmethod
+    def of(cls, timeline: FrameTimeline) -> FrameTimelineOut:
+        return cls(
+            count=timeline.count,
+            index_ranges=timeline.index_ranges,
+            first_timestamp=timeline.first_timestamp,
+            last_timestamp=timeline.last_timestamp,
+            bins=[
+                TimelineBinOut(first=first, last=last, detections=detections, peak=peak)
+                for first, last, detections, peak in timeline.bins
+            ],
+        )
 
 
 class DetectionOut(BaseModel):

@@ -24,8 +24,65 @@ class FrameDetection:
     finding_id: int | None
 
 
-def list_frames(session: Session, *, flight_id: int) -> list[Frame]:
-    return list(session.scalars(select(Frame).where(Frame.flight_id == flight_id).order_by(Frame.index)))
+def list_frames(session: Session, *, flight_id: int, limit: int | None = None, offset: int = 0) -> list[Frame]:
+    """The flight's frames in recording order: all of them, or at most `limit` from place `offset` (0-based) on."""
+    query = select(Frame).where(Frame.flight_id == flight_id).order_by(Frame.index)
+    return list(session.scalars(query.limit(limit).offset(offset)))
+
+
+def frame_count(session: Session, *, flight_id: int) -> int:
+    """How many frames the flight has stored."""
+    return session.scalar(select(func.count(Frame.id)).where(Frame.flight_id == flight_id)) or 0
+
+
+@dataclass(frozen=True)
+class FrameTimeline:
+    """A flight's frames in brief, however many they are: what the console's timeline and slider need without a
+    record per frame.
+
+    index_ranges: (first, last) recording indices, inclusive, of each run of consecutive stored frames, in order
+    (a live session's dropped frames break a run). first_timestamp, last_timestamp: seconds (None without frames).
+    bins: (first, last, detections, peak) per stretch of consecutive stored frames, by place (0-based) among them:
+    at most the number asked for, equally long within one frame, covering every frame in order; `detections` the
+    stretch's detections in the reported run, `peak` the most in one of its frames."""
+
+    count: int
+    index_ranges: list[tuple[int, int]]
+    first_timestamp: float | None
+    last_timestamp: float | None
+    bins: list[tuple[int, int, int, int]]
+
+
+def frame_timeline(session: Session, *, flight_id: int, bins: int) -> FrameTimeline:
+    """The flight's FrameTimeline with at most `bins` bins (one per frame when it has no more frames than that)."""
+    indices = np.fromiter(
+        session.scalars(select(Frame.index).where(Frame.flight_id == flight_id).order_by(Frame.index)), dtype=np.int64
+    )
+    if not len(indices):
+        return FrameTimeline(count=0, index_ranges=[], first_timestamp=None, last_timestamp=None, bins=[])
+    breaks = np.flatnonzero(np.diff(indices) != 1) + 1  # places where a run of consecutive indices starts anew
+    starts, ends = np.concatenate([[0], breaks]), np.concatenate([breaks - 1, [len(indices) - 1]])
+    counts = detection_counts(session, flight_id=flight_id)
+    per_frame = np.array([counts.get(int(index), 0) for index in indices], dtype=np.int64)
+    edges = np.unique(np.linspace(0, len(indices), min(bins, len(indices)) + 1).astype(np.int64))
+    firsts = edges[:-1]
+    timestamps = select(Frame.timestamp).where(Frame.flight_id == flight_id)
+    return FrameTimeline(
+        count=len(indices),
+        index_ranges=[(int(indices[a]), int(indices[b])) for a, b in zip(starts, ends, strict=True)],
+        first_timestamp=session.scalar(timestamps.order_by(Frame.index).limit(1)),
+        last_timestamp=session.scalar(timestamps.order_by(Frame.index.desc()).limit(1)),
+        bins=[
+            (int(first), int(last), int(total), int(peak))
+            for first, last, total, peak in zip(
+                firsts,
+                edges[1:] - 1,
+                np.add.reduceat(per_frame, firsts),
+                np.maximum.reduceat(per_frame, firsts),
+                strict=True,
+            )
+        ],
+    )
 
 
 def detection_counts(session: Session, *, flight_id: int) -> dict[int, int]:
@@ -42,7 +99,7 @@ def detection_counts(session: Session, *, flight_id: int) -> dict[int, int]:
 def get_frame(session: Session, *, flight_id: int, index: int) -> Frame:
     frame = session.scalar(select(Frame).where(Frame.flight_id == flight_id, Frame.index == index))
     if frame is None:
-        count = session.scalar(select(func.count(Frame.id)).where(Frame.flight_id == flight_id))
+        count = frame_count(session, flight_id=flight_id)
         raise NotFound(f"flight {flight_id} has no frame {index} (it has {count} frames, from 0)")
     return frame
 

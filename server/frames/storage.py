@@ -22,9 +22,19 @@ def encode_jpeg(rgb: np.ndarray) -> bytes:
     return data.tobytes()
 
 
+def depth_millimetres(depth: np.ndarray) -> np.ndarray:
+    """(H, W) float32 metres -> (H, W) uint16 millimetres (0 where missing), as frames are stored."""
+    return np.clip(np.round(depth * 1000.0), 0, 65535).astype(np.uint16)
+
+
 def encode_depth_png(depth: np.ndarray) -> bytes:
     """(H, W) float32 metres -> 16-bit PNG bytes in millimetres (0 where missing), as frames are stored."""
-    ok, data = cv2.imencode(".png", np.clip(np.round(depth * 1000.0), 0, 65535).astype(np.uint16))
+    return encode_depth_millimetres(depth_millimetres(depth))
+
+
+def encode_depth_millimetres(millimetres: np.ndarray) -> bytes:
+    """(H, W) uint16 millimetres -> 16-bit PNG bytes."""
+    ok, data = cv2.imencode(".png", millimetres)
     if not ok:
         raise OSError("OpenCV could not encode a depth PNG")
     return data.tobytes()
@@ -145,7 +155,12 @@ def decode_colour(data: bytes, *, name: str) -> np.ndarray:
 
 def decode_depth(data: bytes, *, name: str) -> np.ndarray:
     """A stored depth frame's 16-bit PNG bytes (millimetres) as (H, W) float32 metres, 0 where missing."""
+    return decode_depth_millimetres(data, name=name).astype(np.float32) / np.float32(1000.0)
+
+
+def decode_depth_millimetres(data: bytes, *, name: str) -> np.ndarray:
+    """A stored depth frame's 16-bit PNG bytes as (H, W) uint16 millimetres; `name` says where they came from."""
     millimetres = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-    if millimetres is None or millimetres.dtype != np.uint16:
+    if millimetres is None or millimetres.dtype != np.uint16 or millimetres.ndim != 2:
         raise NotFound(f"stored depth image is unreadable: {name}")
-    return millimetres.astype(np.float32) / np.float32(1000.0)
+    return millimetres

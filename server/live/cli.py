@@ -8,9 +8,11 @@ import os
 import sys
 import threading
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from urllib.parse import urlsplit, urlunsplit
 
+from iiw.pipelines.frames import CameraModel
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
 from iiw.server.errors import BadInput
 from iiw.server.live.protocol import encode_frame
@@ -18,17 +20,21 @@ from iiw.server.live.protocol import encode_frame
 
 @dataclass
 class StreamReport:
-    """What a replay saw: the flight, frames sent/processed/dropped/rejected, the latency from sending each frame
-    (by sequence number) to receiving its processed message with the findings it updated, and the last findings."""
+    """What a replay saw: the flight, frames sent/processed/skipped by the frame policy/dropped/rejected, the
+    latency from sending each processed frame (by sequence number) to receiving its processed message with the
+    findings it updated, the server's own latency (arrival to commit), and the last findings."""
 
     flight_id: int | None = None
     sent: int = 0
     processed: int = 0
     processed_while_playing: int = 0
+    skipped: int = 0
     dropped: int = 0
     rejected: int = 0
     latencies_s: dict[int, float] = field(default_factory=dict)
     server_s: dict[int, float] = field(default_factory=dict)  # by sequence: from its arrival to its commit
+    skipped_sequences: list[int] = field(default_factory=list)
+    dropped_sequences: list[int] = field(default_factory=list)
     findings: list[dict] = field(default_factory=list)
     complete: dict | None = None
     error: str | None = None
@@ -60,32 +66,22 @@ def _sign_in(url: str, user: str, password: str) -> str:
     return cookie
 
 
-def stream_recording(
-    recording,
+def start_message(
     *,
-    url: str,
-    user: str,
-    password: str,
-    speed: float = 1.0,
+    name: str,
+    structure: dict[str, str],
+    camera: CameraModel,
     detector: str = "baseline",
     params: dict | None = None,
     chain: list | None = None,
     gate_mm: float = DEFAULT_LOCALIZATION.gate_m * 1000.0,
-    name: str | None = None,
-    timeout_s: float = 60.0,
-) -> StreamReport:
-    """Push `recording`'s frames to the console's live endpoint at `speed` times their recorded rate."""
-    from websockets.exceptions import ConnectionClosed, InvalidStatus
-    from websockets.sync.client import connect
-
-    if speed <= 0:
-        raise BadInput(f"--speed must be positive, not {speed}")
-    cookie = _sign_in(url, user, password)
-    camera = recording.camera
-    start = {
+    frame_policy: dict | None = None,
+) -> dict:
+    """The session's start message (docs/live-protocol.md) for a vehicle with `camera`."""
+    return {
         "type": "start",
-        "name": name or recording.name,
-        "structure": recording.structure,
+        "name": name,
+        "structure": structure,
         "camera": {
             "fx": camera.fx,
             "fy": camera.fy,
@@ -106,8 +102,68 @@ def stream_recording(
                 "distortion": list(camera.right.distortion),
             },
         },
-        "pipeline": {"detector": detector, "params": params or {}, "chain": chain or [], "gate_mm": gate_mm},
+        "pipeline": {
+            "detector": detector,
+            "params": params or {},
+            "chain": chain or [],
+            "gate_mm": gate_mm,
+            "frame_policy": frame_policy or {},
+        },
     }
+
+
+def stream_recording(
+    recording,
+    *,
+    url: str,
+    user: str,
+    password: str,
+    speed: float = 1.0,
+    detector: str = "baseline",
+    params: dict | None = None,
+    chain: list | None = None,
+    gate_mm: float = DEFAULT_LOCALIZATION.gate_m * 1000.0,
+    frame_policy: dict | None = None,
+    colour_format: str = "jpeg",
+    name: str | None = None,
+    timeout_s: float = 60.0,
+) -> StreamReport:
+    """Push `recording`'s frames to the console's live endpoint at `speed` times their recorded rate (each
+    frame encoded as it is sent, colour as `colour_format`: "jpeg", the console's stored form, or "png")."""
+    start = start_message(
+        name=name or recording.name,
+        structure=recording.structure,
+        camera=recording.camera,
+        detector=detector,
+        params=params,
+        chain=chain,
+        gate_mm=gate_mm,
+        frame_policy=frame_policy,
+    )
+    messages = ((frame.timestamp, encode_frame(frame, colour_format=colour_format)) for frame in recording.frames())
+    return stream_messages(
+        messages, start=start, url=url, user=user, password=password, speed=speed, timeout_s=timeout_s
+    )
+
+
+def stream_messages(
+    messages: Iterable[tuple[float, bytes]],
+    *,
+    start: dict,
+    url: str,
+    user: str,
+    password: str,
+    speed: float = 1.0,
+    timeout_s: float = 60.0,
+) -> StreamReport:
+    """Open a live session with `start` and send `messages` ((timestamp s, frame message) in order, as
+    protocol.encode_frame makes them) at `speed` times the rate of their timestamps, then end it."""
+    from websockets.exceptions import ConnectionClosed, InvalidStatus
+    from websockets.sync.client import connect
+
+    if speed <= 0:
+        raise BadInput(f"--speed must be positive, not {speed}")
+    cookie = _sign_in(url, user, password)
     report = StreamReport()
     sent_at: dict[int, float] = {}
     try:
@@ -137,8 +193,12 @@ def stream_recording(
                         report.latencies_s[sequence] = now - sent_at[sequence]
                         report.server_s[sequence] = message["server_ms"] / 1000.0
                         report.findings = message["findings"]
+                    elif kind == "skipped":
+                        report.skipped += 1
+                        report.skipped_sequences.append(message["sequence"])
                     elif kind == "dropped":
                         report.dropped = message["dropped"]
+                        report.dropped_sequences.append(message["sequence"])
                     elif kind == "rejected":
                         report.rejected += 1
                     elif kind in ("complete", "error"):
@@ -152,14 +212,14 @@ def stream_recording(
 
         receiver = threading.Thread(target=receive, daemon=True)
         receiver.start()
-        wall_start = first_stamp = None
-        for frame in recording.frames():
+        wall_start: float | None = None
+        first_stamp = 0.0
+        for timestamp, message in messages:
             if wall_start is None:
-                wall_start, first_stamp = time.monotonic(), frame.timestamp
-            delay = wall_start + (frame.timestamp - first_stamp) / speed - time.monotonic()
+                wall_start, first_stamp = time.monotonic(), timestamp
+            delay = wall_start + (timestamp - first_stamp) / speed - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            message = encode_frame(frame)
             sent_at[report.sent] = time.monotonic()
             socket.send(message)
             report.sent += 1
@@ -191,12 +251,17 @@ def stream(args: argparse.Namespace) -> int:
         detector=args.detector,
         params=args.params,
         gate_mm=args.gate_mm,
+        frame_policy=args.frame_policy,
+        colour_format=args.colour,
         name=args.name,
     )
+    latency = (report.complete or {}).get("latency_ms", {})
     slowest = max(report.latencies_s.values(), default=0.0)
     print(
-        f"flight {report.flight_id}: sent {report.sent}, processed {report.processed}, dropped {report.dropped}, "
-        f"rejected {report.rejected}; {len(report.findings)} findings; slowest frame {slowest * 1000:.0f} ms",
+        f"flight {report.flight_id}: sent {report.sent}, processed {report.processed}, skipped by the frame policy "
+        f"{report.skipped}, dropped {report.dropped}, rejected {report.rejected}; {len(report.findings)} findings; "
+        f"server latency median {latency.get('median')} ms, p95 {latency.get('p95')} ms; "
+        f"slowest frame {slowest * 1000:.0f} ms",
         file=sys.stderr,
     )
     print(report.flight_id)
@@ -214,8 +279,22 @@ def add_stream_command(command) -> None:
     sub.add_argument("--user", help="account to stream as (default IIW_USER; password in IIW_PASSWORD)")
     sub.add_argument("--speed", type=float, default=1.0, help="replay rate relative to real time (default 1)")
     sub.add_argument("--name", help="flight name (default: the recording's)")
+    sub.add_argument(
+        "--colour",
+        choices=("jpeg", "png"),
+        default="jpeg",
+        help="how colour images are sent: jpeg (default: as the console stores them, and quick to encode) or png",
+    )
     sub.add_argument("--detector", default="baseline", help="registered detector to run (default baseline)")
     sub.add_argument("--params", type=parse_json_object, default={}, metavar="JSON", help="detector parameters")
+    sub.add_argument(
+        "--frame-policy",
+        type=parse_json_object,
+        default={},
+        metavar="JSON",
+        help='which frames the console processes: FramePolicyParams, e.g. {"mode": "every_frame"} '
+        "(default: the coverage policy with its defaults)",
+    )
     gate_mm = DEFAULT_LOCALIZATION.gate_m * 1000.0
     sub.add_argument(
         "--gate-mm", type=float, default=gate_mm, help=f"duplicate-rejection distance in mm (default {gate_mm:g})"

@@ -13,6 +13,7 @@ from pydantic import ValidationError
 
 from iiw.pipelines.frames import CameraModel, Frame
 from iiw.server.errors import BadInput
+from iiw.server.frames.storage import encode_jpeg
 from iiw.server.images import declared_size
 from iiw.server.live.schemas import DepthPart, FrameHeader, ImagePart
 
@@ -20,14 +21,19 @@ MAX_HEADER_BYTES = 64 * 1024
 
 
 def encode_frame(frame: Frame, *, colour_format: str = "png", send_time: float | None = None) -> bytes:
-    """The binary message for `frame` (colour PNG or JPEG, depth as 16-bit millimetre PNG, right if present)."""
+    """The binary message for `frame` (colour PNG or JPEG, depth as 16-bit millimetre PNG, right if present). A
+    JPEG is encoded as the console stores frames (server.frames.storage.encode_jpeg), so it is stored as it came
+    and the live flight's frames are byte for byte those of an ingest of the same recording."""
     parts: list[bytes] = []
 
     def image(rgb: np.ndarray) -> dict:
-        ok, data = cv2.imencode(".png" if colour_format == "png" else ".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-        if not ok:
-            raise BadInput("a frame image could not be encoded")
-        parts.append(data.tobytes())
+        if colour_format == "png":
+            ok, data = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+            if not ok:
+                raise BadInput("a frame image could not be encoded")
+            parts.append(data.tobytes())
+        else:
+            parts.append(encode_jpeg(rgb))
         return {"format": colour_format, "bytes": len(parts[-1])}
 
     header: dict = {

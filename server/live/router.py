@@ -1,20 +1,20 @@
 """WebSocket /api/live (a vehicle pushes a live session) and the live flight's status and filtered view.
 
-Back-pressure policy: received frames wait in a bounded queue (Settings.live_queue_frames). When a frame arrives
-while the queue is full, the oldest waiting frame is dropped to make room, counted and reported to the vehicle at
-once ({"type": "dropped"}): what is processed next is always the newest frame, so the findings shown lag the
-vehicle by about one processing time rather than by a full queue. Frames are never reordered, merged or
-half-stored. The count is kept on the flight (dropped_frames).
+Every frame that arrives is stored; the session's frame policy picks the frames to process, and those are
+processed and committed in frame order (server.live.stages). Back-pressure: stored frames wait for the policy in
+a bounded queue (Settings.live_queue_frames); a frame that finds it full is stored but not processed, counted on
+the flight (dropped_frames) and reported to the vehicle at once ({"type": "dropped"}), so an overload is never
+silent. Frames are never reordered, merged or half-stored.
 """
 
 from __future__ import annotations
 
 import asyncio
 import json
-import time
+import logging
 
 import cv2
-from fastapi import APIRouter, Query, Response, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Query, Request, Response, WebSocket, WebSocketDisconnect
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
@@ -28,13 +28,13 @@ from iiw.server.edge import MessageRate, check_chain_length
 from iiw.server.errors import BadInput, DomainError
 from iiw.server.frames.storage import load_colour
 from iiw.server.images import check_pixels
-from iiw.server.live.protocol import decode_message
 from iiw.server.live.schemas import LiveStatus, StartMessage
 from iiw.server.live.service import LiveSession, live_flight, start_session
+from iiw.server.live.stages import FrameStages
 from iiw.server.models import Flight
 
 router = APIRouter(prefix="/api/live", tags=["live"])
-_END = object()
+logger = logging.getLogger(__name__)
 
 
 class _Channel:
@@ -73,6 +73,7 @@ async def live_session(websocket: WebSocket) -> None:
             params=start.pipeline.params,
             chain=tuple(start.pipeline.chain),
             localization={"gate_m": start.pipeline.gate_mm / 1000.0},
+            frame_policy=start.pipeline.frame_policy,
         )
         session = await run_in_threadpool(
             start_session,
@@ -92,45 +93,29 @@ async def live_session(websocket: WebSocket) -> None:
         return
     except (WebSocketDisconnect, KeyError):
         return
-    queue: asyncio.Queue = asyncio.Queue(maxsize=settings.live_queue_frames)
-    await channel.send({"type": "started", "flight_id": session.flight_id, "queue_frames": queue.maxsize})
-    worker = asyncio.create_task(_process(session, queue, channel, refresh_scene=lambda: _refresh_scene(app, session)))
-    received = dropped = 0
-    reason = None
-    rate = MessageRate(settings.live_max_frames_per_s)
+    stages = FrameStages(
+        session,
+        channel.send,
+        queue_frames=settings.live_queue_frames,
+        workers=settings.live_workers,
+        refresh_scene=lambda: _refresh_scene(app, session),
+    )
+    open_sessions: dict[int, LiveSession] = app.state.live_sessions
+    open_sessions[session.flight_id] = session
     try:
-        while True:
-            message = await websocket.receive()
-            if message["type"] == "websocket.disconnect":
-                reason = "the vehicle disconnected without ending the session"
-                break
-            if not rate.allow():
-                reason = f"more than {settings.live_max_frames_per_s:g} messages a second (IIW_LIVE_MAX_FRAMES_PER_S)"
-                break
-            if message.get("bytes") is not None:
-                if queue.full():
-                    stale, _, _ = queue.get_nowait()
-                    dropped += 1
-                    await channel.send({"type": "dropped", "sequence": stale, "dropped": dropped})
-                queue.put_nowait((received, message["bytes"], time.monotonic()))
-                received += 1
-            elif json.loads(message.get("text") or "{}").get("type") == "end":
-                break
-            if worker.done():
-                break
-    except (WebSocketDisconnect, json.JSONDecodeError):
-        reason = reason or "the vehicle disconnected or sent a malformed message"
-    await queue.put(_END)
-    failure = await worker
-    reason = failure or reason
-    if reason is None:
-        await run_in_threadpool(session.finish, dropped=dropped)
-        await channel.send(
-            {"type": "complete", "flight_id": session.flight_id, "frames": session.next_index, "dropped": dropped}
-        )
-    else:
-        await run_in_threadpool(session.fail, reason, dropped=dropped)
-        await channel.send({"type": "error", "message": reason})
+        try:
+            await stages.open()
+        except Exception as error:  # no worker process could start (memory, the process limit)
+            logger.exception("live flight %d: the processing did not start", session.flight_id)
+            await _end(session, channel, failure=f"the console could not start processing ({error})")
+        else:
+            await channel.send(
+                {"type": "started", "flight_id": session.flight_id, "queue_frames": settings.live_queue_frames}
+            )
+            reason = await _receive_frames(websocket, stages, max_per_s=settings.live_max_frames_per_s)
+            await _end(session, channel, failure=await stages.close() or reason)
+    finally:
+        open_sessions.pop(session.flight_id, None)
     await run_in_threadpool(_refresh_scene, app, session)
     if channel.open:
         try:
@@ -139,39 +124,47 @@ async def live_session(websocket: WebSocket) -> None:
             pass
 
 
-async def _process(session: LiveSession, queue: asyncio.Queue, channel: _Channel, *, refresh_scene) -> str | None:
-    """Process queued frames in order until the end marker; returns why the session failed, or None. After each
-    frame's answer is sent, the flight's 3D scene (if open) shows the findings as they are now."""
-    while True:
-        item = await queue.get()
-        if item is _END:
-            return None
-        sequence, data, received_at = item
-        try:
-            outcome = await run_in_threadpool(_decode_and_add, session, data)
-        except BadInput as error:
-            # A malformed frame is refused and reported; the session goes on with the next one.
-            await channel.send({"type": "rejected", "sequence": sequence, "message": str(error)})
-            continue
-        except (DomainError, PipelineError, OSError) as error:
-            return f"frame {sequence} could not be processed: {error}"
-        await channel.send(
-            {
-                "type": "processed",
-                "sequence": sequence,
-                "index": outcome.index,
-                "detections": outcome.detections,
-                "findings": outcome.findings,
-                "server_ms": round((time.monotonic() - received_at) * 1000.0, 1),
-            }
-        )
-        await run_in_threadpool(refresh_scene)
+async def _receive_frames(websocket: WebSocket, stages: FrameStages, *, max_per_s: float) -> str | None:
+    """Hand each frame message to the stages until the end message; returns why the session cannot end
+    normally (None when it can)."""
+    received = 0
+    rate = MessageRate(max_per_s)
+    try:
+        while stages.failure is None:
+            message = await websocket.receive()
+            if message["type"] == "websocket.disconnect":
+                return "the vehicle disconnected without ending the session"
+            if not rate.allow():
+                return f"more than {max_per_s:g} messages a second (IIW_LIVE_MAX_FRAMES_PER_S)"
+            if message.get("bytes") is not None:
+                await stages.arrive(received, message["bytes"])
+                received += 1
+            elif json.loads(message.get("text") or "{}").get("type") == "end":
+                return None
+    except (WebSocketDisconnect, json.JSONDecodeError):
+        return "the vehicle disconnected or sent a malformed message"
+    return None  # a stage failed: close() says why
 
 
-def _decode_and_add(session: LiveSession, data: bytes):
-    """Off the event loop: decoding a frame's PNGs takes as long as receiving several more frames."""
-    frame, parts = decode_message(data, camera=session.camera, index=session.next_index)
-    return session.add_frame(frame, parts=parts)
+async def _end(session: LiveSession, channel: _Channel, *, failure: str | None) -> None:
+    """Complete (settle the findings) or fail the flight, and tell the vehicle."""
+    if failure is not None:
+        await run_in_threadpool(session.fail, failure)
+        await channel.send({"type": "error", "message": failure})
+        return
+    await run_in_threadpool(session.finish)
+    latency = session.latency_summary()
+    await channel.send(
+        {
+            "type": "complete",
+            "flight_id": session.flight_id,
+            "frames": session.next_index,
+            "processed": session.processed,
+            "skipped": session.skipped,
+            "dropped": session.dropped,
+            "latency_ms": {"median": latency.median_ms, "p95": latency.p95_ms},
+        }
+    )
 
 
 def _refresh_scene(app, session: LiveSession) -> None:
@@ -189,15 +182,34 @@ async def _refuse(channel: _Channel, message: str) -> None:
 
 
 @router.get("/{flight_id}", response_model=LiveStatus, summary="A live session's state")
-def live_status(flight_id: int, session: SessionDep) -> LiveStatus:
+def live_status(flight_id: int, session: SessionDep, request: Request) -> LiveStatus:
     flight = live_flight(session, flight_id)
-    return LiveStatus(
+    status = LiveStatus(
         flight_id=flight.id,
         status=flight.status,
         frame_count=flight.frame_count,
         dropped_frames=flight.dropped_frames,
         status_detail=flight.status_detail,
         last_frame_at=flight.last_frame_at.isoformat() if flight.last_frame_at else None,
+    )
+    open_session: LiveSession | None = request.app.state.live_sessions.get(flight_id)
+    if open_session is not None:
+        return status.model_copy(
+            update={
+                "dropped_frames": open_session.dropped,
+                "processed_frames": open_session.processed,
+                "skipped_frames": open_session.skipped,
+                "latency": open_session.latency_summary(),
+            }
+        )
+    processed = flight.runs[0].pipeline.get("frame_policy", {}).get("processed_frames")
+    if processed is None:  # the session did not end here (its server stopped): its counts were not kept
+        return status
+    return status.model_copy(
+        update={
+            "processed_frames": len(processed),
+            "skipped_frames": flight.frame_count - len(processed) - flight.dropped_frames,
+        }
     )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -76,13 +77,15 @@ class LiveCamera(BaseModel):
 
 
 class LivePipeline(BaseModel):
-    """The processing applied to each frame: detector with parameters, filter chain and fusion gate."""
+    """The processing: detector with parameters, filter chain and fusion gate, applied to the frames the frame
+    policy (FramePolicyParams, pipelines.frame_policy; validated by its registry schema) picks."""
 
     model_config = ConfigDict(extra="forbid")
     detector: str = "baseline"
     params: dict[str, Any] = Field(default_factory=dict)
     chain: list[dict[str, Any]] = Field(default_factory=list)
     gate_mm: float = Field(DEFAULT_LOCALIZATION.gate_m * 1000.0, gt=0)
+    frame_policy: dict[str, Any] = Field(default_factory=dict)
 
 
 class StartMessage(BaseModel):
@@ -138,8 +141,25 @@ class FrameHeader(BaseModel):
         return value
 
 
+class LatencySummary(BaseModel):
+    """Latency of a session's processed frames, from a frame's arrival to the commit of its findings (ms)."""
+
+    frames: int
+    median_ms: float | None
+    p95_ms: float | None
+
+    @classmethod
+    def of(cls, latencies_s: Sequence[float]) -> LatencySummary:
+        if not latencies_s:
+            return cls(frames=0, median_ms=None, p95_ms=None)
+        median, p95 = np.percentile(np.asarray(latencies_s) * 1000.0, [50, 95])
+        return cls(frames=len(latencies_s), median_ms=round(float(median), 1), p95_ms=round(float(p95), 1))
+
+
 class LiveStatus(BaseModel):
-    """A live flight's state for the console: status, frames committed, frames dropped by back-pressure."""
+    """A live flight's state for the console: status, frames stored, frames dropped by back-pressure, frames
+    processed and skipped by the frame policy (None for a session its server did not see end) and, while the
+    session is open, the latency of its processed frames."""
 
     flight_id: int
     status: str
@@ -147,3 +167,6 @@ class LiveStatus(BaseModel):
     dropped_frames: int
     status_detail: str | None
     last_frame_at: str | None
+    processed_frames: int | None = None
+    skipped_frames: int | None = None
+    latency: LatencySummary | None = None

@@ -1,23 +1,29 @@
-"""Live sessions: a vehicle's frames processed and committed one by one into an ordinary flight.
+"""Live sessions: a vehicle's frames stored one by one into an ordinary flight, and those the session's frame
+policy picks processed and committed in frame order.
 
 Storage is incremental and crash-safe. The flight row (status "live") and its run 1 are committed when the session
-starts. Each frame's image files are written first, then its frame row, its detections and the findings it
-changed are committed in ONE transaction, so the database always holds whole frames whose files exist; a crash can
-only leave an image file without a row, which the next frame of that index overwrites and nothing lists. The session
-ends "complete" (end message) or "failed" (the vehicle vanished, or processing failed); a flight left "live" by a
-server that stopped is marked "failed" with its frames kept when the next server starts
-(`fail_orphaned_sessions`).
+starts. Every arriving frame is stored: its image files are written first, then its frame row is committed, so the
+database always holds whole frames whose files exist; a crash can only leave an image file without a row, which
+the next frame of that index overwrites and nothing lists. The frame policy (pipelines.frame_policy, chosen at the
+start and kept in the run's provenance) then decides each stored frame in order, exactly as an ingest decides it;
+a picked frame is processed (server.live.stages runs several at once) and its detections and the findings it
+changed are committed in ONE transaction, frames in order. The session ends "complete" (end message) or "failed"
+(the vehicle vanished, or processing failed); a flight left "live" by a server that stopped is marked "failed"
+with its frames kept when the next server starts (`fail_orphaned_sessions`).
 
-Each frame is stored first and the stored frame, read back, is processed, as an ingest does. Findings are fused by
-the flight pipeline's incremental mode (pipelines.flight.IncrementalFlight): each frame's observations join the
+What is processed is the stored frame (its images as written), as an ingest does. Findings are fused by the flight
+pipeline's incremental mode (pipelines.flight.IncrementalFlight): each processed frame's observations join the
 findings so far, so a frame costs the same at the end of a long flight as at its start, and a finding keeps its id
 while its observations gather. When the session ends, the whole flight is fused once more as an ingest fuses it
 and the findings are brought in line with that (rows reused where their detections overlap), so a completed live
-flight has exactly the findings (and rivets) an ingest of the same frames gives.
+flight has exactly the findings (and rivets) an ingest of the same frames with the same policy gives.
 """
 
 from __future__ import annotations
 
+import logging
+import threading
+import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,16 +33,19 @@ from sqlalchemy import delete, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from iiw.pipelines.flight import FlightFindings, FlightPipeline, IncrementalFlight, PipelineChoice
+from iiw.pipelines.frame_policy import FrameDecision, FrameSelector
 from iiw.pipelines.frames import CameraModel, Frame
 from iiw.pipelines.fusion.acis import Cluster
 from iiw.pipelines.fusion.multiview import FusedCrack
 from iiw.pipelines.geometry.structure import TsdfVolume
+from iiw.pipelines.processing import FrameResult
 from iiw.server.db import transaction
 from iiw.server.errors import NotFound
 from iiw.server.flights.service import create_flight
-from iiw.server.flights.stored import store_frame
+from iiw.server.flights.stored import EncodedFrame, write_frame
 from iiw.server.frames.storage import FlightStore, load_colour, load_depth
 from iiw.server.live.protocol import StorableParts
+from iiw.server.live.schemas import LatencySummary
 from iiw.server.models import Finding, FindingDetection, Flight, ProcessingRun, utcnow
 from iiw.server.models import Frame as FrameRow
 from iiw.server.reviews.carry import retire_merged_findings
@@ -45,45 +54,78 @@ from iiw.server.runs.results import detection_rows, finding_columns
 
 LIVE_FORMAT = "live"
 
+logger = logging.getLogger(__name__)
 
-@dataclass
+
+@dataclass(frozen=True)
+class StoredFrame:
+    """A committed live frame on its way to the frame policy: its arrival number (`sequence`), its frame row, the
+    frame as stored (its images decoded only if it is processed) and when it arrived (time.monotonic(), s)."""
+
+    sequence: int
+    row_id: int
+    encoded: EncodedFrame
+    arrived_at: float
+
+    @property
+    def index(self) -> int:
+        return self.encoded.index
+
+
+@dataclass(frozen=True)
 class FrameOutcome:
-    """What one committed live frame gave: its index, its detection count and the flight's findings now."""
+    """What one processed live frame gave: its index, its detection count, the flight's findings now and its
+    latency (seconds from the frame's arrival to the commit of its findings)."""
 
     index: int
     detections: int
     findings: list[dict]
+    latency_s: float
 
 
 @dataclass
 class LiveSession:
-    """One vehicle's open session. Not thread-safe: one worker feeds it frames in order. A frame that fails to
-    commit ends the session (the router marks it failed), so the in-memory state never has to be rolled back."""
+    """One vehicle's open session.
+
+    Its stages run in different threads, each in frame order: `store` (every frame), `decide` (the frame policy),
+    `process` (picked frames, several at once) and `commit` (picked frames' results, in frame order). `decide`
+    for frame k needs `commit` done for every picked frame up to `observe_due(k)` (the policy's lag), which
+    server.live.stages sees to. A frame that fails to store or commit ends the session (the router marks it
+    failed), so the in-memory state never has to be rolled back."""
 
     factory: sessionmaker[Session]
     flight_id: int
     run_id: int
     camera: CameraModel
     pipeline: FlightPipeline
-    store: FlightStore
+    files: FlightStore  # the flight's artefact folder
     flight: IncrementalFlight  # the pipeline's incremental mode
+    selector: FrameSelector  # the session's frame policy
     next_index: int = 0
-    frame_ids: list[int] = field(default_factory=list)  # the row of each committed frame
+    processed_frame_ids: list[int] = field(default_factory=list)  # the row of each processed frame, in order
+    processed_indices: list[int] = field(default_factory=list)  # and its index
     detection_ids: list[int] = field(default_factory=list)  # the detection row of each of fusion's observations
     finding_ids: dict[int, int] = field(default_factory=dict)  # fusion key -> finding row id
     links: dict[int, set[int]] = field(default_factory=dict)  # finding row id -> its detection row ids
     summaries: dict[int, dict] = field(default_factory=dict)  # finding row id -> what `processed` says of it
+    skipped: int = 0  # frames the policy skipped
+    dropped: int = 0  # stored frames that found the queue full and were never decided
+    latencies_s: list[float] = field(default_factory=list)  # of each processed frame, in order
+    # decide (one thread) and commit's observe (another) both touch the selector.
+    _selector_lock: threading.Lock = field(default_factory=threading.Lock)
 
-    def add_frame(self, frame: Frame, *, parts: StorableParts | None = None) -> FrameOutcome:
-        """Process `frame`, store it as the flight's next frame and fuse its observations into the findings, all
-        in one commit. parts: the frame's images as received, stored as they are where already in stored form."""
+    def store(
+        self, frame: Frame, *, sequence: int, arrived_at: float, parts: StorableParts | None = None
+    ) -> StoredFrame:
+        """Store `frame` as the flight's next frame (files, then its row, committed). parts: the frame's images as
+        received, stored as they are where already in stored form."""
         index = self.next_index
         parts = parts or StorableParts(None, None)
-        images, stored = store_frame(
-            self.store, frame, index=index, colour_jpeg=parts.colour_jpeg, depth_png=parts.depth_png
+        # The message's depth PNG holds exactly frame.depth (it was decoded from it), so it is written as it came.
+        encoded = write_frame(
+            self.files, frame, index=index, colour_jpeg=parts.colour_jpeg, exact_depth_png=parts.depth_png
         )
-        fused = self.flight.add_frame(stored, camera=self.camera)
-        result = fused.result
+        images = encoded.images
         with transaction(self.factory) as session:
             row = FrameRow(
                 flight_id=self.flight_id,
@@ -96,9 +138,38 @@ class LiveSession:
             )
             session.add(row)
             session.flush()
+            session.execute(
+                update(Flight).where(Flight.id == self.flight_id).values(frame_count=index + 1, last_frame_at=utcnow())
+            )
+            session.execute(update(ProcessingRun).where(ProcessingRun.id == self.run_id).values(frame_count=index + 1))
+        self.next_index = index + 1
+        return StoredFrame(sequence=sequence, row_id=row.id, encoded=encoded, arrived_at=arrived_at)
+
+    def observe_due(self, index: int) -> int:
+        """The highest frame index whose picked frames must be committed before frame `index` is decided."""
+        return self.selector.observe_due(index)
+
+    def decide(self, stored: StoredFrame) -> FrameDecision:
+        """The frame policy's decision on the next stored frame (frames in index order)."""
+        with self._selector_lock:
+            decision = self.selector.decide(stored.encoded.posed())
+        if not decision.process:
+            self.skipped += 1
+        return decision
+
+    def process(self, stored: StoredFrame) -> FrameResult:
+        """A picked frame, its stored images decoded, through the pipeline (thread-safe: frames may be processed at
+        once)."""
+        return self.pipeline.process(stored.encoded.decoded(), camera=self.camera)
+
+    def commit(self, stored: StoredFrame, result: FrameResult) -> FrameOutcome:
+        """Fuse `result` (of the flight's next picked frame) into the findings and commit its detections and the
+        findings it changed in one transaction; then tell the frame policy what the frame found."""
+        fused = self.flight.add_result(result)
+        with transaction(self.factory) as session:
             rows = detection_rows(result, pipeline=self.pipeline)
             for detection in rows:
-                detection.frame_id, detection.run_id = row.id, self.run_id
+                detection.frame_id, detection.run_id = stored.row_id, self.run_id
             session.add_all(rows)
             session.flush()
             self.detection_ids += [rows[number].id for number in fused.fused]
@@ -109,16 +180,47 @@ class LiveSession:
             )
             self.finding_ids.update(zip(fused.changed, written, strict=False))
             session.execute(
-                update(Flight).where(Flight.id == self.flight_id).values(frame_count=index + 1, last_frame_at=utcnow())
+                update(ProcessingRun).where(ProcessingRun.id == self.run_id).values(frames_done=self.decided)
             )
-            session.execute(
-                update(ProcessingRun)
-                .where(ProcessingRun.id == self.run_id)
-                .values(frame_count=index + 1, frames_done=index + 1)
-            )
-        self.frame_ids.append(row.id)
-        self.next_index = index + 1
-        return FrameOutcome(index=index, detections=len(rows), findings=[s for _, s in sorted(self.summaries.items())])
+        with self._selector_lock:
+            self.selector.observe(stored.encoded.posed(), result)
+        self.processed_frame_ids.append(stored.row_id)
+        self.processed_indices.append(stored.index)
+        latency = time.monotonic() - stored.arrived_at
+        self.latencies_s.append(latency)
+        logger.debug(
+            "live flight %d: frame %d committed %.0f ms after it arrived",
+            self.flight_id,
+            stored.index,
+            latency * 1000.0,
+        )
+        return FrameOutcome(
+            index=stored.index,
+            detections=len(rows),
+            findings=[s for _, s in sorted(self.summaries.items())],
+            latency_s=latency,
+        )
+
+    def add_frame(self, frame: Frame, *, parts: StorableParts | None = None) -> FrameOutcome | FrameDecision:
+        """The stages one after another for one frame: store it, decide it and, if picked, process and commit it.
+        Returns the outcome, or the policy's decision to skip it."""
+        stored = self.store(frame, sequence=self.next_index, arrived_at=time.monotonic(), parts=parts)
+        decision = self.decide(stored)
+        if not decision.process:
+            return decision
+        return self.commit(stored, self.process(stored))
+
+    @property
+    def processed(self) -> int:
+        return len(self.processed_frame_ids)
+
+    @property
+    def decided(self) -> int:
+        """Frames the policy has decided, processed or not (the run's frames_done)."""
+        return self.processed + self.skipped
+
+    def latency_summary(self) -> LatencySummary:
+        return LatencySummary.of(self.latencies_s)
 
     def _write_findings(
         self,
@@ -200,52 +302,70 @@ class LiveSession:
                 session,
                 run=session.get_one(ProcessingRun, self.run_id),
                 rivets=settled.rivets,
-                frame_ids=self.frame_ids,
+                frame_ids=self.processed_frame_ids,
                 results=self.flight.results,
             )
 
-    def finish(self, *, dropped: int) -> None:
+    def finish(self) -> None:
         """Settle the findings and mark the flight complete (it needs at least one frame) with its structure
         model saved."""
         self._settle_findings()
         self.save_structure()
         self._close(
             "complete" if self.next_index else "failed",
-            dropped=dropped,
             detail=None if self.next_index else "the live session ended before any frame arrived",
         )
 
-    def fail(self, reason: str, *, dropped: int) -> None:
+    def fail(self, reason: str) -> None:
         """Mark the flight failed, keeping the frames committed so far."""
         self.save_structure()
-        self._close("failed", dropped=dropped, detail=reason)
+        self._close("failed", detail=reason)
 
     def save_structure(self) -> None:
-        """Fuse the stored frames' depth into the structure model, once the session ends: accumulating it per
-        frame would cost each live frame time that grows with the flight."""
+        """Fuse the processed frames' depth into the structure model (as an ingest does), once the session ends:
+        accumulating it per frame would cost each live frame time that grows with the flight."""
         structure = TsdfVolume()
         with self.factory() as session:
             rows = session.scalars(
-                select(FrameRow).where(FrameRow.flight_id == self.flight_id).order_by(FrameRow.index)
+                select(FrameRow).where(FrameRow.id.in_(self.processed_frame_ids)).order_by(FrameRow.index)
             ).all()
             for row in rows:
                 if row.depth_path is None:
                     continue
-                depth = load_depth(self.store.data_dir, row.depth_path)
-                colour = load_colour(self.store.data_dir, row.colour_path)
+                depth = load_depth(self.files.data_dir, row.depth_path)
+                colour = load_colour(self.files.data_dir, row.colour_path)
                 pose = np.asarray(row.body_to_world, dtype=np.float64) @ self.camera.camera_to_body
                 structure.add(depth, colour, camera=self.camera, camera_to_world=pose)
-        self.store.save_structure(structure.points(), structure.colours())
+        self.files.save_structure(structure.points(), structure.colours())
 
-    def _close(self, status: str, *, dropped: int, detail: str | None) -> None:
+    def _close(self, status: str, *, detail: str | None) -> None:
         with transaction(self.factory) as session:
             flight = session.get_one(Flight, self.flight_id)
             run = session.get_one(ProcessingRun, self.run_id)
             flight.status = run.status = status
             flight.status_detail = detail
             run.error = detail if status == "failed" else None
-            flight.dropped_frames = dropped
+            run.frames_done = self.decided
+            # As an ingest records it: which frames the policy had processed.
+            run.pipeline = {
+                **run.pipeline,
+                "frame_policy": {**run.pipeline["frame_policy"], "processed_frames": list(self.processed_indices)},
+            }
+            flight.dropped_frames = self.dropped
             flight.completed_at = run.completed_at = utcnow()
+        latency = self.latency_summary()
+        logger.info(
+            "live flight %d %s: %d frames stored, %d processed, %d skipped by the frame policy, %d dropped; "
+            "latency median %s ms, p95 %s ms",
+            self.flight_id,
+            status,
+            self.next_index,
+            self.processed,
+            self.skipped,
+            self.dropped,
+            latency.median_ms,
+            latency.p95_ms,
+        )
 
 
 def finding_summary(finding: Finding) -> dict:
@@ -268,11 +388,12 @@ def start_session(
     camera: CameraModel,
     choice: PipelineChoice,
 ) -> LiveSession:
-    """Create and commit the live flight with its run 1; the vehicle's frames then go to LiveSession.add_frame."""
+    """Create and commit the live flight with its run 1; the vehicle's frames then go through LiveSession's
+    stages, the frame policy of `choice` (kept in the run's provenance) choosing those processed."""
     pipeline = choice.resolve()
     incremental = pipeline.incremental()  # refuses a pipeline that cannot fuse frame by frame, before any flight
     folder = uuid.uuid4().hex
-    store = FlightStore(data_dir, f"flights/{folder}")
+    files = FlightStore(data_dir, f"flights/{folder}")
     with transaction(factory) as session:
         flight, run = create_flight(
             session,
@@ -288,24 +409,16 @@ def start_session(
         )
         session.flush()
         flight_id, run_id = flight.id, run.id
-    store.root.mkdir(parents=True, exist_ok=True)
-    # One blank frame through the pipeline first, so the first real frame does not also pay for warming it up.
-    blank = Frame(
-        index=0,
-        timestamp=0.0,
-        colour=np.zeros((camera.height, camera.width, 3), np.uint8),
-        depth=np.zeros((camera.height, camera.width), np.float32),
-        body_to_world=np.eye(4),
-    )
-    pipeline.process(blank, camera=camera)
+    files.root.mkdir(parents=True, exist_ok=True)
     return LiveSession(
         factory=factory,
         flight_id=flight_id,
         run_id=run_id,
         camera=camera,
         pipeline=pipeline,
-        store=store,
+        files=files,
         flight=incremental,
+        selector=FrameSelector(pipeline.frame_policy, camera=camera),
     )
 
 

@@ -1,4 +1,4 @@
-"""`iiw report FLIGHT --out FILE.pdf|.csv|.json`."""
+"""`iiw report FLIGHT --out FILE.pdf|.csv|.json`, and `iiw structure-frame FLIGHT [--set FILE.json | --clear]`."""
 
 from __future__ import annotations
 
@@ -18,6 +18,15 @@ def add_commands(command: Callable[..., argparse.ArgumentParser]) -> None:
     report = command("report", write_report, "Write a flight's inspection report (PDF, CSV or JSON by extension).")
     report.add_argument("flight", help="flight id or name")
     report.add_argument("--out", type=Path, required=True, metavar="FILE", help="FILE.pdf, FILE.csv or FILE.json")
+    frame = command(
+        "structure-frame",
+        structure_frame,
+        "Print a flight's structure frame (JSON), or set it from a frame file, or clear it.",
+    )
+    frame.add_argument("flight", help="flight id or name")
+    change = frame.add_mutually_exclusive_group()
+    change.add_argument("--set", type=Path, metavar="FILE.json", help="the frame file (an origin and three axes)")
+    change.add_argument("--clear", action="store_true", help="remove it: the report uses the flight's world frame")
 
 
 def write_report(args: argparse.Namespace) -> int:
@@ -44,4 +53,25 @@ def write_report(args: argparse.Namespace) -> int:
     partial.write_bytes(body)
     os.replace(partial, args.out)
     print(args.out)
+    return 0
+
+
+def structure_frame(args: argparse.Namespace) -> int:
+    from iiw.server.db import transaction
+    from iiw.server.flights.service import get_flight
+    from iiw.server.reports.service import set_structure_frame
+    from iiw.server.structures.frame import MAX_FRAME_FILE_BYTES, frame_of, parse_frame_file
+
+    frame = None
+    if args.set is not None:
+        if not args.set.is_file():
+            raise BadInput(f"{args.set}: does not exist")
+        with args.set.open("rb") as file:  # read no more than a frame file may hold, then one byte to tell
+            frame = parse_frame_file(file.read(MAX_FRAME_FILE_BYTES + 1), name=str(args.set))
+    with transaction(open_database()) as session:
+        flight = get_flight(session, args.flight)
+        if args.set is not None or args.clear:
+            set_structure_frame(session, flight=flight, frame=frame)
+        stored = frame_of(flight.structure_frame)
+    print(json.dumps(None if stored is None else stored.model_dump(mode="json"), indent=2))
     return 0

@@ -1,4 +1,5 @@
-"""What the API takes and says about sign-offs (the reports themselves are files)."""
+"""What the API takes and says about sign-offs, the report's header and structure frame, and its completeness (the
+reports themselves are files)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field
 
 from iiw.server.models import Signoff
+from iiw.server.reports.metadata import ReportMetadata
+from iiw.server.structures.frame import StructureFrame
 
 
 class SignoffIn(BaseModel):
@@ -31,3 +34,31 @@ class SignoffOut(BaseModel):
     def of(cls, signoff: Signoff, status: dict[str, Any]) -> SignoffOut:
         """`status`: server.reports.signoff.signoff_status of it."""
         return cls(signed_by=signoff.signed_by, statement=signoff.statement, at=signoff.at, **status)
+
+
+class StructureFrameOut(BaseModel):
+    defined: bool = Field(
+        description="Whether the flight has a structure frame; without one the report uses its world."
+    )
+    frame: StructureFrame | None
+    units: list[str] = Field(description="The units an axis may take (count: numbered every pitch_mm).")
+
+
+class HeaderField(BaseModel):
+    name: str
+    label: str
+    description: str
+    max_length: int | None
+    choices: dict[str, str] | None = Field(description="A choice's values and their labels; null for free text.")
+
+
+class HeaderForm(BaseModel):
+    fields: list[HeaderField] = Field(description="The header's fields in the report's order.")
+    values: ReportMetadata
+
+
+class Completeness(BaseModel):
+    complete: bool
+    missing: list[str] = Field(description="What the report lacks, one line each; empty when complete.")
+    unreviewed: list[int] = Field(description="The ids of the reported findings with no disposition.")
+    draft: bool = Field(description="Whether the report is a draft: not signed off in its current state.")

@@ -1,13 +1,17 @@
-"""The inspection report of a flight: one set of rows for PDF, CSV and JSON alike, and a lead's sign-off.
+"""The inspection report of a flight, built for aircraft maintenance: one content for PDF, CSV and JSON alike, its
+header and structure frame as entered per flight, a completeness check, and a lead's sign-off.
 
-The PDF is rendered by WeasyPrint from template.html: structure and flight, inspectors and sign-off, a summary by
-status and severity, a location diagram with numbered markers, and a page per confirmed finding with its crops,
-position, size, disposition, notes and second opinions.
+The content (`report_json`) is the header (aircraft, zone, task card and references, method, equipment, lighting,
+inspector, work orders, when the recording was made), the structure frame positions are given in, the sign-off and
+whether the report is still a draft, what is missing before it is complete, a summary, and one row per finding
+(server/reports/rows.py). The CSV is those rows, each led by the header's columns. The PDF is rendered by WeasyPrint
+from template.html: the header with a signature block and the completeness check, the location diagram, the table,
+and a page per finding that needs action with its clean crops, scale bars and the frame it was seen in; every page
+is marked DRAFT until a sign-off of the current state.
 """
 
 from __future__ import annotations
 
-import base64
 import csv
 import io
 from collections import Counter
@@ -15,43 +19,20 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from iiw.server.errors import NotFound
 from iiw.server.exports import neutralised
-from iiw.server.findings.service import list_findings, weak_evidence
-from iiw.server.frames.storage import FlightStore, encode_jpeg
-from iiw.server.models import Finding, Flight, ReviewEvent, SecondOpinion, Signoff
+from iiw.server.flights.worklist import recorded_at
+from iiw.server.models import Flight, Signoff
+from iiw.server.reports.metadata import HEADER_FIELDS, METHODS, ReportMetadata, metadata_of, missing_fields
+from iiw.server.reports.pages import diagram, finding_page
+from iiw.server.reports.rows import flight_times, report_rows, row_columns
 from iiw.server.reports.signoff import signable_state, signoff_status
-from iiw.server.reviews.crops import detection_crop
-from iiw.server.reviews.service import DISPOSITIONS, SEVERITIES, STATUSES, reviewers
+from iiw.server.reviews.service import SEVERITIES, STATUSES, reviewers
+from iiw.server.structures.frame import WORLD_FRAME, StructureFrame, frame_of
 
-CSV_COLUMNS = (
-    "number",
-    "id",
-    "kind",
-    "x_m",
-    "y_m",
-    "z_m",
-    "length_mm",
-    "confidence",
-    "observations",
-    "frames_in_view",
-    "frames_detected",
-    "weak_evidence",
-    "status",
-    "disposition",
-    "severity",
-    "notes",
-    "reviewed_by",
-    "reviewed_at",
-    "second_opinion",
-)
-CROPS_PER_FINDING = 4
-DIAGRAM_POINTS = 4000
 _templates = Environment(loader=FileSystemLoader(Path(__file__).parent), autoescape=select_autoescape(["html"]))
 
 
@@ -74,100 +55,153 @@ def signoffs(session: Session, *, flight_id: int) -> list[Signoff]:
     return list(session.scalars(select(Signoff).where(Signoff.flight_id == flight_id).order_by(Signoff.id)))
 
 
-def report_rows(session: Session, *, flight: Flight) -> list[dict[str, Any]]:
-    """One row per finding of the flight (by id), numbered as in the location diagram: those its run reports and
-    those an inspector reviewed (list_findings). frames_in_view, frames_detected: its evidence (None before that
-    was kept)."""
-    rows = []
-    for number, finding in enumerate(list_findings(session, flight_id=flight.id, sort="id"), start=1):
-        last = session.scalars(
-            select(ReviewEvent).where(ReviewEvent.finding_id == finding.id).order_by(ReviewEvent.id.desc()).limit(1)
-        ).first()
-        opinion = session.scalars(
-            select(SecondOpinion)
-            .where(SecondOpinion.finding_id == finding.id)
-            .order_by(SecondOpinion.id.desc())
-            .limit(1)
-        ).first()
-        rows.append(
-            {
-                "number": number,
-                "id": finding.id,
-                "kind": finding.kind,
-                "x_m": round(finding.x, 5),
-                "y_m": round(finding.y, 5),
-                "z_m": round(finding.z, 5),
-                "length_mm": None if finding.length_mm is None else round(finding.length_mm, 1),
-                "confidence": round(finding.confidence, 4),
-                "observations": finding.observation_count,
-                "frames_in_view": (finding.evidence or {}).get("frames_in_view"),
-                "frames_detected": (finding.evidence or {}).get("frames_detected"),
-                "weak_evidence": weak_evidence(finding),
-                "status": finding.status,
-                "disposition": finding.disposition,
-                "severity": finding.severity,
-                "notes": finding.notes,
-                "reviewed_by": last.actor if last else None,
-                "reviewed_at": last.at.isoformat() if last else None,
-                "second_opinion": opinion.summary if opinion else None,
-            }
-        )
-    return rows
+def set_report_metadata(session: Session, *, flight: Flight, metadata: ReportMetadata) -> ReportMetadata:
+    """Replace the flight's report header (the caller commits)."""
+    flight.report_metadata = metadata.model_dump(mode="json")
+    session.flush()
+    return metadata
+
+
+def set_structure_frame(session: Session, *, flight: Flight, frame: StructureFrame | None) -> StructureFrame | None:
+    """Replace the flight's structure frame, or remove it with None (the caller commits)."""
+    flight.structure_frame = None if frame is None else frame.model_dump(mode="json")
+    session.flush()
+    return frame
+
+
+def reporting_frame(flight: Flight) -> StructureFrame:
+    """The frame the report gives positions in: the flight's structure frame, else its world frame."""
+    return frame_of(flight.structure_frame) or WORLD_FRAME
 
 
 def report_json(session: Session, *, flight: Flight) -> dict[str, Any]:
-    rows = report_rows(session, flight=flight)
+    """The report's whole content. "header" is flat (the CSV's leading columns), "findings" its rows (rows.py), and
+    "completeness" what it lacks; "draft" until a lead's sign-off of its current state."""
+    frame = reporting_frame(flight)
+    rows = report_rows(session, flight=flight, frame=frame)
     signed = signoffs(session, flight_id=flight.id)
+    signoff: dict[str, Any] | None = None
+    if signed:
+        latest = signed[-1]
+        signoff = {
+            "by": latest.signed_by,
+            "at": latest.at.isoformat(),
+            "statement": latest.statement,
+            **signoff_status(session, flight=flight, signoff=latest),
+        }
+    # A report is a draft until a sign-off of what it now says (one that kept no state stands).
+    draft = signoff is None or signoff["changed"] is True
+    metadata = metadata_of(flight.report_metadata)
+    recorded, recorded_from = recorded_at(session, flight=flight)
+    start, last = flight_times(session, flight=flight)
+    header = {
+        "structure": f"{flight.structure.kind} {flight.structure.identifier}",
+        "flight": flight.name,
+        "recorded": recorded.isoformat(),
+        "recorded_from": recorded_from,
+        **metadata.model_dump(mode="json"),
+        "structure_frame": frame.description or "defined for this flight",
+        "reported_run": flight.reported_run,
+        "signed_off_by": signoff["by"] if signoff else None,
+        "signed_off_at": signoff["at"] if signoff else None,
+        "draft": draft,
+    }
     return {
         "structure": {"kind": flight.structure.kind, "identifier": flight.structure.identifier},
         "flight": {
             "id": flight.id,
             "name": flight.name,
             "status": flight.status,
-            "recorded": flight.created_at.isoformat(),
+            "recorded": recorded.isoformat(),
+            "recorded_from": recorded_from,
+            "ingested": flight.created_at.isoformat(),
             "frames": flight.frame_count,
+            "duration_s": None if start is None or last is None else round(last - start, 2),
             "domain_check": flight.domain_check,
+        },
+        "header": header,
+        "structure_frame": {
+            "defined": flight.structure_frame is not None,
+            "frame": frame.model_dump(mode="json"),
+            "columns": {axis.name: [axis.column, axis.sigma_column] for axis in frame.axes},
         },
         "inspectors": reviewers(session, flight_id=flight.id),
         "reported_run": flight.reported_run,
-        "signoff": (
-            {
-                "by": signed[-1].signed_by,
-                "at": signed[-1].at.isoformat(),
-                "statement": signed[-1].statement,
-                **signoff_status(session, flight=flight, signoff=signed[-1]),
-            }
-            if signed
-            else None
-        ),
+        "signoff": signoff,
+        "draft": draft,
+        "completeness": completeness(flight, rows, metadata, signoff=signoff),
         "summary": _summary(rows),
         "findings": rows,
     }
 
 
+def completeness(
+    flight: Flight, rows: list[dict[str, Any]], metadata: ReportMetadata, *, signoff: dict[str, Any] | None
+) -> dict[str, Any]:
+    """What the report still lacks: {"complete", "missing": [one line each], "unreviewed": [finding ids]}."""
+    unreviewed = [r["id"] for r in rows if r["disposition"] is None]
+    unrated = [r["id"] for r in rows if r["needs_action"] and r["severity"] is None]
+    missing = []
+    if unreviewed:
+        missing.append(f"{len(unreviewed)} of {len(rows)} findings without a disposition: {_ids(unreviewed)}")
+    if unrated:
+        missing.append(f"{_findings(len(unrated))} needing action without a severity: {_ids(unrated)}")
+    empty = missing_fields(metadata, structure_kind=flight.structure.kind)
+    if empty:
+        missing.append(f"header fields not entered: {', '.join(empty)}")
+    if flight.structure_frame is None:
+        missing.append("no structure frame: positions are in the flight's world frame")
+    if signoff is None:
+        missing.append("not signed off")
+    elif signoff["changed"]:
+        missing.append("changed since sign-off: a lead signs off again")
+    return {"complete": not missing, "missing": missing, "unreviewed": unreviewed}
+
+
+def _findings(count: int) -> str:
+    return f"{count} finding{'' if count == 1 else 's'}"
+
+
+def _ids(ids: list[int]) -> str:
+    shown = ", ".join(f"F{i}" for i in ids[:12])
+    return shown + (f" and {len(ids) - 12} more" if len(ids) > 12 else "")
+
+
 def report_csv(session: Session, *, flight: Flight) -> str:
+    """The report's rows, each led by the header's columns (the JSON's "header")."""
+    data = report_json(session, flight=flight)
+    columns = [*data["header"], *row_columns(reporting_frame(flight))]
     out = io.StringIO()
-    writer = csv.DictWriter(out, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    writer = csv.DictWriter(out, fieldnames=columns, lineterminator="\n")
     writer.writeheader()
-    for row in report_rows(session, flight=flight):
-        writer.writerow({k: neutralised(v) for k, v in row.items()})
+    for row in data["findings"]:
+        writer.writerow({k: neutralised(v) for k, v in {**data["header"], **row}.items()})
     return out.getvalue()
+
+
+def report_html(session: Session, *, flight: Flight, data_dir: Path) -> str:
+    """The PDF's HTML: report_json's content with the diagram and the pages of the findings that need action."""
+    data = report_json(session, flight=flight)
+    frame = reporting_frame(flight)
+    start = flight_times(session, flight=flight)[0] or 0.0
+    pages = [
+        finding_page(session, row, data_dir=data_dir, start=start) for row in data["findings"] if row["needs_action"]
+    ]
+    return _templates.get_template("template.html").render(
+        report=data,
+        frame=frame,
+        pages=pages,
+        diagram=diagram(session, flight=flight, frame=frame, rows=data["findings"], data_dir=data_dir),
+        header_fields=HEADER_FIELDS,
+        methods=METHODS,
+        generated=datetime.now().astimezone(),
+    )
 
 
 def report_pdf(session: Session, *, flight: Flight, data_dir: Path) -> bytes:
     from weasyprint import HTML
 
-    data = report_json(session, flight=flight)
-    confirmed = [row for row in data["findings"] if row["disposition"] == "confirmed_crack"]
-    pages = [_finding_page(session, row, data_dir=data_dir) for row in confirmed]
-    html = _templates.get_template("template.html").render(
-        report=data,
-        pages=pages,
-        diagram=_location_diagram(data_dir, flight, data["findings"]),
-        dispositions={name: label for name, (label, _) in DISPOSITIONS.items()},
-        generated=datetime.now().astimezone(),
-    )
-    return HTML(string=html).write_pdf()
+    return HTML(string=report_html(session, flight=flight, data_dir=data_dir)).write_pdf()
 
 
 def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -175,58 +209,7 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     by_severity = Counter(row["severity"] or "unset" for row in rows)
     return {
         "findings": len(rows),
+        "needs_action": sum(row["needs_action"] for row in rows),
         "by_status": {status: by_status.get(status, 0) for status in STATUSES},
         "by_severity": {severity: by_severity.get(severity, 0) for severity in (*SEVERITIES, "unset")},
     }
-
-
-def _finding_page(session: Session, row: dict[str, Any], *, data_dir: Path) -> dict[str, Any]:
-    finding = session.get_one(Finding, row["id"])
-    best = sorted(finding.detections, key=lambda d: -d.confidence)[:CROPS_PER_FINDING]
-    crops = [
-        {
-            "frame": d.frame.index + 1,
-            "raw": _data_uri(encode_jpeg(detection_crop(data_dir, d, view="raw"))),
-            "enhanced": _data_uri(encode_jpeg(detection_crop(data_dir, d, view="enhanced"))),
-        }
-        for d in sorted(best, key=lambda d: d.frame.index)
-    ]
-    opinions = list(
-        session.scalars(select(SecondOpinion).where(SecondOpinion.finding_id == finding.id).order_by(SecondOpinion.id))
-    )
-    return {"row": row, "crops": crops, "opinions": opinions}
-
-
-def _data_uri(jpeg: bytes) -> str:
-    return "data:image/jpeg;base64," + base64.b64encode(jpeg).decode()
-
-
-def _location_diagram(data_dir: Path, flight: Flight, rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """The structure seen face-on (its two main axes) with a numbered marker per finding, as SVG coordinates."""
-    try:
-        points, _ = FlightStore(data_dir, flight.artefact_dir).load_structure()
-    except NotFound:  # a flight without its point cloud still gets a diagram of its findings
-        points = np.zeros((0, 3))
-    positions = np.array([[r["x_m"], r["y_m"], r["z_m"]] for r in rows], float).reshape(-1, 3)
-    cloud = np.asarray(points, float).reshape(-1, 3)
-    if len(cloud) > DIAGRAM_POINTS:
-        cloud = cloud[np.linspace(0, len(cloud) - 1, DIAGRAM_POINTS).astype(int)]
-    everything = np.concatenate([cloud, positions]) if len(cloud) + len(positions) else np.zeros((1, 3))
-    centre = everything.mean(axis=0)
-    _, _, axes = np.linalg.svd(everything - centre, full_matrices=False) if len(everything) >= 3 else (0, 0, np.eye(3))
-    plane = axes[:2]
-    flat_cloud, flat_findings = (cloud - centre) @ plane.T, (positions - centre) @ plane.T
-    both = np.concatenate([flat_cloud, flat_findings]) if len(flat_cloud) + len(flat_findings) else np.zeros((1, 2))
-    low, high = both.min(axis=0), both.max(axis=0)
-    span = float(max(high - low)) or 1.0
-    width, height, pad = 640.0, 420.0, 24.0
-    scale = min((width - 2 * pad) / max(high[0] - low[0], 1e-9), (height - 2 * pad) / max(high[1] - low[1], 1e-9))
-
-    def to_svg(uv: np.ndarray) -> list[tuple[float, float]]:
-        return [(pad + (u - low[0]) * scale, height - pad - (v - low[1]) * scale) for u, v in uv]
-
-    markers = [
-        {"number": r["number"], "status": r["status"], "xy": xy}
-        for r, xy in zip(rows, to_svg(flat_findings), strict=False)
-    ]
-    return {"width": width, "height": height, "cloud": to_svg(flat_cloud), "markers": markers, "span_m": span}

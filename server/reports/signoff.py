@@ -1,8 +1,9 @@
 """What a sign-off signs: the flight's reported run and the review state of every finding it reports.
 
 The state is a SHA-256 over the run number and each reported finding's id, disposition, severity and notes (in id
-order). A sign-off keeps the run and the state it signed; any later change (a review, a promotion) makes the current
-state differ, and the API and the report say "changed since sign-off" instead of presenting the new state as signed.
+order), and the report's header and structure frame once they are entered. A sign-off keeps the run and the state it
+signed; any later change (a review, a promotion, an edited header or frame) makes the current state differ, and the
+API and the report say "changed since sign-off" instead of presenting the new state as signed.
 """
 
 from __future__ import annotations
@@ -19,9 +20,16 @@ from iiw.server.models import Finding, Flight, Signoff
 
 
 def review_state(flight: Flight, findings: list[Finding]) -> str:
-    """The hex SHA-256 of the reported run's number and its findings' (id, disposition, severity, notes)."""
+    """The hex SHA-256 of the reported run's number, its findings' (id, disposition, severity, notes) and the
+    flight's report header and structure frame (each only once entered, so a flight without them hashes as before
+    they existed)."""
     rows = [[f.id, f.disposition, f.severity, f.notes] for f in sorted(findings, key=lambda f: f.id)]
-    text = json.dumps({"run": flight.reported_run, "findings": rows}, separators=(",", ":"), ensure_ascii=True)
+    state: dict[str, Any] = {"run": flight.reported_run, "findings": rows}
+    if flight.report_metadata is not None:
+        state["header"] = flight.report_metadata
+    if flight.structure_frame is not None:
+        state["frame"] = flight.structure_frame
+    text = json.dumps(state, separators=(",", ":"), ensure_ascii=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -40,14 +40,19 @@ def crop_box(detection: Detection, *, width: int, height: int, margin: int = MAR
     )
 
 
-def detection_crop(data_dir: Path, detection: Detection, *, view: CropView = "raw") -> np.ndarray:
-    """(h, w, 3) uint8 RGB crop around the detection with its mask outlined."""
+def detection_crop(
+    data_dir: Path, detection: Detection, *, view: CropView = "raw", margin: int = MARGIN_PX, outline: bool = True
+) -> np.ndarray:
+    """(h, w, 3) uint8 RGB crop around the detection (its box grown by `margin` pixels), with its mask outlined
+    unless not `outline` (the report's clean crops)."""
     image = load_colour(data_dir, detection.frame.colour_path)
     if view == "enhanced":
         image = _as_rgb(enhancement_chain(detection).apply(image)[0])
     height, width = image.shape[:2]
-    x0, y0, x1, y1 = crop_box(detection, width=width, height=height)
+    x0, y0, x1, y1 = crop_box(detection, width=width, height=height, margin=margin)
     crop = np.ascontiguousarray(image[y0:y1, x0:x1])
+    if not outline:
+        return crop
     mask = np.zeros(crop.shape[:2], np.uint8)
     box_mask = decode_mask_png(detection.mask_png).astype(np.uint8)
     oy, ox = detection.y0 - y0, detection.x0 - x0

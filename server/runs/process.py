@@ -133,7 +133,8 @@ def rerun_choice(
     flight: Flight, *, detector: str, params: dict, chain: list[dict], gate_m: float | None = None
 ) -> PipelineChoice:
     """What a new run of `flight` applies: the given detector and chain, with the localization (locator, gates,
-    fusion rules) and stereo matching the flight was ingested with; gate_m (metres) replaces its fusion gate."""
+    fusion rules) and stereo matching the flight was ingested with; gate_m (metres) replaces its fusion gate.
+    A new run processes every stored frame, those the ingest's frame policy skipped too."""
     kept = flight.pipeline or {}
     localization = dict(kept.get("localization", {}).get("params", {}))
     localization["gate_m"] = flight.fusion_gate_m if gate_m is None else gate_m
@@ -143,4 +144,5 @@ def rerun_choice(
         chain=tuple(chain),
         localization=localization,
         stereo=dict(kept.get("stereo", {}).get("params", {})),
+        frame_policy={"mode": "every_frame"},
     )

@@ -80,7 +80,8 @@ def finding_columns(finding: Cluster | FusedCrack, assessment: Assessment | None
 
 
 def _geometry(finding: Cluster | FusedCrack) -> dict:
-    """The finding columns of multi-view fusion (covariance, widths, crack line); nothing for ACIS clusters."""
+    """The finding columns of multi-view fusion (covariance, length uncertainty, widths, crack line); nothing for
+    ACIS clusters."""
     if not isinstance(finding, FusedCrack):
         return {}
 
@@ -89,6 +90,7 @@ def _geometry(finding: Cluster | FusedCrack) -> dict:
 
     return {
         "covariance": [[float(v) for v in row] for row in finding.covariance],
+        "length_sigma_mm": mm(finding.length_sigma_m),
         "width_max_mm": mm(finding.width_max_m),
         "width_mean_mm": mm(finding.width_mean_m),
         "polyline": None if finding.polyline is None else [[round(float(v), 5) for v in p] for p in finding.polyline],

@@ -10,11 +10,12 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from iiw.pipelines.geometry.thinning import thin_points
+from iiw.server.config import Settings
 from iiw.server.errors import Conflict
 from iiw.server.findings.service import list_findings
-from iiw.server.frames.service import list_frames
 from iiw.server.frames.storage import FlightStore
-from iiw.server.models import Flight, Rivet
+from iiw.server.models import Flight, Frame, Rivet
 from iiw.server.runs.service import reported_run_id
 
 
@@ -56,12 +57,22 @@ class SceneContent:
     aspect: float
     markers: list[Marker]
     rivets: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (R, 3) metres, world frame
+    rivet_ids: tuple[int, ...] = ()  # the database id of each row of `rivets`
+    # The voxel edge (metres) `points` were thinned to, one point a voxel, to fit the point budget; None: whole.
+    point_spacing_m: float | None = None
     # A loaded structure model: (V, 3) float32 world vertices and (T, 3) int32 faces, or None.
     structure_model: tuple[np.ndarray, np.ndarray] | None = None
 
 
-def load_scene_content(session: Session, *, data_dir: Path, flight: Flight) -> SceneContent:
-    """Read a complete flight's structure.npz, poses, camera and findings; Conflict if it is not ready."""
+# What a browser without a strong GPU still turns smoothly: IIW_SCENE_MAX_POINTS's default.
+DEFAULT_MAX_POINTS: int = Settings.model_fields["scene_max_points"].default
+
+
+def load_scene_content(
+    session: Session, *, data_dir: Path, flight: Flight, max_points: int = DEFAULT_MAX_POINTS
+) -> SceneContent:
+    """Read a complete flight's structure.npz, poses, camera and findings; Conflict if it is not ready.
+    A structure of more than `max_points` points is thinned to at most that many (pipelines.geometry.thinning)."""
     if flight.status not in ("complete", "live") or flight.camera is None:
         raise Conflict(f"flight {flight.name!r} is {flight.status}, so it has no 3D scene yet")
     store = FlightStore(data_dir, flight.artefact_dir)
@@ -72,19 +83,26 @@ def load_scene_content(session: Session, *, data_dir: Path, flight: Flight) -> S
         if flight.status == "complete"
         else (np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8))
     )
+    thinned = thin_points(points, colours, max_points=max_points)
     camera = flight.camera
     camera_to_body = np.asarray(camera.camera_to_body, dtype=np.float64)
-    frames = list_frames(session, flight_id=flight.id)
-    poses = [np.asarray(f.body_to_world, dtype=np.float64) @ camera_to_body for f in frames]
+    # The poses alone, not each frame's whole row: a long flight has tens of thousands.
+    body_to_world = session.scalars(
+        select(Frame.body_to_world).where(Frame.flight_id == flight.id).order_by(Frame.index)
+    ).all()
+    poses = np.asarray(body_to_world, dtype=np.float64).reshape(-1, 4, 4) @ camera_to_body
     markers = [
         Marker(f.id, f.kind, f.confidence, f.length_mm, f.status, (f.x, f.y, f.z), f.polyline)
         for f in list_findings(session, flight_id=flight.id, include_weak=True)  # the panel's slider filters
     ]
+    rivet_ids, rivets = _located_rivets(session, flight.id)
     return SceneContent(
-        rivets=_rivet_positions(session, flight.id),
-        points=points,
-        colours=colours,
-        camera_to_world=np.array(poses).reshape(-1, 4, 4),
+        rivets=rivets,
+        rivet_ids=rivet_ids,
+        points=thinned.points,
+        colours=thinned.colours,
+        point_spacing_m=thinned.voxel_m,
+        camera_to_world=poses,
         fov_y=2.0 * math.atan(camera.height / (2.0 * camera.fy)),
         aspect=camera.width / camera.height,
         markers=markers,
@@ -92,10 +110,10 @@ def load_scene_content(session: Session, *, data_dir: Path, flight: Flight) -> S
     )
 
 
-def _rivet_positions(session: Session, flight_id: int) -> np.ndarray:
-    """(R, 3) world positions of the located rivets of the flight's latest complete run."""
-    query = select(Rivet.x, Rivet.y, Rivet.z).where(
+def _located_rivets(session: Session, flight_id: int) -> tuple[tuple[int, ...], np.ndarray]:
+    """The ids and (R, 3) world positions of the located rivets of the flight's reported run."""
+    query = select(Rivet.id, Rivet.x, Rivet.y, Rivet.z).where(
         Rivet.flight_id == flight_id, Rivet.run_id == reported_run_id(session, flight_id=flight_id)
     )
-    rows = session.execute(query).all()
-    return np.array([row for row in rows if None not in row], dtype=np.float64).reshape(-1, 3)
+    rows = [row for row in session.execute(query).all() if None not in row]
+    return tuple(row[0] for row in rows), np.array([row[1:] for row in rows], dtype=np.float64).reshape(-1, 3)

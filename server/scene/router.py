@@ -11,14 +11,15 @@ from fastapi.responses import HTMLResponse, RedirectResponse
 from starlette.concurrency import run_in_threadpool
 
 from iiw.server.api import SessionDep, SettingsDep
-from iiw.server.auth.access import PrincipalDep, public
+from iiw.server.auth.access import PrincipalDep, public, requires
+from iiw.server.auth.service import Role
 from iiw.server.errors import DomainError, NotFound
 from iiw.server.flights.service import get_flight
 from iiw.server.scene.drawing import FlightScene
 from iiw.server.scene.proxy import relay
-from iiw.server.scene.schemas import PickedOut, SceneOut
+from iiw.server.scene.schemas import PickedOut, SceneFilterIn, SceneOut
 from iiw.server.scene.servers import SceneServers
-from iiw.server.scene.viewers import TICKET_HEADER
+from iiw.server.scene.viewers import TICKET_HEADER, Pick
 from iiw.server.scene.viser_client import ASSET_PREFIX, PAGE, SCENE_POLICY, client_assets
 
 router = APIRouter(tags=["scene"])
@@ -32,11 +33,13 @@ def scene(flight_id: str, request: Request, session: SessionDep, settings: Setti
     return SceneOut(url=f"/scene/{flight.id}/", port=running.port)
 
 
+# Your 3D view is your own (its selection, camera and filter change no one else's), so a viewer may set it too.
 @router.post(
     "/api/flights/{flight_id}/scene/focus/{finding_id}",
     status_code=204,
-    summary="Select a finding in the 3D scene and turn your viewers' cameras to it",
+    summary="Select a finding in your 3D view and turn your viewers' cameras to it",
 )
+@requires(Role.viewer)
 def focus(
     flight_id: str,
     finding_id: int,
@@ -53,12 +56,12 @@ def focus(
 @router.get(
     "/api/flights/{flight_id}/scene/picked",
     response_model=PickedOut,
-    summary="The finding you last clicked in the 3D view (the page polls it to follow)",
+    summary="The finding or rivet you last clicked in the 3D view (the page polls it to follow)",
 )
 def picked(flight_id: str, request: Request, session: SessionDep, principal: PrincipalDep) -> PickedOut:
     scene = request.app.state.scenes.running(get_flight(session, flight_id).id)
-    count, finding_id = scene.viewers.picked(principal.user_id) if scene is not None else (0, None)
-    return PickedOut(count=count, finding_id=finding_id)
+    pick = scene.viewers.picked(principal.user_id) if scene is not None else Pick()
+    return PickedOut(count=pick.count, finding_id=pick.finding_id, rivet_id=pick.rivet_id)
 
 
 @router.post(
@@ -66,6 +69,7 @@ def picked(flight_id: str, request: Request, session: SessionDep, principal: Pri
     status_code=204,
     summary="Put your 3D viewers' cameras at the pose of a frame (0-based position in the flight)",
 )
+@requires(Role.viewer)
 def view_frame(
     flight_id: str,
     position: int,
@@ -77,6 +81,25 @@ def view_frame(
     scenes: SceneServers = request.app.state.scenes
     opened = scenes.open(session, data_dir=settings.data_dir, flight=get_flight(session, flight_id))
     opened.view_frame(position, user_id=principal.user_id)
+
+
+@router.put(
+    "/api/flights/{flight_id}/scene/filter",
+    status_code=204,
+    summary="Choose which finding markers your own 3D view shows",
+)
+@requires(Role.viewer)
+def scene_filter(
+    flight_id: str,
+    body: SceneFilterIn,
+    request: Request,
+    session: SessionDep,
+    settings: SettingsDep,
+    principal: PrincipalDep,
+) -> None:
+    scenes: SceneServers = request.app.state.scenes
+    opened = scenes.open(session, data_dir=settings.data_dir, flight=get_flight(session, flight_id))
+    opened.set_filter(body.marker_filter(), user_id=principal.user_id)
 
 
 @router.get(f"{ASSET_PREFIX}/{{name}}", include_in_schema=False)

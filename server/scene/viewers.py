@@ -11,11 +11,21 @@ from __future__ import annotations
 
 import secrets
 import threading
+from dataclasses import dataclass
 
 import viser
 
 TICKET_HEADER = "X-IIW-Scene-Ticket"
 UNADMITTED = 1008  # WebSocket close code: policy violation
+
+
+@dataclass(frozen=True)
+class Pick:
+    """What a user clicked last in a scene (a finding's marker or a rivet) and how many clicks so far."""
+
+    count: int = 0
+    finding_id: int | None = None
+    rivet_id: int | None = None
 
 
 class SceneViewers:
@@ -24,7 +34,7 @@ class SceneViewers:
     def __init__(self) -> None:
         self._tickets: dict[str, int] = {}
         self._user_of: dict[int, int] = {}
-        self._picked: dict[int, tuple[int, int | None]] = {}
+        self._picked: dict[int, Pick] = {}
         self._lock = threading.Lock()
 
     def issue(self, user_id: int) -> str:
@@ -68,12 +78,13 @@ class SceneViewers:
         with self._lock:
             return {client for client, user in self._user_of.items() if user == user_id}
 
-    def pick(self, user_id: int, finding_id: int) -> None:
+    def pick(self, user_id: int, *, finding_id: int | None = None, rivet_id: int | None = None) -> None:
+        """`user_id` clicked a finding's marker or a rivet in the 3D view."""
         with self._lock:
-            count, _ = self._picked.get(user_id, (0, None))
-            self._picked[user_id] = (count + 1, finding_id)
+            count = self._picked.get(user_id, Pick()).count
+            self._picked[user_id] = Pick(count + 1, finding_id, rivet_id)
 
-    def picked(self, user_id: int) -> tuple[int, int | None]:
-        """(how many picks, the finding last picked) by `user_id` in this scene."""
+    def picked(self, user_id: int) -> Pick:
+        """How many things `user_id` clicked in this scene, and the last one."""
         with self._lock:
-            return self._picked.get(user_id, (0, None))
+            return self._picked.get(user_id, Pick())

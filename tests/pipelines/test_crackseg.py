@@ -25,7 +25,9 @@ def _models_in_tmp_path(tmp_path):
     use_model_folders()
 
 
-def _darkness_model(path: Path, input_hw: tuple = ("height", "width"), output_channels: int = 1) -> Path:
+def _darkness_model(
+    path: Path, input_hw: tuple = ("height", "width"), output_channels: int = 1, metadata: dict | None = None
+) -> Path:
     image = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, *input_hw])
     out = helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, output_channels, *input_hw])
     nodes = [
@@ -41,6 +43,9 @@ def _darkness_model(path: Path, input_hw: tuple = ("height", "width"), output_ch
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
+    for key, value in (metadata or {}).items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
     onnx.checker.check_model(model)
     onnx.save(model, str(path))
     return path
@@ -62,6 +67,18 @@ def test_tiled_probability_equals_the_per_pixel_answer(tmp_path):
     expected = 1.0 - image.astype(np.float32).mean(axis=2) / 255.0
     for tile in (128, 512, 1024):
         np.testing.assert_allclose(crack_probability(model, image, tile_px=tile), expected, atol=1e-5)
+
+
+def test_tiles_follow_the_models_stride(tmp_path):
+    starts = _starts(700, 200, 16)
+    assert all(start % 16 == 0 for start in starts[:-1]) and starts[-1] == 700 - 200
+    model = load_model(_darkness_model(tmp_path / "dark16.onnx", metadata={"stride": "16"}), threads=1)
+    image = np.random.default_rng(4).integers(0, 256, (97, 203, 3), dtype=np.uint8)
+    expected = 1.0 - image.astype(np.float32).mean(axis=2) / 255.0
+    np.testing.assert_allclose(crack_probability(model, image, tile_px=100), expected, atol=1e-5)
+    odd = load_model(_darkness_model(tmp_path / "odd.onnx", metadata={"stride": "eight"}), threads=1)
+    with pytest.raises(ModelError, match="metadata 'stride' must be a whole number"):
+        crack_probability(odd, image, tile_px=128)
 
 
 def test_a_dark_line_becomes_one_crack_with_its_length_and_width(tmp_path):

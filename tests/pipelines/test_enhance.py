@@ -308,7 +308,9 @@ def test_augmented_features_on_middlebury_cones_gain_the_offset_in_disparity():
 # ---- every registry entry -------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("entry", registry.entries(), ids=lambda e: f"{e.kind}-{e.name}")
+@pytest.mark.parametrize(
+    "entry", registry.entries("filter") + registry.entries("detector"), ids=lambda e: f"{e.kind}-{e.name}"
+)
 def test_every_registry_entry_runs_with_its_defaults_on_a_64x64_image(entry):
     rng = np.random.default_rng(4)
     image = rng.integers(0, 256, (64, 64, 3)).astype(np.uint8)

@@ -55,7 +55,7 @@ def test_inspector_opens_a_flight_and_sees_findings_frame_and_scene(ingested, br
         page.locator(f"#findings tbody tr[data-finding-id='{chosen['id']}']").click()
         page.wait_for_function(
             "src => document.getElementById('frame').src.endsWith(src)",
-            arg=f"/frames/{detail['best_frame_index']}/overlay",
+            arg=f"/frames/{detail['best_frame_index']}/image",
         )
         page.wait_for_function(
             "t => document.getElementById('finding-facts').innerText.includes(t)", arg=f"F{chosen['id']}"
@@ -70,8 +70,8 @@ def test_inspector_opens_a_flight_and_sees_findings_frame_and_scene(ingested, br
             "n => document.querySelectorAll('#observations tbody tr').length === n", arg=detail["observations"]
         )
 
-        page.locator("#overlay-toggle").uncheck()
-        page.wait_for_function("() => document.getElementById('frame').src.endsWith('/image')")
+        page.locator("#overlay-toggle").uncheck()  # the detections' boxes are drawn over the frame, and hide
+        page.wait_for_function("() => document.getElementById('frame-boxes').hidden")
         page.locator("#overlay-toggle").check()
         page.wait_for_function(FRAME_LOADED)
         page.wait_for_timeout(1500)  # let the 3D view draw its first frames before the screenshot

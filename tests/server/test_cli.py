@@ -85,8 +85,8 @@ def test_sample_flight_ingest_and_export_recover_the_ground_truth(tmp_path, samp
     rows = by_name.stdout.strip().splitlines()
     assert (
         rows[0]
-        == "id,kind,x,y,z,confidence,observations,length_mm,status,sigma_x_mm,sigma_y_mm,sigma_z_mm,width_max_mm,width_mean_mm,"
-        "detector_confidence,weak_evidence,frames_in_view,frames_detected"
+        == "id,kind,x,y,z,confidence,observations,length_mm,length_sigma_mm,status,sigma_x_mm,sigma_y_mm,sigma_z_mm,"
+        "width_max_mm,width_mean_mm,detector_confidence,weak_evidence,frames_in_view,frames_detected"
     )
     assert len(rows) == len(findings) + 1
 

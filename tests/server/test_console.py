@@ -365,14 +365,17 @@ def test_findings_are_matched_across_flights_of_one_structure(console, inspector
     engine.dispose()
     comparison = inspector.get(f"/api/flights/{flight_id}/comparison").json()
     assert [f["name"] for f in comparison["earlier_flights"]] == ["earlier-inspection"]
-    by_id = {m["finding_id"]: m for m in comparison["matches"]}
-    assert [i for i, m in by_id.items() if m["new"]] == [expected_new]
-    assert comparison["new_count"] == 1 and comparison["matched_count"] == len(current) - 1
-    for finding in current[:-1]:
-        match = by_id[finding.id]
-        assert match["distance_mm"] == pytest.approx(2.0, abs=1e-6)
-        if finding.length_mm is not None:
-            assert match["growth_mm"] == pytest.approx(5.0)
+    # Rows are the findings either flight lists (reported or reviewed); each earlier copy is as weak as its original.
+    listed = {f["id"] for f in inspector.get(f"/api/flights/{flight_id}/findings").json()}
+    found = {r["later"]["id"]: r for r in comparison["rows"] if r["change"] == "found again"}
+    new = [r["later"]["id"] for r in comparison["rows"] if r["change"] == "new since"]
+    assert new == ([expected_new] if expected_new in listed else [])
+    assert set(found) == {f.id for f in current[:-1] if f.id in listed}
+    assert comparison["not_found_again_count"] == 0
+    for row in found.values():
+        assert row["distance_mm"] == pytest.approx(2.0, abs=1e-6)
+        if row["later"]["length_mm"] is not None:
+            assert row["growth_mm"] == pytest.approx(5.0)
 
 
 @pytest.mark.slow

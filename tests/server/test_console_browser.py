@@ -86,16 +86,17 @@ def test_an_inspector_triages_every_finding_from_the_keyboard(console, browser):
 
         first = queue[0]
         scene = wait_for(lambda: live.app.state.scenes.running(flight_id), timeout_s=30, what="the 3D scene")
-        wait_for(
-            lambda: tuple(scene.markers[first["id"]].color) == STATUS_COLOURS["confirmed"],
-            timeout_s=10,
-            what="the confirmed finding's marker to turn red",
-        )
-        assert tuple(scene.markers[queue[1]["id"]].color) == STATUS_COLOURS["dismissed"]
-
         inspector = live.app.state.session_factory().scalar(
             select(User.id).where(User.name == account_name("inspector"))
         )
+        (view,) = wait_for(lambda: scene.views_of(inspector), timeout_s=60, what="the page's 3D view")
+        wait_for(
+            lambda: view.colour_of(first["id"]) == STATUS_COLOURS["confirmed"],
+            timeout_s=10,
+            what="the confirmed finding's marker to turn red",
+        )
+        assert view.colour_of(queue[1]["id"]) == STATUS_COLOURS["dismissed"]
+
         viewers = wait_for(lambda: scene.viewers.clients_of(inspector), timeout_s=60, what="the page's 3D viewer")
         scene.pick(queue[2]["id"], client_id=min(viewers))  # what clicking the marker in that 3D view does
         page.wait_for_function(SELECTED, arg=queue[2]["id"], **PATIENT)
@@ -117,7 +118,7 @@ def test_an_inspector_triages_every_finding_from_the_keyboard(console, browser):
             p.extract_text() for p in PdfReader(io.BytesIO(open(download.value.path(), "rb").read())).pages
         )
         confirmed = [i for i, d in chosen.items() if d == "confirmed_crack"]
-        assert confirmed and all("Confirmed finding" in text and f"F{i}" in text for i in confirmed)
+        assert confirmed and all(f"Finding F{i}: Confirmed crack" in text for i in confirmed)
         assert "Second opinions" in text and "baseline" in text
         page.close()
 

@@ -241,9 +241,15 @@ def test_a_console_killed_during_a_live_session_keeps_whole_frames_and_marks_it_
         assert len(set(timestamps)) == len(timestamps) and set(timestamps) <= set(by_time)
         for row in flight.frames:
             assert (settings.data_dir / row.colour_path).is_file() and (settings.data_dir / row.depth_path).is_file()
-        # Each committed frame holds exactly the detections an ingest finds in the same recorded frame.
+        # Each committed frame holds exactly the detections an ingest (same frame policy) finds in the same recorded
+        # frame, except that the latest stored frames may not have been processed yet: frames are stored as they
+        # arrive, and processed and committed in frame order after, so from the first one missing its detections
+        # on, none has any.
+        unprocessed_from = None
         for index, timestamp in stored["frames"]:
             mine = [d[1:] for d in stored["detections"] if d[0] == index]
             theirs = [d[1:] for d in reference["detections"] if d[0] == by_time[timestamp]]
-            assert mine == theirs, f"live frame {index} (t={timestamp})"
+            if unprocessed_from is None and not mine and theirs:
+                unprocessed_from = index
+            assert mine == (theirs if unprocessed_from is None else []), f"live frame {index} (t={timestamp})"
     engine.dispose()

@@ -151,7 +151,7 @@ def test_the_queue_hides_weak_evidence_until_asked_and_the_strip_shows_every_fra
         target = missed[0] if missed else strip["frames"][-1]["index"]
         page.locator(f"#evidence-strip .evidence-frame[data-frame='{target}']").click()
         page.wait_for_function(
-            "src => document.getElementById('frame').src.endsWith(src)", arg=f"/frames/{target}/overlay", **PATIENT
+            "src => document.getElementById('frame').src.endsWith(src)", arg=f"/frames/{target}/image", **PATIENT
         )
         assert re.match(rf"{target + 1} / ", page.locator("#frame-label").inner_text())
         page.wait_for_function(

@@ -33,6 +33,8 @@ def _open_flight(live: LiveServer, browser, flight_id: int):
     page.route("**/scene**", lambda route: route.abort())
     page.goto(f"{live.url}/flights/{flight_id}")
     page.wait_for_selector("#filter-panel:not([hidden])")
+    page.click("#filter-panel > summary")  # the panel starts collapsed
+    page.wait_for_selector("#filter-panel[open]")
     return page
 
 

@@ -1,6 +1,7 @@
 """Live sessions over the real WebSocket endpoint: a replayed sample flight gives its ingest's findings while it
-plays, back-pressure drops and counts frames, bad messages are refused, and a flight left live by a stopped
-server is marked failed with its frames kept."""
+plays, an overflowing queue drops frames from processing (stored, counted and reported), bad messages are refused,
+and a flight left live by a stopped server is marked failed with its frames kept. The frame policy's part is in
+test_live_policy.py."""
 
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ from tests.support import LiveServer, api_client, ensure_user, wait_for
 pytestmark = pytest.mark.slow
 
 VEHICLE, PASSWORD = "vehicle-7", "a long vehicle password"
+EVERY_FRAME = {"mode": "every_frame"}
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +56,9 @@ def test_replayed_flight_gives_its_ingest_findings_while_it_plays(short_flight, 
     settings = migrated_settings.model_copy(update={"live_queue_frames": 8})
     with LiveServer(settings) as live:
         ensure_user(live.app, name=VEHICLE, role="inspector", password=PASSWORD)
-        report = stream_recording(recording, url=live.url, user=VEHICLE, password=PASSWORD, speed=0.05)
+        report = stream_recording(
+            recording, url=live.url, user=VEHICLE, password=PASSWORD, speed=0.05, frame_policy=EVERY_FRAME
+        )
     assert report.sent == 4 and report.dropped == 0 and report.processed == 4
     assert report.processed_while_playing >= 1  # findings arrived before the replay ended
     factory = _factory(migrated_settings)
@@ -76,21 +80,26 @@ def test_replayed_flight_gives_its_ingest_findings_while_it_plays(short_flight, 
         assert [finding["evidence"][k] for k in counts] == [twin["evidence"][k] for k in counts]
 
 
-def test_back_pressure_drops_and_counts_frames(short_flight, migrated_settings):
-    settings = migrated_settings.model_copy(update={"live_queue_frames": 1})
+def test_an_overflowing_queue_drops_frames_from_processing_and_reports_them(short_flight, migrated_settings):
+    settings = migrated_settings.model_copy(update={"live_queue_frames": 1, "live_workers": 0})
     recording = open_recording(short_flight)
     with LiveServer(settings) as live:
         ensure_user(live.app, name=VEHICLE, role="inspector", password=PASSWORD)
-        report = stream_recording(recording, url=live.url, user=VEHICLE, password=PASSWORD, speed=50.0)
-    # Four frames within 60 ms: one is processing, one waits, the rest are dropped and reported.
-    assert report.dropped >= 1 and report.processed + report.dropped == report.sent == 4
+        report = stream_recording(
+            recording, url=live.url, user=VEHICLE, password=PASSWORD, speed=50.0, frame_policy=EVERY_FRAME
+        )
+    # Four frames within 60 ms, every one picked: one is processing, one waits, the rest find the queue full.
+    assert report.dropped >= 1 and report.skipped == 0 and report.processed + report.dropped == report.sent == 4
+    assert report.complete["dropped"] == report.dropped == len(report.dropped_sequences)
     with _factory(settings)() as session:
         flight = session.get(Flight, report.flight_id)
         assert flight.status == "complete" and flight.dropped_frames == report.dropped
-        assert flight.frame_count == report.processed == len(flight.frames)
+        # Dropped frames are stored all the same, only not processed.
+        assert flight.frame_count == report.sent == len(flight.frames)
+        assert not {d.frame.index for d in flight.runs[0].detections} & set(report.dropped_sequences)
 
 
-def _start(camera) -> dict:
+def _start(camera, *, frame_policy: dict | None = None) -> dict:
     return {
         "type": "start",
         "name": "ws-test",
@@ -102,6 +111,7 @@ def _start(camera) -> dict:
             "width": camera.width,
             "height": camera.height,
         },
+        "pipeline": {"frame_policy": frame_policy or {}},
     }
 
 
@@ -127,7 +137,15 @@ def test_bad_start_and_bad_frames_are_refused_and_the_session_goes_on(short_flig
             assert processed["type"] == "processed" and processed["sequence"] == 1 and processed["index"] == 0
             socket.send_text(json.dumps({"type": "end"}))
             complete = json.loads(socket.receive_text())
-            assert complete == {"type": "complete", "flight_id": started["flight_id"], "frames": 1, "dropped": 0}
+            assert {k: complete[k] for k in ("type", "flight_id", "frames", "processed", "skipped", "dropped")} == {
+                "type": "complete",
+                "flight_id": started["flight_id"],
+                "frames": 1,
+                "processed": 1,
+                "skipped": 0,
+                "dropped": 0,
+            }
+            assert complete["latency_ms"]["median"] == complete["latency_ms"]["p95"] == processed["server_ms"]
         status = client.get(f"/api/live/{started['flight_id']}").json()
         assert status["status"] == "complete" and status["frame_count"] == 1
         view = client.get(f"/api/live/{started['flight_id']}/view.jpg")
@@ -172,7 +190,7 @@ def test_live_findings_show_in_the_console_and_the_3d_scene_as_frames_commit(sho
     frames = list(recording.frames())
     with api_client(migrated_settings, role="inspector") as client:
         with client.websocket_connect("/api/live") as socket:
-            socket.send_text(json.dumps(_start(recording.camera)))
+            socket.send_text(json.dumps(_start(recording.camera, frame_policy=EVERY_FRAME)))
             flight_id = json.loads(socket.receive_text())["flight_id"]
             socket.send_bytes(encode_frame(frames[0]))
             first = json.loads(socket.receive_text())
@@ -184,8 +202,8 @@ def test_live_findings_show_in_the_console_and_the_3d_scene_as_frames_commit(sho
             scene = client.app.state.scenes.running(flight_id)
 
             def markers_show(findings, *, atol=1e-6):
-                return scene.markers.keys() == {f["id"] for f in findings} and all(
-                    np.allclose(scene.markers[f["id"]].position, f["position"], atol=atol) for f in findings
+                return scene.facts.keys() == {f["id"] for f in findings} and all(
+                    np.allclose(scene.facts[f["id"]].position, f["position"], atol=atol) for f in findings
                 )
 
             assert markers_show(first["findings"])

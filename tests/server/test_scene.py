@@ -15,7 +15,7 @@ from iiw.server.models import Flight
 from iiw.server.scene.drawing import FRUSTUM_COUNT
 from iiw.server.scene.reads import load_scene_content
 from iiw.server.scene.servers import SceneServers
-from iiw.server.scene.viewers import TICKET_HEADER
+from iiw.server.scene.viewers import TICKET_HEADER, Pick
 from tests.support import api_client, wait_for
 
 VISER_PROTOCOL = f"viser-v{viser.__version__}"
@@ -40,9 +40,9 @@ def test_point_cloud_is_the_flights_structure(ingested, flight, scene):
 
 def test_one_marker_per_finding_at_its_position(flight, scene):
     _, opened = scene
-    assert sorted(opened.markers) == sorted(f.id for f in flight.findings)
+    assert sorted(opened.facts) == sorted(f.id for f in flight.findings)
     for finding in flight.findings:
-        np.testing.assert_allclose(opened.markers[finding.id].position, [finding.x, finding.y, finding.z], atol=1e-9)
+        np.testing.assert_allclose(opened.facts[finding.id].position, [finding.x, finding.y, finding.z], atol=1e-9)
 
 
 def test_frustums_sit_on_the_camera_poses(flight, scene):
@@ -63,18 +63,18 @@ def test_frustums_sit_on_the_camera_poses(flight, scene):
 def test_selecting_a_marker_describes_the_finding(flight, scene):
     _, opened = scene
     finding = max(flight.findings, key=lambda f: f.confidence)
-    opened.select(finding.id)
-    assert f"F{finding.id}" in opened.selection.content
-    assert f"{finding.confidence:.0%}" in opened.selection.content and finding.kind in opened.selection.content
+    opened.focus(finding.id, user_id=7)
+    assert f"F{finding.id}" in opened.selected[7]
+    assert f"{finding.confidence:.0%}" in opened.selected[7] and finding.kind in opened.selected[7]
 
 
 def test_focusing_selects_a_finding_and_refuses_an_unknown_one(flight, scene):
     _, opened = scene
     finding = min(flight.findings, key=lambda f: f.confidence)
     opened.focus(finding.id, user_id=7)
-    assert f"F{finding.id}" in opened.selection.content
+    assert f"F{finding.id}" in opened.selected[7]
     with pytest.raises(NotFound, match="not in the 3D scene"):
-        opened.focus(max(opened.markers) + 1, user_id=7)
+        opened.focus(max(opened.facts) + 1, user_id=7)
 
 
 def test_a_scene_starts_once_per_flight(ingested, db, flight, scene):
@@ -118,28 +118,23 @@ def test_a_flight_that_is_not_complete_has_no_scene(tmp_path):
         load_scene_content(None, data_dir=tmp_path, flight=ingesting)
 
 
-def test_a_review_recolours_its_marker_and_the_filters_hide_markers(flight, scene):
-    from iiw.server.scene.drawing import STATUS_COLOURS
+def test_a_review_restyles_its_marker_and_a_filter_lets_through_what_it_names(flight, scene):
+    from iiw.server.scene.drawing import MarkerFilter
 
     _, opened = scene
     finding = max(flight.findings, key=lambda f: f.confidence)
     opened.restyle(finding.id, status="confirmed")
-    assert tuple(opened.markers[finding.id].color) == STATUS_COLOURS["confirmed"]
-    assert "*confirmed*" in opened.descriptions[finding.id]
-    opened.shown.statuses.discard("confirmed")
-    opened.apply_filter()
-    assert not opened.markers[finding.id].visible
-    opened.shown.statuses.add("confirmed")
-    opened.shown.min_confidence = finding.confidence + 1e-9
-    opened.apply_filter()
-    assert not opened.markers[finding.id].visible
-    assert all(
-        opened.markers[i].visible == (m.confidence >= finding.confidence + 1e-9) for i, m in opened.facts.items()
-    )
-    opened.shown.min_confidence = 0.0
-    opened.apply_filter()
+    assert opened.facts[finding.id].status == "confirmed" and "*confirmed*" in opened.facts[finding.id].describe()
+    marker = opened.facts[finding.id]
+    assert MarkerFilter().shows(marker)
+    assert not MarkerFilter(statuses=frozenset({"new"})).shows(marker)
+    assert MarkerFilter(statuses=frozenset({"confirmed"}), kinds=frozenset({marker.kind})).shows(marker)
+    assert not MarkerFilter(min_confidence=marker.confidence + 1e-9).shows(marker)
+    if marker.length_mm is not None:
+        assert MarkerFilter(min_length_mm=marker.length_mm, max_length_mm=marker.length_mm).shows(marker)
+        assert not MarkerFilter(max_length_mm=marker.length_mm - 0.1).shows(marker)
     opened.restyle(finding.id, status=finding.status)
-    assert all(handle.visible for handle in opened.markers.values())
+    assert opened.facts[finding.id].status == finding.status
 
 
 def test_a_marker_click_is_what_the_page_follows(flight, scene):
@@ -150,9 +145,9 @@ def test_a_marker_click_is_what_the_page_follows(flight, scene):
     ) as socket:
         socket.recv(timeout=5)
         (client_id,) = wait_for(lambda: opened.viewers.clients_of(7), timeout_s=10, what="the admitted viewer")
-        count, _ = opened.viewers.picked(7)
+        count = opened.viewers.picked(7).count
         finding = flight.findings[0]
         opened.pick(finding.id, client_id=client_id)
-        assert opened.viewers.picked(7) == (count + 1, finding.id)
+        assert opened.viewers.picked(7) == Pick(count + 1, finding.id, None)
     with pytest.raises(NotFound, match="no frame"):
         opened.view_frame(len(flight.frames), user_id=7)

@@ -49,8 +49,8 @@ def test_the_scene_works_under_its_policy_and_follows_only_its_users_clicks(cons
         scene = wait_for(lambda: live.app.state.scenes.running(flight_id), timeout_s=60, what="the 3D scene")
         inspector = _user_id(live, "inspector")
         clients = wait_for(lambda: scene.viewers.clients_of(inspector), timeout_s=90, what="the viewer's connection")
-        assert scene.markers  # the flight's findings are drawn
-        finding_id = next(iter(scene.markers))
+        assert scene.facts  # the flight's findings are drawn
+        finding_id = next(iter(scene.facts))
         scene.pick(finding_id, client_id=min(clients))  # what a click on the marker in that viewer does
         page.wait_for_function(SELECTED, arg=finding_id, **PATIENT)
         frame = next(f for f in page.frames if "/scene/" in f.url)

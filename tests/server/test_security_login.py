@@ -13,7 +13,7 @@ import pytest
 from sqlalchemy import func, insert, select
 from sqlalchemy.exc import IntegrityError
 
-from iiw.server.auth.service import resolve
+from iiw.server.auth.service import Unauthenticated, add_user, resolve, sign_in
 from iiw.server.auth.throttle import Backoff, TooManyAttempts, claim_try, forget
 from iiw.server.cli import main as iiw
 from iiw.server.config import Settings, get_settings
@@ -66,6 +66,40 @@ def test_failed_tries_back_off_and_never_ban(migrated_settings):
     for _ in range(3):
         with transaction(factory) as session:
             claim_try(session, key="name:kim", now=now, backoff=backoff)
+    engine.dispose()
+
+
+def test_colleagues_behind_one_address_never_use_up_its_tries_but_its_failures_still_count(
+    migrated_settings, monkeypatch
+):
+    backoff = Backoff(free=2, max_delay_s=8.0)  # the address may fail 2 * CLIENT_ALLOWANCE = 8 times at once
+    # The clock stands still, so a wait set here never runs out while slow password hashing goes on.
+    monkeypatch.setattr("iiw.server.auth.service._now", lambda: datetime(2026, 1, 1, tzinfo=UTC))
+    engine = make_engine(migrated_settings.resolved_database_url)
+    factory = session_factory(engine)
+    with transaction(factory) as session:
+        for name in ("ana", "ben"):
+            add_user(session, name=name, role="viewer", password=TEST_PASSWORD)
+
+    def attempt(name: str, password: str) -> str:
+        with transaction(factory) as session:  # committed on failure too, as the login route does
+            try:
+                sign_in(session, name=name, password=password, client="10.0.0.1", backoff=backoff)
+            except Unauthenticated:
+                return "wrong"
+            except TooManyAttempts:
+                return "wait"
+        return "in"
+
+    # Thirty rightful sign-ins, far more than the address's eight free tries: every one gets in.
+    assert [attempt(("ana", "ben")[n % 2], TEST_PASSWORD) for n in range(30)] == ["in"] * 30
+    # A guesser at the same address who signs in to their own account between guesses gains nothing: the
+    # address's ninth failure waits, as it would without the sign-ins.
+    outcomes = []
+    for n in range(9):
+        outcomes.append(attempt(f"nobody{n}", "guess"))
+        assert attempt("ben", TEST_PASSWORD) in ("in", "wait")
+    assert outcomes == ["wrong"] * 8 + ["wait"]
     engine.dispose()
 
 

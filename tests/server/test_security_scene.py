@@ -72,9 +72,17 @@ def test_a_pick_belongs_to_the_user_who_made_it(ingested, flight):
             )
             finding = flight.findings[0]
             scene.pick(finding.id, client_id=client_id)  # what a click in that client's 3D view does
-            assert client.get(f"/api/flights/{flight_id}/scene/picked").json() == {"count": 1, "finding_id": finding.id}
+            assert client.get(f"/api/flights/{flight_id}/scene/picked").json() == {
+                "count": 1,
+                "finding_id": finding.id,
+                "rivet_id": None,
+            }
         sign_in_client(client, role="viewer")  # another user of the same console and scene
-        assert client.get(f"/api/flights/{flight_id}/scene/picked").json() == {"count": 0, "finding_id": None}
+        assert client.get(f"/api/flights/{flight_id}/scene/picked").json() == {
+            "count": 0,
+            "finding_id": None,
+            "rivet_id": None,
+        }
 
 
 def _user_id(app, name: str) -> int:

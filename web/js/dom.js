@@ -17,15 +17,16 @@ export function el(tag, attrs = {}, ...children) {
 
 export const byId = (id) => document.getElementById(id);
 
+// The server's times are UTC, with or without their zone.
+const instant = (iso) => new Date(iso.endsWith("Z") || iso.includes("+") ? iso : `${iso}Z`);
+
 export const fmt = {
   percent: (v) => `${Math.round(v * 100)}%`,
   mm: (v) => (v === null || v === undefined ? "–" : v.toFixed(1)),
   metres: (v) => v.toFixed(3),
-  date: (iso) =>
-    new Date(iso.endsWith("Z") || iso.includes("+") ? iso : `${iso}Z`).toLocaleString(undefined, {
-      dateStyle: "medium",
-      timeStyle: "short",
-    }),
+  date: (iso) => instant(iso).toLocaleString(undefined, { dateStyle: "medium", timeStyle: "short" }),
+  // To the second, for a review record: two changes a few seconds apart must read apart.
+  dateSeconds: (iso) => instant(iso).toLocaleString(undefined, { dateStyle: "medium", timeStyle: "medium" }),
   count: (n, word) => `${n} ${word}${n === 1 ? "" : "s"}`,
 };
 

@@ -25,7 +25,7 @@ export function showEnhancement(flight, me) {
 async function start(flight, me, shownFrame) {
   const [entries, saved] = await Promise.all([api("/api/pipelines"), api(`/api/flights/${flight.id}/default-chain`)]);
   const catalogue = new Map(entries.filter((e) => e.kind === "filter").map((e) => [e.name, e]));
-  const detectors = entries.filter((e) => e.kind !== "filter").map((e) => e.name);
+  const detectors = entries.filter((e) => e.kind === "detector").map((e) => e.name);
   setupPreview(flight, shownFrame());
   const runs = setupRuns(flight, me);
   setupChain({ catalogue, detectors, chain: saved.chain.filter((step) => catalogue.has(step.name)) });

@@ -37,8 +37,8 @@ function signoff(f) {
 
 function flightRow(f) {
   const outOfDomain = f.domain_check && f.domain_check.in_domain === false;
-  const name = el("td", {}, el("a", { href: `/flights/${f.id}` }, f.name),
-    outOfDomain ? el("span", { class: "chip status-out-of-domain", title: f.domain_check.rule }, "out of domain") : null);
+  const warning = () => el("span", { class: "chip status-out-of-domain", title: f.domain_check.rule }, "out of domain");
+  const name = el("td", {}, el("a", { href: `/flights/${f.id}` }, f.name), ...(outOfDomain ? [" ", warning()] : []));
   const row = el(
     "tr",
     { dataset: { flightId: f.id } },

@@ -6,7 +6,7 @@ import { showComparison } from "./comparison.js";
 import { byId } from "./dom.js";
 import { showEnhancement } from "./enhancement.js";
 import { showFindingDetail } from "./finding-detail.js";
-import { on } from "./events.js";
+import { emit, on } from "./events.js";
 import { showFlightHead } from "./flight-head.js";
 import { showFrames } from "./frame-view.js";
 import { showHistory } from "./history.js";
@@ -46,15 +46,19 @@ export async function flightPage() {
   showEnhancement(flight, me);
   showFindingDetail(vocabulary);
   setupReview(me, vocabulary);
-  showHistory();
+  showHistory(vocabulary);
   setupSecondOpinion(me);
   // A promotion changes what the flight reports, the head's counts among it.
   on("run-promoted", async () => showFlightHead(await api(`/api/flights/${flight.id}`)));
   await Promise.all([
     showFrames(flight),
     showQueue(flight, vocabulary),
-    showScene(flight),
+    showScene(flight, vocabulary),
     showSignoff(flight, me),
-    showComparison(flight),
+    showComparison(flight, vocabulary),
+    import("./report-metadata.js").then((report) => report.showReportSetup(flight, me)),
   ]);
+  // A link to one finding (?finding=ID, as another flight's comparison gives) opens it once the page is drawn.
+  const linked = Number(new URLSearchParams(window.location.search).get("finding"));
+  if (linked) emit("finding-selected", { findingId: linked, jump: true });
 }

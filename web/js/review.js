@@ -9,7 +9,7 @@
 // Emits (on document):
 //   finding-changed  {finding}   a review saved `finding` (its new version), or a refused one reloaded it.
 //   finding-selected {findingId, jump: true}   an undo went back to a finding the inspector had moved on from.
-// Listens: finding-selected, finding-shown.
+// Listens: finding-selected, finding-shown, rivet-selected.
 
 import { api } from "./api.js";
 import { byId, el } from "./dom.js";
@@ -93,6 +93,9 @@ export function setupReview(me, vocabulary) {
 
   on("finding-selected", ({ findingId }) => {
     reviews.selected = findingId;
+  });
+  on("rivet-selected", () => {
+    reviews.selected = null; // the keys review no finding while a rivet is shown
   });
   on("finding-shown", ({ finding }) => {
     remember(reviews, finding);

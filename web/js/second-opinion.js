@@ -1,10 +1,11 @@
-// A second opinion on the selected finding (o, or the button): every registered detector run on the frames that
-// saw it. Each opinion shows first a compact summary, one row per
+// A second opinion on the selected finding or rivet (o, or the button): every registered detector run on the frames
+// that saw it. Each opinion shows first a compact summary, one row per
 // detector: whether it flags the target (only hits of the target's class count), on how many frames, the
 // classes of its other hits, and its measured reliability from the benchmarks; every frame's verdict with the
 // crop the detector saw is one click further. Earlier opinions are listed newest first.
 //
-// Listens: finding-selected.
+// Listens: finding-selected, rivet-selected (a rivet clicked in the 3D view: its opinions, and the button asks
+// about it).
 
 import { api } from "./api.js";
 import { byId, el, fmt } from "./dom.js";
@@ -17,7 +18,7 @@ const IDLE_LABEL = "Run every detector (o)";
 
 export function setupSecondOpinion(me) {
   const canRun = atLeast(me, "inspector");
-  let target = null; // {path} of the selected finding: what the opinions shown are about
+  let target = null; // {path} of the selected finding or rivet: what the opinions shown are about
   const button = byId("second-opinion-run");
   button.disabled = !canRun;
   const current = () => target;
@@ -38,17 +39,22 @@ export function setupSecondOpinion(me) {
   };
   button.addEventListener("click", run);
   onKey(["o"], run);
-  on("finding-selected", ({ findingId }) => {
-    target = { path: `/api/findings/${findingId}` };
+  const ask = (path) => {
+    target = { path };
+    byId("second-opinion").hidden = false;
+    byId("second-opinions").replaceChildren();
     showOpinions(target, current);
-  });
+  };
+  on("finding-selected", ({ findingId }) => ask(`/api/findings/${findingId}`));
+  on("rivet-selected", ({ rivetId }) => ask(`/api/rivets/${rivetId}`));
 }
 
 // Lists the opinions on `asked` unless another target was chosen (`current()`) while they loaded.
 async function showOpinions(asked, current) {
   const opinions = await api(`${asked.path}/second-opinions`);
   if (current() !== asked) return;
-  byId("second-opinions").replaceChildren(...opinions.slice().reverse().map(opinionBlock));
+  const none = el("p", { class: "muted" }, "No second opinion asked yet.");
+  byId("second-opinions").replaceChildren(...(opinions.length ? opinions.slice().reverse().map(opinionBlock) : [none]));
 }
 
 const SUMMARY_COLUMNS = ["Detector", "Verdict", "Frames", "Best", "Also sees (not counted)", "Reliability"];

@@ -89,8 +89,10 @@ class IIWParams(BaseModel):
     classifier: Literal["paper", "extended"] = Field(
         "extended", description="The paper's 6-4-1 net on its six features, or the extended net on fourteen"
     )
+    # 0.6, not 0.5: on the train halves of the real crack sets (training/tune_iiw_detector.py) it gains UAV75's
+    # thin cracks beside planking joints 0.03-0.04 F1 and costs the other sets at most 0.015.
     classifier_threshold: float = slider(
-        0.5, ge=0.0, le=1.0, step=0.01, help="Edges the classifier rates at least this likely to be cracks are cracks"
+        0.6, ge=0.0, le=1.0, step=0.01, help="Edges the classifier rates at least this likely to be cracks are cracks"
     )
     max_crack_width_px: float = slider(
         7.0,

@@ -1,0 +1,190 @@
+"""Ingest's per-frame work on both cores: storing every frame and processing the picked ones in worker processes.
+
+A pool of worker processes (spawned, so a server's threads and database connections never cross into them) each
+receives the recording, the flight's store and the pipeline once, when it starts. The coordinator then hands out
+small tasks: store frame i (decode it from the recording, write its images; a folder recording's frames are
+decoded by the workers themselves, a streamed one's by the coordinator, which reads the stream), and process an
+EncodedFrame (decode the stored images, detect and locate, and compute the frame's share of the structure and its
+surface fit). The results come back in frame order, through Futures; `workers=0` runs the same tasks in this
+process, one after another, which is what a parallel run must equal.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+import time
+from collections import deque
+from collections.abc import Iterator
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from typing import Any
+
+import cv2
+
+from iiw.pipelines.domain import SurfaceFit, surface_fit
+from iiw.pipelines.flight import FlightPipeline
+from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.geometry.structure import FrameVoxels, TsdfVolume
+from iiw.pipelines.processing import FrameResult
+from iiw.pipelines.recordings import Recording
+from iiw.pipelines.recordings.types import StreamedRecording
+from iiw.server.flights.stored import EncodedFrame, write_frame
+from iiw.server.frames.storage import FlightStore
+
+# Below this many frames a pool's start (a few seconds of imports per worker) costs more than it saves.
+MIN_PARALLEL_FRAMES = 150
+# Frames being stored ahead of the one being decided, per worker: enough to keep the workers busy while the
+# coordinator waits for a result, few enough that memory stays flat (an 848x480 RGB-D frame is about 1 MB here).
+STORE_AHEAD_PER_WORKER = 4
+# How often a worker checks that its ingest is still alive (seconds).
+PARENT_POLL_S = 0.5
+
+
+@dataclass(frozen=True)
+class ProcessedFrame:
+    """One processed frame: its FrameResult (without stereo depth), its FrameVoxels for the flight's structure
+    and the SurfaceFit of its depth (None without depth) for the domain check."""
+
+    result: FrameResult
+    voxels: FrameVoxels
+    surface: SurfaceFit | None
+
+
+@dataclass(frozen=True)
+class _Work:
+    camera: CameraModel
+    recording: Recording | None  # a folder recording the workers decode; None for a streamed one
+    store: FlightStore
+    pipeline: FlightPipeline
+    structure: TsdfVolume  # empty: its settings give each frame's voxels
+
+
+_work: _Work | None = None
+
+
+def _start(work: _Work) -> None:
+    global _work
+    _work = work
+
+
+def _start_worker(work: _Work) -> None:
+    _start(work)
+    # One process per core already: OpenCV's own threads would only contend with the other workers.
+    cv2.setNumThreads(1)
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
+
+
+def _exit_with_parent(parent: int) -> None:
+    """A worker whose ingest was killed would wait for tasks forever: it ends itself once its parent is gone."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
+
+
+def _store_source(index: int) -> EncodedFrame:
+    """Decode frame `index` of a folder recording and store it."""
+    assert _work is not None and _work.recording is not None
+    recording = _work.recording
+    frame = recording.frame(index)
+    exact = recording.millimetre_depth_file(index)
+    return write_frame(_work.store, frame, index=index, exact_depth_png=None if exact is None else exact.read_bytes())
+
+
+def _store_frame(frame: Frame) -> EncodedFrame:
+    """Store a frame the coordinator decoded from a streamed recording."""
+    assert _work is not None
+    return write_frame(_work.store, frame, index=frame.index)
+
+
+def _process(encoded: EncodedFrame) -> ProcessedFrame:
+    """Process a stored frame as every later run reads it back."""
+    assert _work is not None
+    camera = _work.camera
+    stored = encoded.decoded()
+    result = _work.pipeline.process(stored, camera=camera)
+    depth = stored.depth if stored.depth is not None else result.stereo_depth
+    if depth is None:
+        return ProcessedFrame(result=result, voxels=FrameVoxels.empty(), surface=None)
+    voxels = _work.structure.frame_voxels(
+        depth, stored.colour, camera=camera, camera_to_world=stored.camera_to_world(camera)
+    )
+    surface = surface_fit(depth, fx=camera.fx, fy=camera.fy, cx=camera.cx, cy=camera.cy)
+    return ProcessedFrame(result=replace(result, stereo_depth=None), voxels=voxels, surface=surface)
+
+
+class FrameWorkers:
+    """The pool (a context manager). workers: processes; 0 does every task here, in order; None picks the CPU
+    count for a recording of at least MIN_PARALLEL_FRAMES frames, else 0."""
+
+    def __init__(
+        self,
+        *,
+        recording: Recording,
+        store: FlightStore,
+        pipeline: FlightPipeline,
+        structure: TsdfVolume,
+        workers: int | None = None,
+    ):
+        if workers is None:
+            workers = (os.cpu_count() or 1) if recording.frame_count >= MIN_PARALLEL_FRAMES else 0
+        self.workers = workers
+        self.recording = recording
+        self._work = _Work(
+            camera=recording.camera,
+            recording=None if isinstance(recording, StreamedRecording) else recording,
+            store=store,
+            pipeline=pipeline,
+            structure=TsdfVolume(
+                voxel_m=structure.voxel_m, truncation_m=structure.truncation_m, stride=structure.stride
+            ),
+        )
+        self._pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> FrameWorkers:
+        if self.workers > 0:
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_start_worker,
+                initargs=(self._work,),
+            )
+        else:
+            _start(self._work)
+        return self
+
+    def __exit__(self, *_: Any) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def stored(self) -> Iterator[EncodedFrame]:
+        """Every frame of the recording stored, in order, a bounded number ahead of the one taken."""
+        ahead = max(1, self.workers) * STORE_AHEAD_PER_WORKER
+        queued: deque[Future[EncodedFrame]] = deque()
+        if isinstance(self.recording, StreamedRecording):
+            tasks: Iterator[Future[EncodedFrame]] = (
+                self._submit(_store_frame, frame) for frame in self.recording.frames()
+            )
+        else:
+            tasks = (self._submit(_store_source, index) for index in range(self.recording.frame_count))
+        for task in tasks:
+            queued.append(task)
+            if len(queued) > ahead:
+                yield queued.popleft().result()
+        while queued:
+            yield queued.popleft().result()
+
+    def process(self, encoded: EncodedFrame) -> Future[ProcessedFrame]:
+        return self._submit(_process, encoded)
+
+    def _submit(self, task: Any, argument: Any) -> Future:
+        if self._pool is not None:
+            return self._pool.submit(task, argument)
+        done: Future = Future()
+        try:
+            done.set_result(task(argument))
+        except Exception as error:
+            done.set_exception(error)
+        return done
