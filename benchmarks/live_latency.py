@@ -50,14 +50,15 @@ USER, PASSWORD = "vehicle", "benchmark-vehicle-password"
 LATENCY_TARGET_MS = 500.0
 
 
-def render(out: Path, *, seed: int, seconds: float) -> Path:
-    """The 30 Hz zigzag sample flight of `seconds`, written as a native recording in `out`."""
+def render(out: Path, *, seed: int, seconds: float, randomise: bool) -> Path:
+    """The 30 Hz zigzag sample flight of `seconds` (randomise: its panel, lighting and noise drawn from `seed`),
+    written as a native recording in `out`."""
     flight = generate_flight(
         trajectory="zigzag",
         seed=seed,
         frames=round(seconds * RATE_HZ),
         options=RenderOptions(frame_rate_hz=RATE_HZ),
-        variation=Variation.draw(seed),
+        variation=Variation.draw(seed) if randomise else None,
     )
     return write_native(
         out,
@@ -171,6 +172,9 @@ def main() -> None:
         help='FramePolicyParams of the session and the ingest (default {"mode": "coverage"}: every frame at 30 Hz '
         "is more than two cores process)",
     )
+    parser.add_argument(
+        "--randomise", action="store_true", help="a randomised flight (iiw sample-flight --randomise) of --seed"
+    )
     parser.add_argument("--quick", action="store_true", help="a 6 s flight; prints, and writes no results file")
     parser.add_argument("--port", type=int, default=8772)
     args = parser.parse_args()
@@ -183,7 +187,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as scratch:
         scratch_dir = Path(scratch)
         print(f"rendering {seconds:g} s at {RATE_HZ:g} Hz...", file=sys.stderr)
-        recording = open_recording(render(scratch_dir / "recording", seed=args.seed, seconds=seconds))
+        recording = open_recording(
+            render(scratch_dir / "recording", seed=args.seed, seconds=seconds, randomise=args.randomise)
+        )
         messages = encode_messages(recording, scratch_dir / "messages")
         data_dir = scratch_dir / "data"
         database_url = f"sqlite:///{scratch_dir / 'iiw.sqlite3'}"
@@ -237,6 +243,7 @@ def main() -> None:
         "flight": {
             "trajectory": "zigzag",
             "seed": args.seed,
+            "randomised": args.randomise,
             "seconds": seconds,
             "rate_hz": RATE_HZ,
             "size": f"{recording.camera.width}x{recording.camera.height}",

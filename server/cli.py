@@ -10,7 +10,7 @@ from pathlib import Path
 
 from iiw.pipelines.errors import PipelineError
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
-from iiw.server.cli_support import parse_json_object
+from iiw.server.cli_support import add_frame_policy_arguments, parse_json_object
 from iiw.server.errors import DomainError
 
 EXIT_BAD_INPUT = 2
@@ -121,24 +121,7 @@ def _parser() -> argparse.ArgumentParser:
     from iiw.server.localization.cli import add_localization_arguments
 
     add_localization_arguments(ingest)
-    from typing import get_args
-
-    from iiw.pipelines.frame_policy import FramePolicyMode, FramePolicyParams
-
-    policy_default = FramePolicyParams().mode
-    ingest.add_argument(
-        "--frame-policy",
-        choices=get_args(FramePolicyMode),
-        default=policy_default,
-        help=f"which frames are processed (default {policy_default}; every frame is stored either way)",
-    )
-    ingest.add_argument(
-        "--frame-policy-params",
-        type=parse_json_object,
-        default={},
-        metavar="JSON",
-        help="the frame policy's other parameters (GET /api/pipelines lists them), e.g. '{\"views_per_candidate\": 8}'",
-    )
+    add_frame_policy_arguments(ingest)
     ingest.add_argument(
         "--workers", type=int, metavar="N", help="processes that store and process frames (default: one per core)"
     )

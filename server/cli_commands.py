@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from iiw.server.cli_support import open_database, progress_bar, run_summary
+from iiw.server.cli_support import frame_policy_from, open_database, progress_bar, run_summary
 from iiw.server.config import Settings, get_settings
 from iiw.server.errors import BadInput
 
@@ -110,7 +110,7 @@ def ingest(args: argparse.Namespace) -> int:
         params=detector_params(args),
         localization={**args.localization, "gate_m": args.gate_mm / 1000.0, "locator": args.locator},
         stereo=args.stereo,
-        frame_policy={**args.frame_policy_params, "mode": args.frame_policy},
+        frame_policy=frame_policy_from(args),
     )
     if args.workers is not None and args.workers < 0:
         raise BadInput(f"--workers must be 0 (this process) or more, not {args.workers}")

@@ -52,6 +52,33 @@ def parse_json_matrix(text: str) -> np.ndarray:
     return matrix
 
 
+def add_frame_policy_arguments(parser: argparse.ArgumentParser) -> None:
+    """`--frame-policy MODE` and `--frame-policy-params JSON`, the same for `iiw ingest` and `iiw stream`."""
+    from typing import get_args
+
+    from iiw.pipelines.frame_policy import FramePolicyMode, FramePolicyParams
+
+    default = FramePolicyParams().mode
+    parser.add_argument(
+        "--frame-policy",
+        choices=get_args(FramePolicyMode),
+        default=default,
+        help=f"which frames are processed (default {default}; every frame is stored either way)",
+    )
+    parser.add_argument(
+        "--frame-policy-params",
+        type=parse_json_object,
+        default={},
+        metavar="JSON",
+        help="the frame policy's other parameters (GET /api/pipelines lists them), e.g. '{\"views_per_candidate\": 8}'",
+    )
+
+
+def frame_policy_from(args: argparse.Namespace) -> dict[str, Any]:
+    """The raw FramePolicyParams given by add_frame_policy_arguments' flags (validated by the pipeline)."""
+    return {**args.frame_policy_params, "mode": args.frame_policy}
+
+
 def progress_bar(description: str) -> Progress:
     """A progress bar on stderr, so that stdout carries only the result (a path, a flight id).
 

@@ -14,6 +14,7 @@ from urllib.parse import urlsplit, urlunsplit
 
 from iiw.pipelines.frames import CameraModel
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
+from iiw.server.cli_support import frame_policy_from
 from iiw.server.errors import BadInput
 from iiw.server.live.protocol import encode_frame
 
@@ -251,7 +252,7 @@ def stream(args: argparse.Namespace) -> int:
         detector=args.detector,
         params=args.params,
         gate_mm=args.gate_mm,
-        frame_policy=args.frame_policy,
+        frame_policy=frame_policy_from(args),
         colour_format=args.colour,
         name=args.name,
     )
@@ -270,7 +271,7 @@ def stream(args: argparse.Namespace) -> int:
 
 def add_stream_command(command) -> None:
     """Register `iiw stream` with server.cli's `command` helper."""
-    from iiw.server.cli_support import parse_json_object
+    from iiw.server.cli_support import add_frame_policy_arguments, parse_json_object
     from iiw.server.recordings.cli import add_recording_arguments
 
     sub = command("stream", stream, "Replay a recording at its real rate as a live session to a running console.")
@@ -287,14 +288,7 @@ def add_stream_command(command) -> None:
     )
     sub.add_argument("--detector", default="baseline", help="registered detector to run (default baseline)")
     sub.add_argument("--params", type=parse_json_object, default={}, metavar="JSON", help="detector parameters")
-    sub.add_argument(
-        "--frame-policy",
-        type=parse_json_object,
-        default={},
-        metavar="JSON",
-        help='which frames the console processes: FramePolicyParams, e.g. {"mode": "every_frame"} '
-        "(default: the coverage policy with its defaults)",
-    )
+    add_frame_policy_arguments(sub)
     gate_mm = DEFAULT_LOCALIZATION.gate_m * 1000.0
     sub.add_argument(
         "--gate-mm", type=float, default=gate_mm, help=f"duplicate-rejection distance in mm (default {gate_mm:g})"
