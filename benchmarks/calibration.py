@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 from iiw.pipelines.evidence import load_calibration  # noqa: E402
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION  # noqa: E402
-from training.calibration_data import FRAME_STEPS, every_nth, labelled_findings, located_flight, pooled  # noqa: E402
+from training.calibration_data import add_flight_set_arguments, every_nth, labelled_findings, located_flight, pooled  # noqa: E402
 
 BINS = 10
 # The thresholds the reporting threshold is chosen among: precision and recall of the calibrated confidence at each.
@@ -70,16 +70,7 @@ def at_threshold(confidence: np.ndarray, real: np.ndarray, threshold: float) -> 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=list(range(13, 21)))
-    parser.add_argument("--frames", type=int, default=40)
-    parser.add_argument(
-        "--steps",
-        type=int,
-        nargs="+",
-        default=list(FRAME_STEPS),
-        help="each flight also as if every n-th frame alone had been taken (1: all; 2: 20 of 40)",
-    )
-    parser.add_argument("--cache", type=Path, default=Path("/tmp/iiw-calibration-flights"))
+    add_flight_set_arguments(parser, seeds=list(range(13, 21)))
     args = parser.parse_args(argv)
     model = load_calibration()
     flights = [located_flight(s, frames=args.frames, cache_dir=args.cache) for s in args.seeds]

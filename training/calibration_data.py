@@ -14,6 +14,7 @@ fires on).
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import json
 import pickle
@@ -202,3 +203,17 @@ def pooled(sets: list[LabelledFindings]) -> LabelledFindings:
         real=np.concatenate([s.real for s in sets]),
         detector_confidence=np.concatenate([s.detector_confidence for s in sets]),
     )
+
+
+def add_flight_set_arguments(parser: argparse.ArgumentParser, *, seeds: list[int]) -> None:
+    """The flights a calibration is fitted or checked on: `--seeds`, `--frames`, `--steps`, `--cache`."""
+    parser.add_argument("--seeds", type=int, nargs="+", default=seeds)
+    parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument(
+        "--steps",
+        type=int,
+        nargs="+",
+        default=list(FRAME_STEPS),
+        help="each flight also as if every n-th frame alone had been taken (1: all; 2: 20 of 40)",
+    )
+    parser.add_argument("--cache", type=Path, default=Path("/tmp/iiw-calibration-flights"))

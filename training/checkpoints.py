@@ -286,3 +286,17 @@ if __name__ == "__main__":
     # Re-draw a run's curves while it goes on: python -m training.checkpoints CHECKPOINT_DIR
     folder = Path(sys.argv[1])
     plot_curves(read_log(folder), folder / PLOT)
+
+
+def run_training_command(name: str, arguments: argparse.ArgumentParser, train, export) -> None:
+    """A training script's command line: train into `--checkpoint-dir` (resuming with `--resume`) and export the
+    best checkpoint to `--out` when the run stops, or with `--export-only` just export it."""
+    args = arguments.parse_args()
+    if args.export_only:
+        if args.out is None:
+            raise SystemExit(f"{name}: error: --export-only needs --out")
+        export(args.checkpoint_dir, args.out)
+        return
+    train(args)
+    if args.out is not None:
+        export(args.checkpoint_dir, args.out)

@@ -26,7 +26,7 @@ from iiw.pipelines.evidence.calibration import CALIBRATION_FILE, CalibrationMode
 from iiw.pipelines.evidence.features import FEATURE_NAMES  # noqa: E402
 from training.calibration_data import (  # noqa: E402
     DETECTOR,
-    FRAME_STEPS,
+    add_flight_set_arguments,
     every_nth,
     labelled_findings,
     located_flight,
@@ -72,16 +72,7 @@ def fit_model(features: np.ndarray, real: np.ndarray, *, fitted_on: str) -> Cali
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=FIT_SEEDS)
-    parser.add_argument("--frames", type=int, default=40)
-    parser.add_argument(
-        "--steps",
-        type=int,
-        nargs="+",
-        default=list(FRAME_STEPS),
-        help="each flight also as if every n-th frame alone had been taken (1: all; 2: 20 of 40)",
-    )
-    parser.add_argument("--cache", type=Path, default=Path("/tmp/iiw-calibration-flights"))
+    add_flight_set_arguments(parser, seeds=FIT_SEEDS)
     parser.add_argument("--output", type=Path, default=ROOT / "pipelines" / "evidence" / CALIBRATION_FILE)
     args = parser.parse_args(argv)
     held_out = [s for s in args.seeds if s >= FIRST_HELD_OUT_SEED]

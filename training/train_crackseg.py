@@ -46,6 +46,7 @@ from training.checkpoints import (
     add_run_arguments,
     load_checkpoint,
     pick_device,
+    run_training_command,
     saved_config,
     warmup_cosine,
 )
@@ -299,15 +300,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main() -> None:
-    args = parser().parse_args()
-    if args.export_only:
-        if args.out is None:
-            raise SystemExit("train_crackseg: error: --export-only needs --out")
-        export(args.checkpoint_dir, args.out)
-        return
-    train(args)
-    if args.out is not None:
-        export(args.checkpoint_dir, args.out)
+    run_training_command("train_crackseg", parser(), train, export)
 
 
 if __name__ == "__main__":

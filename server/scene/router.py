@@ -8,11 +8,13 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request, Response, WebSocket
 from fastapi.responses import HTMLResponse, RedirectResponse
+from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
 
 from iiw.server.api import SessionDep, SettingsDep
 from iiw.server.auth.access import PrincipalDep, public, requires
 from iiw.server.auth.service import Role
+from iiw.server.config import Settings
 from iiw.server.errors import DomainError, NotFound
 from iiw.server.flights.service import get_flight
 from iiw.server.scene.drawing import FlightScene
@@ -48,8 +50,7 @@ def focus(
     settings: SettingsDep,
     principal: PrincipalDep,
 ) -> None:
-    scenes: SceneServers = request.app.state.scenes
-    opened = scenes.open(session, data_dir=settings.data_dir, flight=get_flight(session, flight_id))
+    opened = _flight_scene(request, session, settings, flight_id)
     opened.focus(finding_id, user_id=principal.user_id)
 
 
@@ -78,8 +79,7 @@ def view_frame(
     settings: SettingsDep,
     principal: PrincipalDep,
 ) -> None:
-    scenes: SceneServers = request.app.state.scenes
-    opened = scenes.open(session, data_dir=settings.data_dir, flight=get_flight(session, flight_id))
+    opened = _flight_scene(request, session, settings, flight_id)
     opened.view_frame(position, user_id=principal.user_id)
 
 
@@ -97,8 +97,7 @@ def scene_filter(
     settings: SettingsDep,
     principal: PrincipalDep,
 ) -> None:
-    scenes: SceneServers = request.app.state.scenes
-    opened = scenes.open(session, data_dir=settings.data_dir, flight=get_flight(session, flight_id))
+    opened = _flight_scene(request, session, settings, flight_id)
     opened.set_filter(body.marker_filter(), user_id=principal.user_id)
 
 
@@ -140,6 +139,12 @@ async def scene_socket(websocket: WebSocket, flight_id: int, principal: Principa
         upstream_headers={TICKET_HEADER: running.viewers.issue(principal.user_id)},
         max_messages_per_s=websocket.app.state.settings.scene_max_messages_per_s,
     )
+
+
+def _flight_scene(request: Request, session: Session, settings: Settings, flight_id: str) -> FlightScene:
+    """The flight's running 3D scene, started if it is not running yet."""
+    scenes: SceneServers = request.app.state.scenes
+    return scenes.open(session, data_dir=settings.data_dir, flight=get_flight(session, flight_id))
 
 
 def _open_scene(websocket: WebSocket, flight_id: int) -> FlightScene:

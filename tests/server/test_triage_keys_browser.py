@@ -8,16 +8,12 @@ from __future__ import annotations
 import pytest
 
 from iiw.server.db import upgrade
-from tests.support import LiveServer, browser_tests, ingest_into, wait_for
+from tests.support import BROWSER_SIZES, LiveServer, browser_tests, ingest_into, wait_for
 
 pytestmark = browser_tests
 pytest.importorskip("playwright.sync_api")
 
-SIZES = {
-    "1600x1000": {"viewport": {"width": 1600, "height": 1000}},
-    "1280x720": {"viewport": {"width": 1280, "height": 720}},
-    "1024x768-touch": {"viewport": {"width": 1024, "height": 768}, "has_touch": True},
-}
+SIZES = BROWSER_SIZES
 SELECTED = "id => document.getElementById('finding-facts').innerText.includes(`F${id} ·`)"
 PATIENT = {"polling": 100, "timeout": 60000}
 ROWS_IN_ORDER = (

@@ -19,16 +19,12 @@ from iiw.server.db import upgrade
 from iiw.server.models import Rivet, User
 from iiw.server.reviews.service import DISPOSITIONS
 from iiw.server.scene.drawing import NO_SELECTION, STATUS_COLOURS
-from tests.support import LiveServer, account_name, browser_tests, ingest_into, wait_for
+from tests.support import BROWSER_SIZES, LiveServer, account_name, browser_tests, ingest_into, wait_for
 
 pytestmark = browser_tests
 pytest.importorskip("playwright.sync_api")
 
-SIZES = {
-    "1600x1000": {"viewport": {"width": 1600, "height": 1000}},
-    "1280x720": {"viewport": {"width": 1280, "height": 720}},
-    "1024x768-touch": {"viewport": {"width": 1024, "height": 768}, "has_touch": True},
-}
+SIZES = BROWSER_SIZES
 ONE_SCREEN = ("1600x1000", "1280x720")
 SELECTED = "id => document.getElementById('finding-facts').innerText.includes(`F${id} ·`)"
 PATIENT = {"polling": 100, "timeout": 60000}
