@@ -101,6 +101,8 @@ def report_json(session: Session, *, flight: Flight) -> dict[str, Any]:
         "recorded_from": recorded_from,
         **metadata.model_dump(mode="json"),
         "structure_frame": frame.description or "defined for this flight",
+        # True when the recording does not look like a structure surface (pipelines.domain); None when unchecked.
+        "out_of_domain": None if flight.domain_check is None else not flight.domain_check["in_domain"],
         "reported_run": flight.reported_run,
         "signed_off_by": signoff["by"] if signoff else None,
         "signed_off_at": signoff["at"] if signoff else None,

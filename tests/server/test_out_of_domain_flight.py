@@ -4,6 +4,7 @@ Needs no shared data (the TUM recording's own test, in test_domain_check.py, doe
 
 from __future__ import annotations
 
+import csv
 import io
 
 import pytest
@@ -27,10 +28,15 @@ def test_an_office_like_recording_is_out_of_domain_everywhere_and_dated_by_its_c
         listed = next(f for f in viewer.get("/api/flights").json() if f["id"] == flight_id)
         report = viewer.get(f"/api/flights/{flight_id}/report.json").json()
         pdf = viewer.get(f"/api/flights/{flight_id}/report.pdf")
+        table = csv.DictReader(io.StringIO(viewer.get(f"/api/flights/{flight_id}/report.csv").text))
+        csv_rows = list(table)
     # Each frame shows the desk's two surfaces: none lies on one surface.
     check = flight["domain_check"]
     assert (check["in_domain"], check["frames_checked"], check["frames_on_surface"]) == (False, 3, 0)
     assert listed["domain_check"] == check and report["flight"]["domain_check"] == check
+    assert report["header"]["out_of_domain"] is True
+    # Every CSV row is led by the header's columns, the warning among them.
+    assert "out_of_domain" in (table.fieldnames or []) and all(row["out_of_domain"] == "True" for row in csv_rows)
     assert (flight["recorded_from"], listed["recorded_from"]) == ("recording", "recording")
     assert flight["recorded_at"].startswith(TUM_DATE.strftime("%Y-%m-%dT%H:%M:%S"))
     assert pdf.status_code == 200

@@ -4,7 +4,7 @@
 //
 // Listens: finding-changed, run-promoted (count the unreviewed findings again and ask whether the state changed).
 
-import { api } from "./api.js";
+import { api, request } from "./api.js";
 import { byId, el, fmt } from "./dom.js";
 import { confirmDialog } from "./confirm-dialog.js";
 import { on } from "./events.js";
@@ -15,7 +15,7 @@ const STATEMENT = "Inspection reviewed and the findings' dispositions accepted."
 const plural = fmt.count;
 
 export async function showSignoff(flight, me) {
-  const signoff = { flight, lead: atLeast(me, "lead"), findings: [], asked: 0 };
+  const signoff = { flight, lead: atLeast(me, "lead"), total: 0, asked: 0 };
   const button = byId("signoff");
   button.hidden = !signoff.lead;
   button.addEventListener("click", () => signOff(signoff).catch((error) => showState(error.message, true)));
@@ -33,15 +33,22 @@ function showState(text, isError = false) {
 
 const signedLine = (s) => `Signed off by ${s.signed_by} at ${fmt.date(s.at)}${s.run === null ? "" : ` for run ${s.run}`}`;
 
+// How many reported findings match `query` ("" or "&status=new"), whatever their number: the list's total header.
+async function countFindings(flightId, query) {
+  const response = await request(`/api/flights/${flightId}/findings?limit=1${query}`);
+  return Number(response.headers.get("X-Total-Count"));
+}
+
 async function refreshSignoff(signoff) {
   const asked = ++signoff.asked;
   const id = signoff.flight.id;
-  const [signoffs, findings] = await Promise.all([
+  const [signoffs, total, unreviewed] = await Promise.all([
     api(`/api/flights/${id}/signoffs`),
-    signoff.lead ? api(`/api/flights/${id}/findings?sort=id`) : [],
+    signoff.lead ? countFindings(id, "") : 0,
+    signoff.lead ? countFindings(id, "&status=new") : 0,
   ]);
   if (asked !== signoff.asked) return; // a later change's answer is on its way
-  signoff.findings = findings;
+  signoff.total = total;
   const last = signoffs[signoffs.length - 1];
   showState(last ? signedLine(last) : "Not signed off");
   const banner = byId("signoff-changed");
@@ -51,7 +58,6 @@ async function refreshSignoff(signoff) {
       `Changed since sign-off: the reviews or the reported run are no longer what ${last.signed_by} signed off ` +
       `at ${fmt.date(last.at)}; the report says so until a lead signs off again.`;
   }
-  const unreviewed = findings.filter((f) => f.disposition === null).length;
   const button = byId("signoff");
   const pending = byId("signoff-pending");
   button.disabled = unreviewed > 0;
@@ -74,7 +80,7 @@ async function signOff(signoff) {
       el(
         "p",
         {},
-        `You sign off ${run} and the reviews of its ${plural(signoff.findings.length, "finding")}, each with a ` +
+        `You sign off ${run} and the reviews of its ${plural(signoff.total, "finding")}, each with a ` +
           "disposition. A later review or promotion shows as changed since sign-off.",
       ),
       el("label", { class: "dialog-field" }, "Statement, as the report will carry it", statement),
