@@ -4,7 +4,7 @@ walked through by Debian's headless chromium as an inspector would. Writes docs/
     .venv/bin/python -m docs.console_screenshots
 
 A lead account named `demo` signs in (as `iiw demo` makes), triages the first findings from the keyboard, asks
-for a second opinion and signs the flight off, so every panel has something to show. Takes a few minutes.
+for a second opinion and shows the sign-off state, so every panel has something to show. Takes a few minutes.
 """
 
 from __future__ import annotations
@@ -123,11 +123,13 @@ def main() -> None:
 
         page.keyboard.press("o")
         page.locator("#second-opinions .opinion").first.wait_for(timeout=300_000)
-        page.wait_for_function("() => [...document.querySelectorAll('#second-opinions img')].every(i => i.complete)")
+        # Its evidence images load lazily, inside a panel that scrolls and a detail that starts closed, so some never
+        # load until opened: give the ones in view a moment instead of waiting for every one.
+        page.wait_for_timeout(3000)
         shoot(page, "#second-opinions", "second-opinion", height=620)
 
-        page.click("#signoff")
-        page.wait_for_function("() => document.getElementById('signoff-state').textContent.includes('signed off by')")
+        # Sign-off waits for every reported finding's disposition: the head shows what is still unreviewed.
+        page.wait_for_function("() => document.getElementById('signoff-state').textContent.length > 0", **PATIENT)
         shoot(page, "#flight-head", "reports")
         page.close()
 

@@ -83,6 +83,12 @@ def _exit_with_parent(parent: int) -> None:
     os._exit(1)
 
 
+def _decodes_by_index(recording: Recording) -> bool:
+    """Whether workers can decode the recording's frames apart (a folder's files); anything else (a bag, a video,
+    frames built in memory) is read in order by the ingest and its frames handed to the workers."""
+    return isinstance(recording, Recording) and not isinstance(recording, StreamedRecording)
+
+
 def _store_source(index: int) -> EncodedFrame:
     """Decode frame `index` of a folder recording and store it."""
     assert _work is not None and _work.recording is not None
@@ -133,7 +139,7 @@ class FrameWorkers:
         self.recording = recording
         self._work = _Work(
             camera=recording.camera,
-            recording=None if isinstance(recording, StreamedRecording) else recording,
+            recording=recording if _decodes_by_index(recording) else None,
             store=store,
             pipeline=pipeline,
             structure=TsdfVolume(
@@ -163,7 +169,7 @@ class FrameWorkers:
         """Every frame of the recording stored, in order, a bounded number ahead of the one taken."""
         ahead = max(1, self.workers) * STORE_AHEAD_PER_WORKER
         queued: deque[Future[EncodedFrame]] = deque()
-        if isinstance(self.recording, StreamedRecording):
+        if not _decodes_by_index(self.recording):
             tasks: Iterator[Future[EncodedFrame]] = (
                 self._submit(_store_frame, frame) for frame in self.recording.frames()
             )

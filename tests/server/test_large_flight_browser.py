@@ -92,8 +92,10 @@ def test_the_queue_and_timeline_of_a_long_flight_come_a_page_at_a_time(large, br
 
     frame_lists = listed(asked, f"/api/flights/{flight.flight_id}/frames")
     assert frame_lists and all(int(q["limit"][0]) <= 200 for q in frame_lists), "never every frame's record"
-    # The queue's own requests (the sign-off panel counts unreviewed findings over the default page, unpaged).
-    queue_pages = [q for q in listed(asked, f"/api/flights/{flight.flight_id}/findings") if "limit" in q]
+    # The queue's own requests have an offset; the sign-off panel's ask for one row and read the total header.
+    findings_lists = listed(asked, f"/api/flights/{flight.flight_id}/findings")
+    queue_pages = [q for q in findings_lists if "offset" in q]
+    assert all(q["limit"] == ["1"] for q in findings_lists if "offset" not in q)
     assert [int(q["offset"][0]) for q in queue_pages] == [0, QUEUE_PAGE, 2 * QUEUE_PAGE]
     assert all(int(q["limit"][0]) == QUEUE_PAGE for q in queue_pages)
 

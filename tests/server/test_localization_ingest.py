@@ -149,11 +149,11 @@ def test_scene_draws_crack_lines_and_a_loaded_structure_model(migrated_settings,
             nodes = opened.server.scene._handle_from_node_name  # viser keeps no public list of scene nodes
             mesh = nodes["/structure_model"]
             np.testing.assert_allclose(mesh.vertices, model.vertices)
+            # Each viewer draws every crack from the scene's facts (one line node per viewer, in world metres), so
+            # the facts must hold each finding's stored world line.
+            assert set(opened.facts) == {finding.id for finding in row.findings}
             for finding in row.findings:
-                crack = nodes[f"/findings/F{finding.id}/crack"]
-                # Drawn relative to its marker: adding the marker's position gives the stored world line back.
-                start = np.asarray(crack.points)[0, 0] + [finding.x, finding.y, finding.z]
-                np.testing.assert_allclose(start, finding.polyline[0], atol=1e-5)
+                np.testing.assert_allclose(opened.facts[finding.id].polyline, finding.polyline, atol=1e-5)
     finally:
         servers.stop_all()
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import pytest
 
+from iiw.pipelines.flight import PipelineChoice
 from iiw.server.db import upgrade
 from iiw.server.second_opinion.reliability import shipped_reliability
 from tests.office_flight import TUM_CLOCK_S, write_office_recording
@@ -53,13 +54,20 @@ def worklist(tmp_path_factory, tiny_recording, database_backend):
     upgrade(url)
     settings = Settings(data_dir=root / "data", database_url=url, viser_port=8594)
     office = write_office_recording(root / "office")
-    flights = {name: ingest_into(settings, office if name == "A" else tiny_recording) for name in "ABC"}
+    # The office's look-alikes are weak evidence at the default threshold; A's run reports them all (threshold 0),
+    # as a lead who lowered it would see, so that A has findings to review.
+    everything = PipelineChoice(localization={"report_threshold": 0.0})
+    flights = {
+        name: ingest_into(settings, office, choice=everything) if name == "A" else ingest_into(settings, tiny_recording)
+        for name in "ABC"
+    }
     with api_client(settings, role="inspector") as inspector, api_client(settings, role="lead") as lead:
         findings = {
             name: inspector.get(f"/api/flights/{i}/findings", params={"sort": "id"}).json()
             for name, i in flights.items()
         }
-        assert all(len(listed) >= 3 for listed in findings.values()), findings  # three to review, at least
+        counts = {name: len(listed) for name, listed in findings.items()}
+        assert counts["A"] >= 2 and counts["B"] >= 1 and counts["C"] >= 1, counts  # what the reviews below need
         _review(inspector, findings["A"][0], disposition="needs_ndi")
         _review(inspector, findings["A"][1], disposition="confirmed_crack", severity="critical")
         for name in "BC":
