@@ -69,11 +69,13 @@ def _start(work: _Work) -> None:
     _work = work
 
 
-def _start_worker(work: _Work) -> None:
+def _start_worker(work: _Work, parent: int) -> None:
+    """parent: the ingest's pid, given by the ingest itself: a worker still starting when its ingest is killed
+    would read its new parent (init) from os.getppid() and wait for it forever."""
     _start(work)
     # One process per core already: OpenCV's own threads would only contend with the other workers.
     cv2.setNumThreads(1)
-    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -154,7 +156,7 @@ class FrameWorkers:
                 max_workers=self.workers,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=_start_worker,
-                initargs=(self._work,),
+                initargs=(self._work, os.getpid()),
             )
         else:
             _start(self._work)

@@ -18,7 +18,7 @@ from typing import Any
 SHIPPED = Path(__file__).with_name("reliability.json")
 CRACK_MASK_SET = "cfd_crackforest"
 # detector -> its row in neural.json's crack_masks (the setting the second opinion runs: its defaults)
-MASK_ROWS = {"baseline": "baseline (defaults)", "crackseg": "crackseg", "iiw": "iiw (defaults)"}
+MASK_ROWS = {"baseline": "baseline (defaults)", "crackseg": "crackseg (shipped)", "iiw": "iiw (defaults)"}
 YOLO_MODEL = "skin_defects_se.onnx"
 
 

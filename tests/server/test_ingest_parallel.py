@@ -99,7 +99,7 @@ def test_a_parallel_ingest_killed_while_its_workers_run_leaves_no_flight_and_no_
     ingest.send_signal(signal.SIGKILL)
     ingest.wait(timeout=30)
     assert ingest.returncode == -signal.SIGKILL
-    gone, alive = psutil.wait_procs(workers, timeout=30)
+    gone, alive = psutil.wait_procs(workers, timeout=90)  # a worker may still be importing on a busy machine
     assert not alive, f"workers outlived the ingest: {alive}"
     engine = make_engine(settings.resolved_database_url)
     try:

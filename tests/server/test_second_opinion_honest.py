@@ -54,7 +54,9 @@ def test_only_hits_of_the_targets_class_count():
 def test_the_shipped_reliability_is_what_the_benchmarks_measured():
     assert shipped_reliability() == reliability_from_benchmarks(RESULTS)
     neural = json.loads((RESULTS / "neural.json").read_text())
-    crackseg = next(r for r in neural["crack_masks"] if r["detector"] == "crackseg" and r["set"] == "cfd_crackforest")
+    crackseg = next(
+        r for r in neural["crack_masks"] if r["detector"] == "crackseg (shipped)" and r["set"] == "cfd_crackforest"
+    )
     # F1 is the harmonic mean of the precision and recall the benchmark recorded beside it.
     p, r = crackseg["precision"], crackseg["recall"]
     assert shipped_reliability()["crackseg"]["value"] == pytest.approx(2 * p * r / (p + r), abs=1e-3)
