@@ -34,6 +34,19 @@ browser_tests = [
     pytest.mark.slow,
     pytest.mark.skipif(not CHROMIUM.exists(), reason=f"Debian's chromium is not installed at {CHROMIUM}"),
 ]
+# The controls that change something: none is shown to a viewer.
+WRITE_CONTROLS = (
+    "#review-dispositions",
+    "#review-severities",
+    "#review-notes",
+    "#review-save-notes",
+    "#second-opinion-run",
+    "#filter-save",
+    "#filter-process",
+    "#signoff",
+    "#signoff-pending",
+)
+
 # The three screens issue 18's inspector used: new_page(**BROWSER_SIZES[size]); the tablet is driven by touch.
 BROWSER_SIZES = {
     "1600x1000": {"viewport": {"width": 1600, "height": 1000}},

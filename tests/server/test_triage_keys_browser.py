@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from iiw.server.db import upgrade
-from tests.support import BROWSER_SIZES, LiveServer, browser_tests, ingest_into, wait_for
+from tests.support import BROWSER_SIZES, WRITE_CONTROLS, LiveServer, browser_tests, ingest_into, wait_for
 
 pytestmark = browser_tests
 pytest.importorskip("playwright.sync_api")
@@ -101,16 +101,7 @@ def test_a_viewer_sees_no_write_control_and_may_preview_enhancement(console, bro
         page.goto(f"{live.url}/flights/{flight_id}")
         page.locator("#findings tbody tr").first.click()
         page.locator("#finding-body").wait_for()
-        for control in (
-            "#review-dispositions",
-            "#review-severities",
-            "#review-notes",
-            "#review-save-notes",
-            "#second-opinion-run",
-            "#filter-save",
-            "#filter-process",
-            "#signoff",
-        ):
+        for control in WRITE_CONTROLS:
             assert page.locator(control).is_hidden(), f"{control} is shown to a viewer"
         assert "viewer" in page.locator("#review-message").inner_text()
         status = page.evaluate(

@@ -15,24 +15,20 @@ from iiw.pipelines.flight import PipelineChoice
 from iiw.server.db import upgrade
 from iiw.server.second_opinion.reliability import shipped_reliability
 from tests.office_flight import TUM_CLOCK_S, write_office_recording
-from tests.support import BROWSER_SIZES, LiveServer, account_name, api_client, browser_tests, ingest_into
+from tests.support import (
+    BROWSER_SIZES,
+    WRITE_CONTROLS,
+    LiveServer,
+    account_name,
+    api_client,
+    browser_tests,
+    ingest_into,
+)
 
 pytestmark = browser_tests
 pytest.importorskip("playwright.sync_api")
 
 PATIENT = {"polling": 100, "timeout": 60000}
-# The controls that change something: none is shown to a viewer.
-WRITE_CONTROLS = (
-    "#review-dispositions",
-    "#review-severities",
-    "#review-notes",
-    "#review-save-notes",
-    "#second-opinion-run",
-    "#filter-save",
-    "#filter-process",
-    "#signoff",
-    "#signoff-pending",
-)
 
 
 def _review(client, finding: dict, **review) -> None:
