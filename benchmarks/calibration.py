@@ -5,7 +5,9 @@
 The shipped calibration model (pipelines/evidence/calibration.json, fitted by training/fit_calibration.py on
 other seeds) is checked on the findings of sample flights of development seeds it was not fitted on
 (training/calibration_data.py: the default detector, fused, each finding labelled real within 20 mm of a true
-defect's line), each flight whole (and with --steps 1 2 also as every second frame of it, a shorter flight).
+defect's line), each flight whole (and with --steps 1 2 also as every second frame of it, a shorter flight), pooled
+and per frame count (with --frames 96 --steps 1 2 4: the same paths flown with 96, 48 and 24 frames; a denser
+flight must not make false findings look real).
 Prints and writes the reliability diagram (per confidence bin: findings, mean confidence, share real), the
 expected calibration error, and precision and recall at the reporting threshold (and, for the calibrated
 confidence, at the other candidate thresholds), for the calibrated confidence and, beside it, for the detections'
@@ -71,10 +73,12 @@ def at_threshold(confidence: np.ndarray, real: np.ndarray, threshold: float) -> 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_flight_set_arguments(parser, seeds=list(range(13, 21)))
+    parser.add_argument("--output", type=Path, default=ROOT / "benchmarks" / "results" / "calibration.json")
     args = parser.parse_args(argv)
     model = load_calibration()
     flights = [located_flight(s, frames=args.frames, cache_dir=args.cache) for s in args.seeds]
-    data = pooled([labelled_findings(every_nth(flight, step)) for flight in flights for step in args.steps])
+    by_step = {step: pooled([labelled_findings(every_nth(flight, step)) for flight in flights]) for step in args.steps}
+    data = pooled(list(by_step.values()))
     calibrated = model.probability(data.features)
     threshold = DEFAULT_LOCALIZATION.report_threshold
     result = {"date": date.today().isoformat(), "machine": machine_description(), "seeds": args.seeds}
@@ -91,11 +95,23 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: ECE {error:.3f}; at {threshold}: {result[name]['at_threshold']}")
         if name == "calibrated":
             result[name]["thresholds"] = [at_threshold(confidence, data.real, t) for t in CANDIDATE_THRESHOLDS]
+            result[name]["by_frames"] = {}
+            for step, part in by_step.items():
+                part_confidence = model.probability(part.features)
+                frames = str(len(range(0, args.frames, step)))
+                result[name]["by_frames"][frames] = {
+                    "findings": len(part.real),
+                    "real": int(part.real.sum()),
+                    "expected_calibration_error": reliability(part_confidence, part.real)[1],
+                    "at_threshold": at_threshold(part_confidence, part.real, threshold),
+                }
+                print(f"  {frames} frames: {result[name]['by_frames'][frames]}")
         for row in rows:
             print(
                 f"  {row['bin'][0]:.1f}-{row['bin'][1]:.1f}  {row['findings']:4d}  mean {row['mean']:.2f}  real {row['real']:.2f}"
             )
-    (ROOT / "benchmarks" / "results" / "calibration.json").write_text(json.dumps(result, indent=2) + "\n")
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(result, indent=2) + "\n")
     return 0
 
 

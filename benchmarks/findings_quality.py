@@ -1,6 +1,6 @@
 """Findings quality benchmark: randomised sample flights ingested end to end, findings scored against ground truth.
 
-    nice -n 10 .venv/bin/python benchmarks/findings_quality.py [--frames 30] [--quick] [--workers 2]
+    nice -n 10 .venv/bin/python benchmarks/findings_quality.py [--frames 30] [--dense-frames 96] [--quick] [--workers 2]
 
 Each flight is drawn from its seed (pipelines.sample.variation: lighting, paint, dirt, glare, seams and lap
 joints with steps, bright-edged scratches, rivet patterns, the panel's edge with a hangar wall behind it, motion
@@ -10,7 +10,9 @@ database); its reported findings (what `iiw findings` exports) are scored with
 pipelines.geometry.evaluation.score_findings against every crack wholly in view in some frame: precision
 (matches over matches, duplicates and false findings), recall, duplicates, false findings by what they lie on
 (seam, scratch, paint chip, rivet, panel edge, background beyond the edge, nothing), mean 3D error, and lengths within 15 % for matched
-cracks over 20 mm; per standoff (0.5, 1, 1.5, 2 m). Every finding on the real TUM RGB-D recordings
+cracks over 20 mm; per standoff (0.5, 1, 1.5, 2 m). A long, dense case beside them: the first seeds of each set flown
+at 1 m with many more frames over the same path at 30 Hz (--dense-frames), since a flight of more frames must not
+make its false findings look stronger; it is summarised apart ("dense"). Every finding on the real TUM RGB-D recordings
 (tum_rgbd_fr1_desk_subset, tum_rgbd_fr3_cabinet_keyframes: no cracks) is a false alarm; their count is reported.
 
 Two seed sets are kept apart. DEVELOPMENT seeds may be looked at while tuning the pipeline. HELD-OUT seeds must
@@ -38,7 +40,7 @@ from sqlalchemy.orm import sessionmaker
 from iiw.pipelines.geometry.evaluation import FALSE_FINDING_CAUSES, score_findings, visible_defects
 from iiw.pipelines.recordings import open_recording, write_recording
 from iiw.pipelines.sample import Variation, generate_flight
-from iiw.pipelines.sample.options import RenderOptions
+from iiw.pipelines.sample.options import DEFAULT_FRAME_RATE_HZ, RenderOptions
 from iiw.server.db import make_engine, session_factory, upgrade
 from iiw.server.findings.service import export_json
 from iiw.server.flights.ingest import ingest_recording
@@ -48,6 +50,9 @@ DEVELOPMENT_SEEDS = tuple(range(1, 13))
 HELD_OUT_SEEDS = tuple(range(9001, 9011))
 SETS = {"development": DEVELOPMENT_SEEDS, "held-out": HELD_OUT_SEEDS}
 STANDOFFS_M = (0.5, 1.0, 1.5, 2.0)
+# The long, dense case: its standoff and frame clock (a 30 Hz camera; the frames stay spread over the same path).
+DENSE_STANDOFF_M = 1.0
+DENSE_FRAME_RATE_HZ = 30.0
 TUM_RECORDINGS = ("tum_rgbd_fr1_desk_subset", "tum_rgbd_fr3_cabinet_keyframes")
 LENGTH_TOLERANCE = 0.15
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,13 +70,15 @@ def ingest_findings(factory, data_dir: Path, recording_path: Path, **open_option
     return findings, seconds / recording.frame_count
 
 
-def run_flight(factory, work: Path, *, seed: int, seed_set: str, standoff_m: float, frames: int) -> dict:
+def run_flight(
+    factory, work: Path, *, seed: int, seed_set: str, case: str, standoff_m: float, frames: int, frame_rate_hz: float
+) -> dict:
     trajectory = "line" if seed % 2 else "zigzag"
     flight = generate_flight(
         trajectory=trajectory,
         seed=seed,
         frames=frames,
-        options=RenderOptions(standoff_m=standoff_m),
+        options=RenderOptions(standoff_m=standoff_m, frame_rate_hz=frame_rate_hz),
         variation=Variation.draw(seed),
     )
     folder = write_recording(
@@ -99,10 +106,12 @@ def run_flight(factory, work: Path, *, seed: int, seed_set: str, standoff_m: flo
     )
     return {
         "set": seed_set,
+        "case": case,
         "seed": seed,
         "trajectory": trajectory,
         "standoff_m": standoff_m,
         "frames": flight.frame_count,
+        "frame_rate_hz": frame_rate_hz,
         "edge": truth["variation"].get("edge"),
         "findings": len(findings),
         "other_kinds": len(findings) - len(cracks_found),
@@ -136,7 +145,8 @@ def run_flights(jobs: list[dict]) -> list[dict]:
             row = run_flight(factory, work, **job)
             rows.append(row)
             print(
-                f"{row['set']:11s} seed {row['seed']:5d} {row['trajectory']:6s} {row['standoff_m']:g} m: "
+                f"{row['set']:11s} seed {row['seed']:5d} {row['trajectory']:6s} {row['standoff_m']:g} m "
+                f"{row['frames']} frames: "
                 f"{row['found']}/{row['cracks_shown']} found, {row['duplicates']} duplicates, "
                 f"{row['false_findings']} false {row['false_by_cause']}",
                 flush=True,
@@ -242,7 +252,15 @@ def main() -> None:
     parser.add_argument(
         "--seeds-per-set", type=int, default=4, help="the first N seeds of each set, each flown at every standoff"
     )
-    parser.add_argument("--quick", action="store_true", help="smoke run: one seed of each set at 1 m, 8 frames")
+    parser.add_argument(
+        "--dense-frames", type=int, default=96, help="frames of each dense flight (30 Hz, 1 m; default 96)"
+    )
+    parser.add_argument(
+        "--dense-seeds-per-set", type=int, default=2, help="the first N seeds of each set also flown dense"
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="smoke run: one seed of each set at 1 m, 8 frames (dense: 16)"
+    )
     parser.add_argument("--workers", type=int, default=1, help="processes flying the flights side by side")
     parser.add_argument("--output", type=Path, default=ROOT / "benchmarks" / "results" / "findings_quality.json")
     parser.add_argument("--plot", type=Path, default=ROOT / "docs" / "images" / "findings-quality.png")
@@ -250,12 +268,24 @@ def main() -> None:
     sets = {name: seeds[: 1 if args.quick else args.seeds_per_set] for name, seeds in SETS.items()}
     standoffs = (1.0,) if args.quick else STANDOFFS_M
     frames = 8 if args.quick else args.frames
+    dense_frames = 16 if args.quick else args.dense_frames
+    dense_sets = {name: seeds[: 1 if args.quick else args.dense_seeds_per_set] for name, seeds in SETS.items()}
     started = time.perf_counter()
+    # The dense flights first: the longest jobs, spread over the workers before the short ones fill in.
+    dense = [(seed_set, seed, "dense", DENSE_STANDOFF_M) for seed_set, seeds in dense_sets.items() for seed in seeds]
+    standard = [
+        (seed_set, seed, "standard", m) for seed_set, seeds in sets.items() for seed in seeds for m in standoffs
+    ]
     jobs = [
-        {"seed": seed, "seed_set": seed_set, "standoff_m": standoff, "frames": frames}
-        for seed_set, seeds in sets.items()
-        for seed in seeds
-        for standoff in standoffs
+        {
+            "seed": seed,
+            "seed_set": seed_set,
+            "case": case,
+            "standoff_m": standoff_m,
+            "frames": dense_frames if case == "dense" else frames,
+            "frame_rate_hz": DENSE_FRAME_RATE_HZ if case == "dense" else DEFAULT_FRAME_RATE_HZ,
+        }
+        for seed_set, seed, case, standoff_m in dense + standard
     ]
     shares = [jobs[k :: args.workers] for k in range(args.workers)]
     tum = {}
@@ -273,10 +303,11 @@ def main() -> None:
         rows = [row for k in range(len(jobs)) for row in [measured[k % args.workers].result()[k // args.workers]]]
     summary = {}
     for seed_set in sets:
-        group = [r for r in rows if r["set"] == seed_set]
+        group = [r for r in rows if r["set"] == seed_set and r["case"] == "standard"]
         summary[seed_set] = {
             "all": summarise(group),
             "by_standoff": {f"{s:g}": summarise([r for r in group if r["standoff_m"] == s]) for s in standoffs},
+            "dense": summarise([r for r in rows if r["set"] == seed_set and r["case"] == "dense"]),
         }
     result = {
         "benchmark": "findings_quality",
@@ -284,6 +315,12 @@ def main() -> None:
         "machine": machine_description(),
         "quick": args.quick,
         "frames_per_flight": frames,
+        "dense_flights": {
+            "frames": dense_frames,
+            "frame_rate_hz": DENSE_FRAME_RATE_HZ,
+            "standoff_m": DENSE_STANDOFF_M,
+            "seeds": {name: list(seeds) for name, seeds in dense_sets.items()},
+        },
         "seed_sets": {
             "development": {"seeds": list(sets["development"]), "use": "may be looked at while tuning"},
             "held-out": {"seeds": list(sets["held-out"]), "use": "never looked at while tuning: measurement only"},
@@ -312,6 +349,12 @@ def main() -> None:
             f"precision {s['precision']:.2f}, recall {s['recall']:.2f}, {s['duplicates']} duplicates, "
             f"{s['false_findings_per_flight']:.1f} false findings a flight {s['false_by_cause']}, "
             f"mean 3D error {s['mean_error_mm']:.1f} mm, lengths within 15 % {s['lengths_within_15_percent']:.2f}"
+        )
+        d = summary[seed_set]["dense"]
+        print(
+            f"  dense ({dense_frames} frames at {DENSE_FRAME_RATE_HZ:g} Hz, {DENSE_STANDOFF_M:g} m): precision "
+            f"{d['precision']:.2f}, recall {d['recall']:.2f}, {d['duplicates']} duplicates, "
+            f"{d['false_findings_per_flight']:.1f} false findings a flight {d['false_by_cause']}"
         )
     print(f"wrote {args.output} in {result['seconds']:.0f} s")
 

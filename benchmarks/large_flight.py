@@ -9,7 +9,9 @@ structure cloud of ~930,000 points); the detector is not what is measured. "Scen
 in the page has drawn a frame holding every marker: the time until its first render answers (viser's get_render,
 which the client handles after every scene message before it). The frame time is the median of further renders.
 The console runs in this process (uvicorn in a thread) on SQLite; chromium draws WebGL in software (no GPU), so
-the scene's times grow with whatever else the machine runs: the results record its load average.
+the scene's times grow with whatever else the machine runs: the results record its load average, and the CPU
+time chromium spent (its GPU process draws the WebGL), which other work on the machine changes far less: to open
+the page and draw the scene, and a second of an idle scene (viser redraws once a second).
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ import time
 from datetime import date
 from pathlib import Path
 
+import psutil
+
 from benchmarks.machine import machine_description
 from iiw.server.config import Settings
 from iiw.server.db import upgrade
@@ -34,6 +38,7 @@ VIEWPORT = {"width": 1600, "height": 1000}
 PATIENT = {"polling": 50, "timeout": 120_000}
 API_REPEATS = 15
 RENDERS = 5
+IDLE_S = 10.0  # how long the idle scene's CPU use is averaged over
 QUEUE_PAGE = 100  # web/js/queue.js PAGE
 
 
@@ -73,9 +78,23 @@ def api_latencies(live: LiveServer, flight_id: int, *, findings: int, frames: in
         return {name: median_ms(call) for name, call in calls(http).items()}
 
 
+def browser_cpu_s() -> float:
+    """CPU seconds (user and system) this process's chromium processes have used so far, the live ones."""
+    used = 0.0
+    for process in psutil.Process().children(recursive=True):
+        try:
+            if process.name() == "chromium":
+                times = process.cpu_times()
+                used += times.user + times.system
+        except psutil.Error:
+            continue  # gone meanwhile
+    return used
+
+
 def open_in_console(live: LiveServer, browser, flight_id: int, *, findings: int) -> dict[str, float]:
     """Seconds from navigating to the flight's page to its parts shown; the scene's frame time in milliseconds."""
     page = browser.new_page(viewport=VIEWPORT)
+    cpu_before = browser_cpu_s()
     started = time.perf_counter()
     page.goto(f"{live.url}/flights/{flight_id}")
     first_page = min(QUEUE_PAGE, findings)
@@ -95,6 +114,10 @@ def open_in_console(live: LiveServer, browser, flight_id: int, *, findings: int)
     )
     view.client.get_render(height=480, width=640, timeout=120)
     scene_s = time.perf_counter() - started
+    scene_cpu_s = browser_cpu_s() - cpu_before
+    idle_from = browser_cpu_s()
+    time.sleep(IDLE_S)
+    idle_cores = (browser_cpu_s() - idle_from) / IDLE_S
     renders = []
     for _ in range(RENDERS):
         before = time.perf_counter()
@@ -111,6 +134,8 @@ def open_in_console(live: LiveServer, browser, flight_id: int, *, findings: int)
         "timeline and first frame shown (s)": round(timeline_s, 2),
         "3D scene drawn with every marker (s)": round(scene_s, 2),
         "3D scene render round trip, median (ms)": round(statistics.median(renders), 1),
+        "chromium CPU from opening to the scene drawn (s)": round(scene_cpu_s, 1),
+        "chromium CPU while the scene is idle (cores)": round(idle_cores, 2),
         "next queue page on scrolling to the end (s)": round(more_s, 2),
         "scene points": int(len(scene.point_cloud.points)),
         "scene markers": len(view.shown_ids),

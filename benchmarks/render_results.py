@@ -50,6 +50,11 @@ def scalar(value: Any) -> bool:
     )
 
 
+def fits_a_cell(value: Any) -> bool:
+    """A table row holds a scalar, or a flat dict as `key.sub` columns; anything deeper gets its own section."""
+    return scalar(value) or isinstance(value, dict) and all(scalar(v) for v in value.values())
+
+
 def table(rows: list[dict[str, Any]], *, first: str | None = None) -> list[str]:
     """A markdown table of dict rows: one column per scalar key (in first-seen order); nested values are flattened
     one level as `key.sub`."""
@@ -88,7 +93,7 @@ def render_value(name: str, value: Any, depth: int) -> list[str]:
     nested = {k: v for k, v in value.items() if not scalar(v)}
     # A dict of like dicts (method -> metrics) reads best as one table, a row per key.
     if nested and not scalars and all(isinstance(v, dict) for v in nested.values()):
-        if all(all(scalar(x) or isinstance(x, dict) for x in v.values()) for v in nested.values()):
+        if all(all(fits_a_cell(x) for x in v.values()) for v in nested.values()):
             return ["", heading, "", *table([{"": key, **v} for key, v in nested.items()], first="")]
     lines = ["", heading, ""]
     lines += [f"- **{k}:** {number(v)}" for k, v in scalars.items()]

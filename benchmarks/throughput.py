@@ -9,8 +9,10 @@ frames/s against the recording's 30, its wall time against the recording's lengt
 of its reported findings (pipelines.geometry.evaluation.score_findings against the cracks wholly in view), so no
 speed is bought with missed cracks. Memory: flights of 1k, 3k and 10k frames (distinct files looping over one
 rendered set of poses) ingested with the coverage policy; peak memory is the largest sum of the resident memory
-of the ingest and its worker processes, sampled every 0.2 s. Profile: cProfile of a serial ingest (workers=0),
-the top functions by own time. Timings on a shared machine are upper bounds. Writes
+of the ingest and its worker processes, sampled every 0.2 s. Profile: cProfile of a serial ingest (workers=0):
+the time of each stage (storing, the policy, the database rows, each part of a processed frame, fusion) and the
+top functions by own time. Timings on a shared machine are upper bounds; each ingest also reports its CPU
+seconds (its workers' included), which other work inflates less, and the load average. Writes
 benchmarks/results/throughput.json and docs/images/throughput.png.
 """
 
@@ -134,6 +136,7 @@ def child_main(recording: Path, work: Path, policy: str, workers: str) -> None:
     upgrade(url)
     factory = session_factory(make_engine(url))
     opened = open_recording(recording)
+    cpu_before = os.times()
     started = time.perf_counter()
     flight_id = ingest_recording(
         factory,
@@ -143,6 +146,11 @@ def child_main(recording: Path, work: Path, policy: str, workers: str) -> None:
         workers=None if workers == "None" else int(workers),
     )
     seconds = time.perf_counter() - started
+    cpu_after = os.times()  # the workers have been joined: their CPU time is in children_*
+    cpu_s = sum(
+        getattr(cpu_after, part) - getattr(cpu_before, part)
+        for part in ("user", "system", "children_user", "children_system")
+    )
     with factory() as session:
         flight = get_flight(session, flight_id)
         processed = len(flight.runs[0].pipeline["frame_policy"].get("processed_frames", []))
@@ -151,6 +159,8 @@ def child_main(recording: Path, work: Path, policy: str, workers: str) -> None:
         "frames": opened.frame_count,
         "processed_frames": processed,
         "ingest_s": seconds,
+        "ingest_cpu_s": cpu_s,
+        "load_average_1min": os.getloadavg()[0],
         "findings": [{"kind": f["kind"], "position": f["position"], "length_mm": f.get("length_mm")} for f in findings],
     }
     (work / "child.json").write_text(json.dumps(report))
@@ -196,6 +206,8 @@ def rate_and_quality(work: Path, *, seeds: tuple[int, ...], frames: int, workers
                 "frames": frames,
                 "recorded_s": recorded_s,
                 "ingest_s": report["ingest_s"],
+                "ingest_cpu_s": report["ingest_cpu_s"],
+                "load_average_1min": report["load_average_1min"],
                 "frames_per_s": frames / report["ingest_s"],
                 "times_real_time": recorded_s / report["ingest_s"],
                 "processed_frames": report["processed_frames"],
@@ -206,7 +218,8 @@ def rate_and_quality(work: Path, *, seeds: tuple[int, ...], frames: int, workers
             print(
                 f"seed {seed} {policy:11s}: {row['frames_per_s']:.1f} frames/s ({row['times_real_time']:.2f}x real "
                 f"time), {row['processed_frames']}/{frames} processed, recall {row['recall']:.2f}, precision "
-                f"{row['precision']:.2f}, peak {row['peak_rss_mb']:.0f} MB",
+                f"{row['precision']:.2f}, peak {row['peak_rss_mb']:.0f} MB, {row['ingest_cpu_s']:.0f} CPU s, load "
+                f"{row['load_average_1min']:.1f}",
                 flush=True,
             )
             shutil.rmtree(run_dir)
@@ -226,6 +239,8 @@ def memory(work: Path, *, lengths: tuple[int, ...], workers: int | None) -> list
             {
                 "frames": frames,
                 "ingest_s": report["ingest_s"],
+                "ingest_cpu_s": report["ingest_cpu_s"],
+                "load_average_1min": report["load_average_1min"],
                 "frames_per_s": frames / report["ingest_s"],
                 "processed_frames": report["processed_frames"],
                 "peak_rss_mb": report["peak_rss_mb"],
@@ -239,8 +254,36 @@ def memory(work: Path, *, lengths: tuple[int, ...], workers: int | None) -> list
     return rows
 
 
-def profile(work: Path, *, frames: int, top: int = 10) -> list[dict]:
-    """cProfile of a serial coverage ingest of a 30 Hz flight: the `top` functions by own time."""
+# The ingest's stages as the profile names them: (stage, where the function is, its name). Their cumulative
+# times overlap where one stage calls another (a processed frame's detection and localization are inside its
+# processing), so the split is read per line, not summed.
+PROFILED_STAGES = (
+    ("store a frame: decode the recording's images, write the stored ones", "frame_workers.py", "_store_source"),
+    ("  decode the recording's colour and depth", "recordings/types.py", "frame"),
+    ("  encode and write the stored images", "flights/stored.py", "write_frame"),
+    ("frame policy: decide every frame", "frame_policy.py", "decide"),
+    ("database rows (frames, detections, findings)", "runs/writer.py", "add_frame"),
+    ("  detection rows", "runs/writer.py", "add_result"),
+    ("  findings and rivets", "runs/writer.py", "finish"),
+    ("process a picked frame (all of it)", "frame_workers.py", "_process"),
+    ("  decode the stored images", "flights/stored.py", "decoded"),
+    ("  filters and detector", "pipelines/registry.py", "run"),
+    ("  localization (per detection)", "pipelines/processing.py", "locate"),
+    ("    line-end refinement", "geometry/line_ends.py", "refine_ends"),
+    ("    plane fit of the surface depth", "geometry/backproject.py", "_surface_depth"),
+    ("    centre line and sizing", "geometry/sizing.py", "centre_line_px"),
+    ("  structure voxels", "geometry/structure.py", "frame_voxels"),
+    ("  surface fit (domain check)", "pipelines/domain.py", "surface_fit"),
+    ("fusion of the flight's detections", "pipelines/flight.py", "fuse"),
+    ("  multi-view crack fusion", "fusion/multiview.py", "fuse_cracks"),
+    ("  evidence and calibrated confidence", "evidence/assess.py", "assess_findings"),
+    ("3D structure: merge and save", "geometry/structure.py", "merge"),
+)
+
+
+def profile(work: Path, *, frames: int, top: int = 10) -> dict:
+    """cProfile of a serial coverage ingest of a 30 Hz flight: the time of each of PROFILED_STAGES (cumulative, s,
+    and per call) and the `top` functions by own time."""
     folder, _ = write_flight(work / "profiled", seed=DEVELOPMENT_SEEDS[0], frames=frames)
     run_dir = work / "profile-run"
     run_dir.mkdir()
@@ -248,15 +291,32 @@ def profile(work: Path, *, frames: int, top: int = 10) -> list[dict]:
     profiler.enable()
     child_main(folder, run_dir, "coverage", "0")
     profiler.disable()
+    processed = json.loads((run_dir / "child.json").read_text())["processed_frames"]
     stats = pstats.Stats(profiler, stream=io.StringIO())
     total = stats.total_tt  # type: ignore[attr-defined]
-    rows = []
-    for (filename, line, name), (_, calls, own, cumulative, _) in sorted(
-        stats.stats.items(),  # type: ignore[attr-defined]
-        key=lambda item: -item[1][2],
-    )[:top]:
+    entries = stats.stats.items()  # type: ignore[attr-defined]
+    stages = []
+    for stage, where, name in PROFILED_STAGES:
+        matching = [
+            (calls, cumulative)
+            for (f, _, n), (_, calls, _, cumulative, _) in entries
+            if n == name and f.endswith(where)
+        ]
+        calls = sum(c for c, _ in matching)
+        cumulative = sum(t for _, t in matching)
+        stages.append(
+            {
+                "stage": stage,
+                "calls": calls,
+                "cumulative_s": cumulative,
+                "per_call_ms": 1000.0 * cumulative / calls if calls else None,
+                "share_of_total": cumulative / total if total else float("nan"),
+            }
+        )
+    hot = []
+    for (filename, line, name), (_, calls, own, cumulative, _) in sorted(entries, key=lambda item: -item[1][2])[:top]:
         where = os.path.relpath(filename, ROOT) if filename.startswith(str(ROOT)) else Path(filename).name
-        rows.append(
+        hot.append(
             {
                 "function": f"{where}:{line}({name})",
                 "calls": calls,
@@ -265,7 +325,7 @@ def profile(work: Path, *, frames: int, top: int = 10) -> list[dict]:
                 "share_of_total": own / total if total else float("nan"),
             }
         )
-    return rows
+    return {"frames": frames, "processed_frames": processed, "total_s": total, "stages": stages, "top_by_own_time": hot}
 
 
 def plot(rate: list[dict], lengths: list[dict], path: Path) -> None:
@@ -355,7 +415,7 @@ def main() -> None:
         },
         "flights": rate,
         "memory_by_length": by_length,
-        "profile_top10": hot,
+        "profile": hot,
         "seconds": time.perf_counter() - started,
         "note": "on a machine shared with other work the timings are upper bounds",
     }
@@ -367,6 +427,9 @@ def main() -> None:
             f"{policy}: {s['frames_per_s']:.1f} frames/s ({s['times_real_time']:.2f}x real time), recall "
             f"{s['recall']:.2f}, precision {s['precision']:.2f}, peak {s['peak_rss_mb']:.0f} MB"
         )
+    print(f"profile of a serial coverage ingest ({hot['processed_frames']} of {hot['frames']} frames processed):")
+    for stage in hot["stages"]:
+        print(f"  {stage['stage']:70s} {stage['cumulative_s']:7.1f} s in {stage['calls']} calls")
     print(f"wrote {args.output} in {result['seconds']:.0f} s")
 
 

@@ -5,7 +5,11 @@ did not already show. The coverage policy processes a frame when it
 
 - shows enough surface that no processed frame showed (its depth, back-projected into cells of the world),
 - shows enough surface finer than any processed frame saw it (metres per pixel at that range),
-- has in view a candidate (a detection so far) that has fewer processed views than wanted, or
+- has in view a candidate (a detection so far) that has fewer processed views than wanted, from a direction at
+  least view_angle_deg from the candidate's views so far and from the latest processed frame that had it in view
+  (at 30 frames/s neighbouring frames see a candidate from nearly the same place and add no evidence that a
+  processed neighbour did not; and a flight's many candidates, each wanting its own spaced views, would otherwise
+  ask for nearly every frame between them), or
 - follows the last processed frame by more than the longest gap allowed (frames or seconds),
 
 and skips it otherwise. Frames without depth are always processed: there is nothing to judge their coverage by.
@@ -112,6 +116,16 @@ class FramePolicyParams(BaseModel):
         help="Processed frames wanted with each candidate (a detection so far) in view; a frame that shows a "
         "candidate with fewer is processed",
     )
+    view_angle_deg: float = slider(
+        4.0,
+        ge=0.0,
+        le=89.0,
+        step=0.5,
+        unit="deg",
+        help="A frame counts as another view of a candidate when the direction from the candidate to its camera "
+        "differs by at least this angle from those to the cameras of the candidate's views so far and of the "
+        "latest processed frame that had it in view (0: every processed frame with the candidate in view)",
+    )
     candidate_gate_m: float = slider(
         0.03,
         ge=0.001,
@@ -153,13 +167,14 @@ class FramePolicyParams(BaseModel):
         help="Every sample_step_px-th depth pixel in each direction is a coverage sample",
     )
     lag_frames: int = slider(
-        8,
+        16,
         ge=0,
         le=1000,
         step=1,
         unit="frames",
         help="A processed frame's detections steer the choice of frames from this many frames after it on, so "
-        "frames processed in parallel are chosen exactly as in order",
+        "frames processed in parallel are chosen exactly as in order (more lets the other core store frames ahead "
+        "while a processed one's result is awaited; later steering costs candidates views)",
     )
 
 
@@ -194,9 +209,14 @@ class FrameSelector:
         self._finest = np.empty(0, dtype=np.float64)
         # The latest processed frames' world-to-camera poses and coarse depth, to count a new candidate's views.
         self._views: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=_RECENT_VIEWS)
-        # Candidates: (N, 3) world positions and the processed views each had; those with enough are dropped.
+        self._min_view_cos = float(np.cos(np.radians(params.view_angle_deg)))
+        # Candidates: (N, 3) world positions, the processed views each had and (N, views_per_candidate + 1, 3) the
+        # unit directions from each to the cameras of those views (zero in the slots not filled yet), the last slot
+        # the latest processed frame's that had it in view, a view or not; those with all the views they want are
+        # dropped.
         self._positions = np.empty((0, 3), dtype=np.float64)
         self._view_counts = np.empty(0, dtype=np.int64)
+        self._view_directions = np.empty((0, params.views_per_candidate + 1, 3), dtype=np.float64)
         self._known = np.empty((0, 3), dtype=np.float64)  # every candidate ever, to merge repeated detections
         self._pending: list[tuple[int, np.ndarray]] = []  # observed (frame index, (M, 3) positions) not yet due
         self._rays: dict[int, np.ndarray] = {}  # sample step -> _grid_rays
@@ -261,7 +281,7 @@ class FrameSelector:
             world_to_camera = np.linalg.inv(self._camera_to_world(frame))
             coarse = self._coarse_depth(frame.depth)
             if len(self._positions):
-                self._view_counts += self._in_view(self._positions, world_to_camera, coarse)
+                self._add_views(*self._views_from(world_to_camera, coarse))
                 self._retire()
             self._views.append((world_to_camera, coarse))
         return FrameDecision(True, reason)
@@ -358,24 +378,60 @@ class FrameSelector:
         if len(self._known) and np.min(np.linalg.norm(self._known - position, axis=1)) <= gate:
             return
         self._known = np.vstack([self._known, position])
-        views = sum(int(self._in_view(position[None, :], pose, depth)[0]) for pose, depth in self._views)
         self._positions = np.vstack([self._positions, position])
-        self._view_counts = np.append(self._view_counts, views)
+        self._view_counts = np.append(self._view_counts, 0)
+        self._view_directions = np.concatenate([self._view_directions, np.zeros((1, *self._view_directions.shape[1:]))])
+        last = np.array([len(self._positions) - 1])
+        for world_to_camera, coarse in self._views:
+            if self._view_counts[-1] >= self.params.views_per_candidate:
+                break
+            self._add_views(*self._views_from(world_to_camera, coarse, among=last))
         self._retire()
 
     def _retire(self) -> None:
         """Forget the candidates that have all the views they want."""
         wanting = self._view_counts < self.params.views_per_candidate
         self._positions, self._view_counts = self._positions[wanting], self._view_counts[wanting]
+        self._view_directions = self._view_directions[wanting]
+
+    def _directions(self, positions: np.ndarray, world_to_camera: np.ndarray) -> np.ndarray:
+        """(N, 3) unit directions from each world position to the camera of `world_to_camera`."""
+        towards = np.linalg.inv(world_to_camera)[:3, 3] - positions
+        return towards / np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-12)
+
+    def _views_from(
+        self, world_to_camera: np.ndarray, coarse: np.ndarray, *, among: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The candidates (of `among`, default all) that a frame of this pose and coarse depth has in view: their
+        indices (M,), the (M, 3) unit directions from them to its camera, and (M,) bool whether each direction is
+        at least view_angle_deg from the candidate's views so far and from the latest processed one with it in
+        view (a new view)."""
+        among = np.arange(len(self._positions)) if among is None else among
+        seen = among[self._in_view(self._positions[among], world_to_camera, coarse)]
+        directions = self._directions(self._positions[seen], world_to_camera)
+        if self.params.view_angle_deg == 0:
+            return seen, directions, np.ones(len(seen), dtype=bool)
+        # Unfilled slots are zero vectors: a cosine of 0, a right angle, always far enough apart.
+        cosines = np.einsum("nvk,nk->nv", self._view_directions[seen], directions)
+        return seen, directions, np.all(cosines <= self._min_view_cos, axis=1)
+
+    def _add_views(self, seen: np.ndarray, directions: np.ndarray, new: np.ndarray) -> None:
+        """A processed frame with the candidates `seen` in view (_views_from): one more view of those it is new
+        to, and the latest processed direction of all of them."""
+        views = seen[new]
+        self._view_directions[views, self._view_counts[views]] = directions[new]
+        self._view_counts[views] += 1
+        self._view_directions[seen, -1] = directions
 
     def _candidates_in_view(self, frame: PosedDepth) -> np.ndarray:
-        """Indices of the candidates wanting views that `frame` has in view, fewest views first."""
+        """Indices of the candidates wanting views that `frame` would add a view of, fewest views first."""
         if not len(self._positions):
             return np.empty(0, dtype=np.int64)
         assert frame.depth is not None
         world_to_camera = np.linalg.inv(self._camera_to_world(frame))
-        seen = np.flatnonzero(self._in_view(self._positions, world_to_camera, self._coarse_depth(frame.depth)))
-        return seen[np.argsort(self._view_counts[seen], kind="stable")]
+        seen, _, new = self._views_from(world_to_camera, self._coarse_depth(frame.depth))
+        wanting = seen[new]
+        return wanting[np.argsort(self._view_counts[wanting], kind="stable")]
 
     def _coarse_depth(self, depth: np.ndarray) -> np.ndarray:
         step = self.params.sample_step_px

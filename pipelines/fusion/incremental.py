@@ -13,6 +13,7 @@ from iiw.pipelines.fusion.multiview import (
     fuse_members,
     join_finding,
     require_covariances,
+    within_gates,
 )
 from iiw.pipelines.geometry.backproject import Observation
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
@@ -81,8 +82,8 @@ class CrackFusion:
             partner = next(
                 (
                     i
-                    for i, f in enumerate(self._found)
-                    if i != position and compatible(self._found[position], f, **self._tests)
+                    for i in within_gates(self._found, self._found[position], self._tests)
+                    if i != position and compatible(self._found[position], self._found[i], **self._tests)
                 ),
                 None,
             )

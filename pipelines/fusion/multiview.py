@@ -163,6 +163,25 @@ def crack_tests(
     }
 
 
+def within_gates(found: Sequence[FusedCrack], finding: FusedCrack, tests: dict, *, after: int = -1) -> list[int]:
+    """Indices (after `after`, in order) of the findings of `finding`'s kind that pass compatible()'s gates with
+    it, across the viewing ray and along it, computed for all of them at once (with a hair of slack for
+    rounding). It only spares compatible() pairs that it would reject, so fusion's result is the same; without
+    it a flight of a few hundred detections spends most of its fusion time testing pairs one by one."""
+    rest = found[after + 1 :]
+    if not rest:
+        return []
+    positions = np.array([f.position for f in rest])
+    views = np.array([f.view for f in rest]) + finding.view
+    views /= np.maximum(np.linalg.norm(views, axis=1, keepdims=True), 1e-12)
+    offsets = positions - finding.position
+    along = np.einsum("nk,nk->n", offsets, views)
+    across = np.linalg.norm(offsets - along[:, None] * views, axis=1)
+    slack = 1e-9
+    near = (across < tests["gate_m"] + slack) & (np.abs(along) < max(tests["depth_gate_m"], tests["gate_m"]) + slack)
+    return [after + 1 + int(k) for k in np.flatnonzero(near) if rest[int(k)].kind == finding.kind]
+
+
 def require_covariances(observations: Sequence[Observation]) -> None:
     missing = [i for i, o in enumerate(observations) if o.covariance is None]
     if missing:
@@ -174,9 +193,9 @@ def join_finding(found: list[FusedCrack], index: int, observations: Sequence[Obs
     returns its position in `found`."""
     alone = fuse_members([index], observations)
     candidates = [
-        (float(np.linalg.norm(f.position - observations[index].position)), number)
-        for number, f in enumerate(found)
-        if compatible(f, alone, **tests)
+        (float(np.linalg.norm(found[number].position - alone.position)), number)
+        for number in within_gates(found, alone, tests)
+        if compatible(found[number], alone, **tests)
     ]
     if not candidates:
         found.append(alone)
@@ -184,6 +203,31 @@ def join_finding(found: list[FusedCrack], index: int, observations: Sequence[Obs
     _, nearest = min(candidates)
     found[nearest] = fuse_members([*found[nearest].members, index], observations)
     return nearest
+
+
+def merge_drifted(found: list[FusedCrack], observations: Sequence[Observation], tests: dict) -> None:
+    """Merge, in place, the first compatible pair (in list order) into the earlier finding, again and again
+    until no pair is left to merge. A pair's test depends only on its two findings (their members), so a pair
+    found incompatible is not tested again while neither changes: a pass after a merge re-tests only pairs with
+    the merged finding, and the result is that of re-testing every pair."""
+    incompatible: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(found)):
+            for j in within_gates(found, found[i], tests, after=i):
+                pair = (tuple(found[i].members), tuple(found[j].members))
+                if pair in incompatible:
+                    continue
+                if not compatible(found[i], found[j], **tests):
+                    incompatible.add(pair)
+                    continue
+                found[i] = fuse_members(found[i].members + found[j].members, observations)
+                del found[j]
+                merged = True
+                break
+            if merged:
+                break
 
 
 def fuse_cracks(
@@ -213,16 +257,5 @@ def fuse_cracks(
     found: list[FusedCrack] = []
     for index in range(len(observations)):
         join_finding(found, index, observations, tests)
-    merged = True
-    while merged:
-        merged = False
-        for i in range(len(found)):
-            for j in range(i + 1, len(found)):
-                if compatible(found[i], found[j], **tests):
-                    found[i] = fuse_members(found[i].members + found[j].members, observations)
-                    del found[j]
-                    merged = True
-                    break
-            if merged:
-                break
+    merge_drifted(found, observations, tests)
     return sorted(found, key=lambda f: f.members[0])

@@ -36,8 +36,9 @@ from iiw.server.frames.storage import FlightStore
 # Below this many frames a pool's start (a few seconds of imports per worker) costs more than it saves.
 MIN_PARALLEL_FRAMES = 150
 # Frames being stored ahead of the one being decided, per worker: enough to keep the workers busy while the
-# coordinator waits for a result, few enough that memory stays flat (an 848x480 RGB-D frame is about 1 MB here).
-STORE_AHEAD_PER_WORKER = 4
+# coordinator waits for a processed frame's result (about a second, some 30 frames at 30 frames/s: storing one
+# takes a worker 20-40 ms), few enough that memory stays flat (an 848x480 RGB-D frame is about 1 MB here).
+STORE_AHEAD_PER_WORKER = 16
 # How often a worker checks that its ingest is still alive (seconds).
 PARENT_POLL_S = 0.5
 

@@ -21,6 +21,9 @@ from iiw.server.scene.reads import Marker, SceneContent
 from iiw.server.scene.viewers import SceneViewers
 
 FRUSTUM_COUNT = 12
+# The most segments the camera path is drawn with: at 30 frames/s a pose is millimetres from the last, and a
+# software renderer pays for every segment every frame (10,000 cost it as much as all the markers).
+TRAJECTORY_SEGMENTS = 1000
 LABELLED_MARKERS = 50  # markers a view labels with their finding's id, the most confident first
 STATUS_COLOURS = {  # RGB, shared with web/style.css's --status-* colours (server/reviews/service.py: STATUSES)
     "new": (255, 176, 0),
@@ -37,7 +40,10 @@ STRUCTURE_MODEL_COLOUR = (176, 190, 197)
 FRUSTUM_COLOUR = (120, 144, 156)
 NO_SELECTION = "Click a finding marker or a rivet to open it in the console."
 # One unit sphere, instanced for every marker and every rivet (viser's batched meshes report which was clicked).
-_SPHERE = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+# 80 faces: a marker is a few pixels across, and a software renderer's frame time grows with the triangles it sets
+# up (on benchmarks/large_flight.py's flight, 1,000 markers of 320 faces took it half a second a frame, of 80 faces
+# a quarter).
+_SPHERE = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
 SPHERE_VERTICES = np.asarray(_SPHERE.vertices, dtype=np.float32)
 SPHERE_FACES = np.asarray(_SPHERE.faces, dtype=np.int32)
 
@@ -276,6 +282,7 @@ def build_scene(
     admits its own part when it connects. The side panel starts minimised: the console's legend and queue say
     what it would."""
     scale = _scene_scale(content)
+    _light_cheaply(server, lit_model=content.structure_model is not None)
     cloud = server.scene.add_point_cloud(
         "/structure",
         points=content.points.astype(np.float32),
@@ -335,6 +342,18 @@ def build_scene(
     return scene
 
 
+def _light_cheaply(server: viser.ViserServer, *, lit_model: bool) -> None:
+    """viser's default lights without their shadows, and its environment map only for a structure model.
+
+    Nothing here casts a shadow worth seeing (markers and rivets cast none; the points are unlit), yet the default
+    light's three shadow cascades are drawn every frame; and the environment map lights only physically shaded
+    surfaces, of which the structure model is the one, while its prefiltering costs a software renderer seconds
+    before the first frame."""
+    server.scene.configure_default_lights(cast_shadow=False)
+    if not lit_model:
+        server.scene.configure_environment_map(hdri=None)
+
+
 def _add_rivets(server: viser.ViserServer, scene: FlightScene, content: SceneContent) -> viser.BatchedMeshHandle:
     """The rivets, one clickable sphere each: a click opens that rivet's second opinion in its user's page."""
     radii = np.full(len(content.rivets), scene.scale / 300.0)
@@ -378,10 +397,13 @@ def _add_spheres(
 def _add_trajectory(
     server: viser.ViserServer, positions: np.ndarray, *, scale: float
 ) -> viser.LineSegmentsHandle | None:
-    """The camera path through (F, 3) positions, or None with fewer than two."""
+    """The camera path through (F, 3) positions, or None with fewer than two: through every pose, or evenly spaced
+    ones (the first and the last among them) when that would take more than TRAJECTORY_SEGMENTS segments."""
     if len(positions) < 2:
         return None
-    segments = np.stack([positions[:-1], positions[1:]], axis=1)
+    step = math.ceil((len(positions) - 1) / TRAJECTORY_SEGMENTS)
+    kept = positions[np.unique(np.r_[np.arange(0, len(positions), step), len(positions) - 1])]
+    segments = np.stack([kept[:-1], kept[1:]], axis=1)
     return server.scene.add_line_segments(
         "/trajectory", points=segments, colors=TRAJECTORY_COLOUR, thickness=scale / 500.0
     )

@@ -92,7 +92,8 @@ def test_a_frame_is_processed_when_it_sees_the_surface_finer():
 
 
 def test_a_frame_that_adds_a_view_of_a_candidate_is_processed_until_it_has_enough_views():
-    policy = selector(views_per_candidate=3, lag_frames=0, max_gap_frames=1000, max_gap_s=1000.0)
+    # view_angle_deg=0: every processed frame with the candidate in view is one more view, even from the same place.
+    policy = selector(views_per_candidate=3, view_angle_deg=0.0, lag_frames=0, max_gap_frames=1000, max_gap_s=1000.0)
     first = frame_at(0)
     assert policy.decide(first).process
     policy.observe(first, result_with(first, [(0.1, 0.0, WALL_Z_M)]))  # a crack in view of the static camera
@@ -103,8 +104,47 @@ def test_a_frame_that_adds_a_view_of_a_candidate_is_processed_until_it_has_enoug
     assert decisions[1].reason.startswith("candidate at [0.1, 0.0, 2.0] has 2 of 3 views")
 
 
+def test_a_candidates_views_are_spaced_by_view_angle_and_a_frame_from_where_it_was_seen_is_skipped():
+    policy = selector(views_per_candidate=3, view_angle_deg=4.0, lag_frames=0, max_gap_frames=1000, max_gap_s=1000.0)
+    first = frame_at(0)
+    assert policy.decide(first).process
+    crack = (0.1, 0.0, WALL_Z_M)
+    policy.observe(first, result_with(first, [crack]))
+    # A camera that stays where the crack's first view was adds nothing.
+    assert not policy.decide(frame_at(1)).process
+    # Sliding 1 cm a frame at 1 m: the crack's direction is atan(0.1 - x) off the wall's normal, so the camera at
+    # x = 0.07 m is 3.99 degrees from the first view (skipped), at 0.08 m 4.57 (processed: the second view), and
+    # the third view must be 4 degrees past that one too: atan(0.1 - x) <= atan(0.02) - 4 degrees first holds at
+    # x = 0.15 m. No frame here shows new surface (0.32 m of slide would) or finer surface.
+    moving = {i: policy.decide(frame_at(i, x=0.01 * i)) for i in range(2, 21)}
+    assert [i for i, d in moving.items() if d.process] == [8, 15]
+    assert moving[8].reason.startswith("candidate at [0.1, 0.0, 2.0] has 1 of 3 views")
+    assert moving[15].reason.startswith("candidate at [0.1, 0.0, 2.0] has 2 of 3 views")
+    assert moving[7].reason.startswith("adds nothing")
+    assert abs(np.degrees(np.arctan(0.1) - np.arctan(0.1 - 0.07)) - 3.99) < 0.01  # the angles the comment gives
+    assert abs(np.degrees(np.arctan(0.1) - np.arctan(0.1 - 0.08)) - 4.57) < 0.01
+
+
+def test_candidates_found_at_different_frames_ask_for_frames_no_closer_than_view_angle_to_the_last_that_saw_them():
+    # Each frame's detection is a new candidate; were each candidate's views spaced only from its own, the
+    # candidates found at frames 8, 15, ... would keep asking for the frames between the earlier ones' views.
+    policy = selector(views_per_candidate=6, view_angle_deg=4.0, lag_frames=0, max_gap_frames=1000, max_gap_s=1000.0)
+    processed = []
+    for i in range(30):
+        frame = frame_at(i, x=0.01 * i)
+        if policy.decide(frame).process:
+            processed.append(i)
+            policy.observe(frame, result_with(frame, [(0.01 * i + 0.1, 0.0, WALL_Z_M)]))
+    # The camera slides 1 cm a frame at 1 m, so 4 degrees from the crack ahead of it takes 7 to 8 frames: every
+    # processed frame is that far from the one before it (the first candidate's rule), never closer.
+    gaps = np.diff(processed)
+    assert processed[0] == 0 and len(processed) >= 3
+    assert gaps.min() >= 7, processed
+
+
 def test_a_candidate_out_of_view_or_hidden_asks_for_nothing_and_repeats_are_one_candidate():
-    policy = selector(views_per_candidate=5, lag_frames=0, max_gap_frames=1000, max_gap_s=1000.0)
+    # view_angle_deg=0: views from the static camera count, the candidates' visibility is what is tested here.
+    policy = selector(views_per_candidate=5, view_angle_deg=0.0, lag_frames=0, max_gap_frames=1000, max_gap_s=1000.0)
     first = frame_at(0)
     policy.decide(first)
     # One crack 3 m to the side (out of view), one behind the wall (the wall hides it), twice the same one.
@@ -119,7 +159,7 @@ def test_a_candidate_out_of_view_or_hidden_asks_for_nothing_and_repeats_are_one_
 
 
 def test_a_result_steers_decisions_only_lag_frames_after_its_frame():
-    policy = selector(views_per_candidate=10, lag_frames=3, max_gap_frames=1000, max_gap_s=1000.0)
+    policy = selector(views_per_candidate=10, view_angle_deg=0.0, lag_frames=3, max_gap_frames=1000, max_gap_s=1000.0)
     first = frame_at(0)
     policy.decide(first)
     policy.observe(first, result_with(first, [(0.0, 0.0, WALL_Z_M)]))
@@ -142,6 +182,7 @@ def test_the_policy_is_one_registry_entry_whose_schema_validates_and_is_stored_a
     properties = entry.schema()["properties"]
     assert properties["mode"]["enum"] == ["every_frame", "coverage"]
     assert properties["views_per_candidate"]["unit"] == "frames" and properties["candidate_gate_m"]["unit"] == "m"
+    assert properties["view_angle_deg"]["unit"] == "deg" and properties["view_angle_deg"]["default"] == 4.0
     built = entry.run(CAMERA, {"mode": "coverage", "views_per_candidate": 4})
     assert isinstance(built, FrameSelector) and built.params.views_per_candidate == 4
     with pytest.raises(ParameterError, match="frame_policy 'frame_policy': min_new_surface"):

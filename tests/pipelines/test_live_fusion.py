@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from iiw.pipelines.fusion.incremental import CrackFusion
-from iiw.pipelines.fusion.multiview import fuse_cracks
+from iiw.pipelines.fusion.multiview import compatible, crack_tests, fuse_cracks, fuse_members, within_gates
 from tests.pipelines.test_localization import seen
 
 
@@ -66,3 +66,25 @@ def test_same_frame_observations_never_fuse_and_batch_is_fuse_cracks():
     assert sorted(m for f in fusion.findings for m in f.members) == list(range(40))
     reference = fuse_cracks(observations, frames=frames)
     assert [f.members for f in fusion.batch()] == [f.members for f in reference]
+
+
+def test_the_gate_prefilter_never_drops_a_pair_that_fusion_would_join():
+    # within_gates spares compatible() only pairs it rejects: over random findings around the gates' edges (across
+    # the ray and along it, from many viewing directions), every compatible pair is among the prefilter's.
+    rng = np.random.default_rng(11)
+    tests = crack_tests(observations=[], gate_m=0.15, shape_gate_m=0.5, depth_gate_m=0.3, frames=None)
+    anchor = fuse_members([0], [seen([0, 0, 1], camera=(0, 0, 0), line=[[-0.01, 0, 1], [0.01, 0, 1]])])
+    joined = 0
+    for _ in range(400):
+        offset = rng.normal(size=3) * rng.uniform(0.05, 0.4)
+        camera = rng.normal(size=3) + [0, 0, -1]
+        other = anchor.position + offset
+        finding = fuse_members([0], [seen(other, camera=camera, line=[other - [0.01, 0, 0], other + [0.01, 0, 0]])])
+        accepted = compatible(anchor, finding, **tests)
+        joined += accepted
+        assert not accepted or within_gates([finding], anchor, tests) == [0]
+    assert joined > 50  # the sample reached well inside the gates, not only past them
+    # A finding 0.16 m across the ray (gate 0.15 m) is left out before any test, and so is one of another kind.
+    far = fuse_members([0], [seen([0.16, 0, 1], camera=(0, 0, 0))])
+    scratch = fuse_members([0], [seen([0, 0, 1], camera=(0, 0, 0), kind="scratch")])
+    assert within_gates([anchor, far, scratch, anchor], anchor, tests, after=0) == [3]

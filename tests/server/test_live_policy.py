@@ -70,7 +70,7 @@ def line_frames():
 
 def test_a_static_camera_is_processed_once_and_new_surface_again(line_frames, migrated_settings):
     """By hand: five frames from one pose show nothing the first did not (no new cells, no finer view), and the
-    first frame's detections only steer decisions lag_frames (8) frames later, so frames 1-4 are skipped; frame 5
+    first frame's detections only steer decisions lag_frames (16) frames later, so frames 1-4 are skipped; frame 5
     comes from the end of the 1.2 m line, 1.2 m along a 1.4 m wide view, so most of its surface is new."""
     camera, frames = line_frames
     still = [replace(frames[0], index=i, timestamp=i / 30.0) for i in range(5)]

@@ -3,19 +3,22 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
+import msgspec
 import numpy as np
 import pytest
 import viser
+import zstandard
 from websockets.sync.client import connect
 
 from iiw.server.errors import Conflict, NotFound
 from iiw.server.frames.storage import FlightStore
 from iiw.server.models import Flight
-from iiw.server.scene.drawing import FRUSTUM_COUNT
+from iiw.server.scene.drawing import FRUSTUM_COUNT, TRAJECTORY_SEGMENTS, _add_trajectory, build_scene
 from iiw.server.scene.reads import load_scene_content
 from iiw.server.scene.servers import SceneServers
-from iiw.server.scene.viewers import TICKET_HEADER, Pick
+from iiw.server.scene.viewers import TICKET_HEADER, Pick, SceneViewers
 from tests.support import api_client, wait_for
 
 VISER_PROTOCOL = f"viser-v{viser.__version__}"
@@ -58,6 +61,24 @@ def test_frustums_sit_on_the_camera_poses(flight, scene):
         np.testing.assert_allclose(rotation, camera_to_world[:3, :3], atol=1e-6)
         assert handle.fov == pytest.approx(2 * math.atan(flight.camera.height / (2 * flight.camera.fy)))
     assert opened.trajectory is not None and len(opened.trajectory.points) == len(flight.frames) - 1
+
+
+def test_a_long_flights_camera_path_is_drawn_through_evenly_spaced_poses(ingested):
+    frames = 10_000
+    # Pose i at x = i metres, so each drawn vertex names the pose it is.
+    positions = np.column_stack([np.arange(frames, dtype=float), np.sin(np.arange(frames)), np.zeros(frames)])
+    server = viser.ViserServer(host="127.0.0.1", port=ingested[0].viser_port + 60, verbose=False)
+    try:
+        segments = np.asarray(_add_trajectory(server, positions, scale=1.0).points)
+    finally:
+        server.stop()
+    assert len(segments) <= TRAJECTORY_SEGMENTS
+    np.testing.assert_array_equal(segments[1:, 0], segments[:-1, 1])  # one unbroken path
+    drawn = np.concatenate([segments[:, 0, 0], segments[-1:, 1, 0]]).astype(int)
+    np.testing.assert_allclose(segments[:, 0], positions[drawn[:-1]], atol=1e-4)
+    assert drawn[0] == 0 and drawn[-1] == frames - 1
+    gaps = np.diff(drawn)
+    assert gaps.min() > 0 and gaps.max() <= math.ceil((frames - 1) / TRAJECTORY_SEGMENTS)
 
 
 def test_selecting_a_marker_describes_the_finding(flight, scene):
@@ -110,6 +131,53 @@ def test_the_app_serves_and_proxies_the_scene(ingested, flight):
         port = scene.port
     with pytest.raises(OSError):
         connect(f"ws://127.0.0.1:{port}", subprotocols=[VISER_PROTOCOL], open_timeout=2)
+
+
+def sent_messages(payload: bytes) -> list[dict]:
+    """The messages of one frame a viser server sends: the sizes of its zstd-compressed msgpack part (8 bytes each,
+    little-endian), that part, then binary buffers (not read here)."""
+    size, packed = (int.from_bytes(payload[at : at + 8], "little") for at in (0, 8))
+    inner = zstandard.ZstdDecompressor().decompress(payload[16 : 16 + packed], max_output_size=size)
+    return list(msgspec.msgpack.decode(inner)["messages"])
+
+
+def first_messages(scene, *, user_id: int) -> dict[str, dict]:
+    """By type, the messages a new viewer of `user_id`'s receives until the structure's points are among them."""
+    with connect(
+        f"ws://127.0.0.1:{scene.port}",
+        subprotocols=[VISER_PROTOCOL],
+        additional_headers={TICKET_HEADER: scene.viewers.issue(user_id)},
+        max_size=None,
+    ) as socket:
+        received: dict[str, dict] = {}
+        while "PointCloudMessage" not in received:
+            received |= {m["type"]: m for m in sent_messages(socket.recv(timeout=5))}
+    return received
+
+
+def test_a_viewer_is_lit_without_shadows_and_without_an_environment_map_unless_a_model_needs_it(
+    ingested, db, flight, scene
+):
+    _, opened = scene
+    assert FlightStore(ingested[0].data_dir, flight.artefact_dir).load_structure_model() is None
+    plain = first_messages(opened, user_id=8)
+    assert plain["EnableLightsMessage"]["enabled"] and not plain["EnableLightsMessage"]["cast_shadow"]
+    assert plain["EnvironmentMapMessage"]["hdri_data"] is None
+
+    content = load_scene_content(db, data_dir=ingested[0].data_dir, flight=flight)
+    model = (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32), np.array([[0, 1, 2]], np.int32))
+    server = viser.ViserServer(host="127.0.0.1", port=ingested[0].viser_port + 61, verbose=False)
+    viewers = SceneViewers()
+    viewers.guard(server)
+    try:
+        modelled = build_scene(
+            server, flight_id=flight.id, content=replace(content, structure_model=model), viewers=viewers
+        )
+        lit = first_messages(modelled, user_id=8)
+    finally:
+        server.stop()
+    assert not lit["EnableLightsMessage"]["cast_shadow"]
+    assert "EnvironmentMapMessage" not in lit  # viser's own map: the model's physically shaded surface reflects it
 
 
 def test_a_flight_that_is_not_complete_has_no_scene(tmp_path):

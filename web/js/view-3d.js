@@ -42,14 +42,19 @@ export async function showScene(flight, vocabulary) {
   });
 
   const status = byId("scene-status");
+  const viewer = byId("scene");
+  // The viewer loads its client (megabytes of script) while the request below opens the scene on the server: its
+  // WebSocket waits for that same scene, so neither waits for the other.
+  viewer.src = `/scene/${flight.id}/`;
   try {
     const started = await api(`/api/flights/${flight.id}/scene`);
-    byId("scene").src = started.url;
+    if (viewer.getAttribute("src") !== started.url) viewer.src = started.url;
     scene.ready = true;
     status.textContent = "drag to orbit · click a marker or a rivet to open it";
     await sendFilter(scene);
     followPicks(scene);
   } catch (error) {
+    viewer.removeAttribute("src");
     status.textContent = `unavailable: ${error.message}`;
   }
 }
