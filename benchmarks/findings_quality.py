@@ -38,7 +38,7 @@ from machine import machine_description
 from sqlalchemy.orm import sessionmaker
 
 from iiw.pipelines.geometry.evaluation import FALSE_FINDING_CAUSES, score_findings, visible_defects
-from iiw.pipelines.recordings import open_recording, write_recording
+from iiw.pipelines.recordings import open_recording
 from iiw.pipelines.sample import Variation, generate_flight
 from iiw.pipelines.sample.options import DEFAULT_FRAME_RATE_HZ, RenderOptions
 from iiw.server.db import make_engine, session_factory, upgrade
@@ -81,15 +81,7 @@ def run_flight(
         options=RenderOptions(standoff_m=standoff_m, frame_rate_hz=frame_rate_hz),
         variation=Variation.draw(seed),
     )
-    folder = write_recording(
-        work / flight.name,
-        layout="native",
-        name=flight.name,
-        structure=flight.structure,
-        camera=flight.camera,
-        frames=flight.frames(),
-        ground_truth=flight.ground_truth,
-    )
+    folder = flight.write(work / flight.name)
     findings, seconds_per_frame = ingest_findings(factory, work / "data", folder)
     truth = flight.ground_truth
     true_poses = flight.true_body_poses or flight.body_poses

@@ -48,7 +48,6 @@ RSS_SAMPLE_S = 0.2
 
 def write_flight(out: Path, *, seed: int, frames: int) -> tuple[Path, object]:
     """A randomised 30 Hz sample flight of `frames` frames as a native recording; (folder, SampleFlight)."""
-    from iiw.pipelines.recordings import write_recording
     from iiw.pipelines.sample import Variation, generate_flight
     from iiw.pipelines.sample.options import RenderOptions
 
@@ -59,16 +58,7 @@ def write_flight(out: Path, *, seed: int, frames: int) -> tuple[Path, object]:
         options=RenderOptions(frame_rate_hz=FRAME_RATE_HZ),
         variation=Variation.draw(seed),
     )
-    folder = write_recording(
-        out,
-        layout="native",
-        name=flight.name,
-        structure=flight.structure,
-        camera=flight.camera,
-        frames=flight.frames(),
-        ground_truth=flight.ground_truth,
-    )
-    return folder, flight
+    return flight.write(out), flight
 
 
 def looped_flight(base: Path, out: Path, *, frames: int) -> Path:

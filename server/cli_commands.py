@@ -61,7 +61,6 @@ def write_sample_flight(
 ) -> Path:
     """options: pipelines.sample.options.RenderOptions (standoff, depth noise, stereo, frame rate, image size),
     None for the defaults. variation: pipelines.sample.variation.Variation, None for the default flight."""
-    from iiw.pipelines.recordings import write_recording
     from iiw.pipelines.sample import generate_flight
 
     if frames is not None and frames < 1:
@@ -74,16 +73,7 @@ def write_sample_flight(
     flight = generate_flight(trajectory=trajectory, seed=seed, frames=frames, options=options, variation=variation)
     with progress_bar(f"rendering {flight.name}") as bar:
         task = bar.add_task("render", total=flight.frame_count)
-        return write_recording(
-            out,
-            layout=layout,
-            name=flight.name,
-            structure=flight.structure,
-            camera=flight.camera,
-            frames=flight.frames(),
-            ground_truth=flight.ground_truth,
-            progress=lambda _written: bar.advance(task),
-        )
+        return flight.write(out, layout=layout, progress=lambda _written: bar.advance(task))
 
 
 def ingest(args: argparse.Namespace) -> int:

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.recordings import write_recording
 from iiw.pipelines.sample.camera import sample_camera, stereo_camera
 from iiw.pipelines.sample.layout import ground_truth, layout_panel
 from iiw.pipelines.sample.noise import expose, illumination_gain, sense_depth
@@ -87,6 +89,21 @@ class SampleFlight:
                 body_to_world=recorded.copy(),
                 right=right,
             )
+
+    def write(self, out: Path, *, layout: str = "native", progress: Callable[[int], None] | None = None) -> Path:
+        """Render the flight into a recording at `out` in one of pipelines.recordings' layouts, with its structure
+        and ground truth where the layout keeps them; returns the file or folder made. progress: called with the
+        frames written so far."""
+        return write_recording(
+            out,
+            layout=layout,
+            name=self.name,
+            structure=self.structure,
+            camera=self.camera,
+            frames=self.frames(),
+            ground_truth=self.ground_truth,
+            progress=progress,
+        )
 
     def _colour(self, camera_to_world: np.ndarray, knobs: FrameKnobs | None, rng: np.random.Generator) -> np.ndarray:
         if self.surface is None:
