@@ -1,12 +1,11 @@
 """Calibration benchmark: is a finding's confidence the probability that it is real?
 
-    nice -n 10 .venv/bin/python benchmarks/calibration.py [--seeds 13 ... 20] [--steps 1 2] [--cache DIR]
+    nice -n 10 .venv/bin/python benchmarks/calibration.py [--seeds 13 ... 20] [--shapes 20 40] [--cache DIR]
 
 The shipped calibration model (pipelines/evidence/calibration.json, fitted by training/fit_calibration.py on
 other seeds) is checked on the findings of sample flights of development seeds it was not fitted on
-(training/calibration_data.py: the default detector, fused, each finding labelled real within 20 mm of a true
-defect's line), each flight whole (and with --steps 1 2 also as every second frame of it, a shorter flight), pooled
-and per frame count (with --frames 96 --steps 1 2 4: the same paths flown with 96, 48 and 24 frames; a denser
+(training/calibration_data.py: the default pipeline, fused, each finding labelled real within 20 mm of a true
+defect's line), each seed flown short, long and dense over the same path, pooled and per flight shape (a denser
 flight must not make false findings look real).
 Prints and writes the reliability diagram (per confidence bin: findings, mean confidence, share real), the
 expected calibration error, and precision and recall at the reporting threshold (and, for the calibrated
@@ -30,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 from iiw.pipelines.evidence import load_calibration  # noqa: E402
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION  # noqa: E402
-from training.calibration_data import add_flight_set_arguments, every_nth, labelled_findings, located_flight, pooled  # noqa: E402
+from training.calibration_data import add_flight_set_arguments, flights_of, labelled_findings, pooled  # noqa: E402
 
 BINS = 10
 # The thresholds the reporting threshold is chosen among: precision and recall of the calibrated confidence at each.
@@ -76,13 +75,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--output", type=Path, default=ROOT / "benchmarks" / "results" / "calibration.json")
     args = parser.parse_args(argv)
     model = load_calibration()
-    flights = [located_flight(s, frames=args.frames, cache_dir=args.cache) for s in args.seeds]
-    by_step = {step: pooled([labelled_findings(every_nth(flight, step)) for flight in flights]) for step in args.steps}
-    data = pooled(list(by_step.values()))
+    by_shape = {
+        name: pooled([labelled_findings(f) for f in flights_of(args.seeds, shapes=[name], cache_dir=args.cache)])
+        for name in args.shapes
+    }
+    data = pooled(list(by_shape.values()))
     calibrated = model.probability(data.features)
     threshold = DEFAULT_LOCALIZATION.report_threshold
     result = {"date": date.today().isoformat(), "machine": machine_description(), "seeds": args.seeds}
-    result["frames"], result["frame_steps"] = args.frames, args.steps
+    result["shapes"] = args.shapes
     result["fitted_on"] = model.fitted_on
     result["findings"], result["real"] = len(data.real), int(data.real.sum())
     for name, confidence in (("calibrated", calibrated), ("detector_maximum", data.detector_confidence)):
@@ -96,9 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         if name == "calibrated":
             result[name]["thresholds"] = [at_threshold(confidence, data.real, t) for t in CANDIDATE_THRESHOLDS]
             result[name]["by_frames"] = {}
-            for step, part in by_step.items():
+            for frames, part in by_shape.items():
                 part_confidence = model.probability(part.features)
-                frames = str(len(range(0, args.frames, step)))
                 result[name]["by_frames"][frames] = {
                     "findings": len(part.real),
                     "real": int(part.real.sum()),

@@ -2,11 +2,10 @@
 
 Each flight is a randomised sample flight (pipelines.sample.Variation: lighting, paint, seams, scratches, panel
 edges, depth bias and dropout, pose error, all drawn from the seed), its trajectory and standoff chosen by the seed
-too. It is rendered, run through the default detector and located once, and cached (one pickle per flight under
-the cache folder, named by the detector's parameters too, so that a refit takes seconds and a changed detector is
-run afresh). How many frames saw a finding is evidence, so a fit must see short flights as well as long ones (or a
-crack seen in all 24 frames of a short flight reads as weakly as a false finding of a long one): every_nth gives
-the flight that took every n-th of those frames, the same path flown with fewer frames. Each flight is then fused,
+too, flown in each of FLIGHT_SHAPES (a short flight, a longer one, a dense 30 Hz one over the same path). It is
+rendered and run through the default pipeline as `iiw ingest` runs it (frame policy, filters, detector, locator)
+once, and cached (one pickle per flight under the cache folder, named by a digest of the pipeline's provenance
+too, so that a refit takes seconds and a changed pipeline is run afresh). Each flight is then fused,
 each finding's evidence assessed, and the finding labelled real when its position lies within MATCH_DISTANCE_M of
 a true crack's line (cracks are the defects; scratches, paint chips, seams and edges are what a false finding
 fires on).
@@ -20,29 +19,43 @@ import json
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from iiw.pipelines import registry
-from iiw.pipelines.evidence import FrameView, frame_view
+from iiw.pipelines.evidence import FrameView
 from iiw.pipelines.evidence.assess import finding_features
+from iiw.pipelines.flight import PipelineChoice
 from iiw.pipelines.frames import CameraModel
 from iiw.pipelines.fusion.lines import median_distance_to_line
 from iiw.pipelines.fusion.multiview import fuse_cracks
-from iiw.pipelines.geometry.backproject import Observation, locate_crack
+from iiw.pipelines.geometry.backproject import Observation
 from iiw.pipelines.geometry.params import LocalizationParams
 from iiw.pipelines.sample import Variation, generate_flight
 from iiw.pipelines.sample.options import RenderOptions
 
-DETECTOR = "baseline"
 # A finding this close to a true defect's line (metres) is on it: the localization benchmark's duplicate distance.
 MATCH_DISTANCE_M = 0.02
 _TRAJECTORIES = ("line", "zigzag")
 _STANDOFFS_M = (0.5, 1.0, 1.5, 2.0, 0.75)
-# The shipped model is fitted and checked on whole flights (step 1). Steps 1 2 add each flight as every second
-# frame of it, a shorter flight: with whole 40-frame flights alone, a crack seen in all 24 frames of a 24-frame
-# flight reads weaker than one seen in 40 of 40 (found on development seeds at 1.5 m).
-FRAME_STEPS = (1,)
+
+
+@dataclass(frozen=True)
+class FlightShape:
+    """How many frames a flight takes over its path, at what frame rate (Hz)."""
+
+    frames: int
+    frame_rate_hz: float
+
+
+# How many frames saw a finding is evidence, so the fit sees short flights, long ones and dense 30 Hz ones over
+# the same paths: fitted on 40-frame flights alone, real cracks seen in all 24 frames of a short flight at 1.5 m
+# read weaker than false findings on rivets seen in most frames of a dense 96-frame one (development seeds).
+FLIGHT_SHAPES = {
+    "20": FlightShape(frames=20, frame_rate_hz=10.0),
+    "40": FlightShape(frames=40, frame_rate_hz=10.0),
+    "80@30Hz": FlightShape(frames=80, frame_rate_hz=30.0),
+}
 
 
 @dataclass(frozen=True)
@@ -90,68 +103,53 @@ class LocatedFlight:
         )
 
 
-def flight_options(seed: int) -> tuple[str, RenderOptions]:
-    """The trajectory and render options of the flight of `seed`."""
-    return _TRAJECTORIES[seed % 2], RenderOptions(standoff_m=_STANDOFFS_M[seed % len(_STANDOFFS_M)])
+def flight_options(seed: int, shape: FlightShape) -> tuple[str, RenderOptions]:
+    """The trajectory and render options of the flight of `seed` flown as `shape`."""
+    options = RenderOptions(standoff_m=_STANDOFFS_M[seed % len(_STANDOFFS_M)], frame_rate_hz=shape.frame_rate_hz)
+    return _TRAJECTORIES[seed % 2], options
 
 
-def located_flight(seed: int, *, frames: int, cache_dir: Path) -> LocatedFlight:
-    """The flight of `seed`, from the cache when it holds it."""
-    trajectory, options = flight_options(seed)
-    detector = registry.get("detector", DETECTOR)
-    params = detector.validate({})
-    version = hashlib.sha256(json.dumps(params.model_dump(), sort_keys=True).encode()).hexdigest()[:10]
+def located_flight(seed: int, *, shape: FlightShape, cache_dir: Path) -> LocatedFlight:
+    """The flight of `seed` flown as `shape` and run through the default pipeline the way `iiw ingest` runs it
+    (its frame policy, filters, detector and locator), from the cache when it holds it."""
+    trajectory, options = flight_options(seed, shape)
+    pipeline = PipelineChoice().resolve()
+    version = hashlib.sha256(json.dumps(_settings(pipeline.provenance()), sort_keys=True).encode()).hexdigest()[:10]
     suffix = options.name_suffix() or "default"
-    path = cache_dir / f"{DETECTOR}-{version}-random-{trajectory}-{seed}-{frames}-{suffix}.pickle"
+    path = cache_dir / f"{version}-random-{trajectory}-{seed}-{shape.frames}-{suffix}.pickle"
     if path.is_file():
         return LocatedFlight.of_cache(pickle.loads(path.read_bytes()))
     flight = generate_flight(
-        trajectory=trajectory, seed=seed, frames=frames, options=options, variation=Variation.draw(seed)
+        trajectory=trajectory, seed=seed, frames=shape.frames, options=options, variation=Variation.draw(seed)
     )
-    localization = LocalizationParams(depth_noise_per_m2=options.depth_noise_per_m2)
-    views, observations, frame_of = [], [], []
-    for frame in flight.frames():
-        views.append(frame_view(frame, camera=flight.camera))
-        for detection in detector.run(frame.colour, params).detections:
-            observation = locate_crack(
-                detection,
-                depth=frame.depth,
-                camera=flight.camera,
-                body_to_world=frame.body_to_world,
-                params=localization,
-                image=frame.colour,
-            )
-            if observation is not None:
-                observations.append(observation)
-                frame_of.append(frame.index)
-    located = LocatedFlight(
+    results, _ = pipeline.run(flight.frames(), camera=flight.camera)
+    located = [(o, r.index) for r in results for o in r.observations if o is not None]
+    flown = LocatedFlight(
         name=flight.name,
         camera=flight.camera,
-        views=views,
-        observations=observations,
-        frames=frame_of,
+        views=[r.view for r in results if r.view is not None],
+        observations=[o for o, _ in located],
+        frames=[index for _, index in located],
         defects=list(flight.ground_truth["defects"]),
     )
     cache_dir.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(pickle.dumps(located.cached()))
-    return located
+    path.write_bytes(pickle.dumps(flown.cached()))
+    return flown
 
 
-def every_nth(flight: LocatedFlight, step: int) -> LocatedFlight:
-    """The flight as if only every `step`-th of its frames (the first, then every step-th after it) had been
-    taken: their views and observations. step 1 gives the flight itself."""
-    if step < 1:
-        raise ValueError(f"step must be at least 1, not {step}")
-    kept = {view.index for view in flight.views[::step]}
-    members = [k for k, frame in enumerate(flight.frames) if frame in kept]
-    return LocatedFlight(
-        name=flight.name if step == 1 else f"{flight.name}-every-{step}",
-        camera=flight.camera,
-        views=[view for view in flight.views if view.index in kept],
-        observations=[flight.observations[k] for k in members],
-        frames=[flight.frames[k] for k in members],
-        defects=flight.defects,
-    )
+def _settings(provenance: Any) -> Any:
+    """The pipeline's provenance without its schemas and reporting threshold: what decides the cached observations
+    (the threshold is chosen from these flights, and a schema carries it as its default)."""
+    if isinstance(provenance, dict):
+        return {k: _settings(v) for k, v in provenance.items() if k not in ("schema", "report_threshold")}
+    if isinstance(provenance, list):
+        return [_settings(v) for v in provenance]
+    return provenance
+
+
+def flights_of(seeds: list[int], *, shapes: list[str], cache_dir: Path) -> list[LocatedFlight]:
+    """Each seed flown as each of the named FLIGHT_SHAPES, seed by seed."""
+    return [located_flight(seed, shape=FLIGHT_SHAPES[name], cache_dir=cache_dir) for seed in seeds for name in shapes]
 
 
 @dataclass(frozen=True)
@@ -206,14 +204,13 @@ def pooled(sets: list[LabelledFindings]) -> LabelledFindings:
 
 
 def add_flight_set_arguments(parser: argparse.ArgumentParser, *, seeds: list[int]) -> None:
-    """The flights a calibration is fitted or checked on: `--seeds`, `--frames`, `--steps`, `--cache`."""
+    """The flights a calibration is fitted or checked on: `--seeds`, `--shapes`, `--cache`."""
     parser.add_argument("--seeds", type=int, nargs="+", default=seeds)
-    parser.add_argument("--frames", type=int, default=40)
     parser.add_argument(
-        "--steps",
-        type=int,
+        "--shapes",
         nargs="+",
-        default=list(FRAME_STEPS),
-        help="each flight also as if every n-th frame alone had been taken (1: all; 2: 20 of 40)",
+        choices=list(FLIGHT_SHAPES),
+        default=list(FLIGHT_SHAPES),
+        help="how each seed is flown: frames, and the frame rate when not 10 Hz (default: all)",
     )
     parser.add_argument("--cache", type=Path, default=Path("/tmp/iiw-calibration-flights"))

@@ -1,13 +1,13 @@
 """Fit the calibration model of finding confidence and write pipelines/evidence/calibration.json.
 
-    nice -n 10 .venv/bin/python training/fit_calibration.py [--seeds 1 ... 12 21 ... 40] [--steps 1 2] [--cache DIR]
+    nice -n 10 .venv/bin/python training/fit_calibration.py [--seeds 1 ... 12 21 ... 40] [--shapes 20 40] [--cache DIR]
 
 Logistic regression (Newton's method, a small L2 penalty, numpy only) of "the finding is real" on each finding's
 evidence features (pipelines.evidence.features), over the findings of the sample flights of the development
-seeds given (training/calibration_data.py: each flight detected and located once, cached; about a minute a
-flight on 2 cores the first time), each flight whole and, with --steps 1 2, also as every second frame of it, so
-that the model knows short flights as well as long ones. Held-out seeds (9001 and up) are refused: no fit may
-look at them.
+seeds given, each flown short, long and dense (training/calibration_data.py: each flight run through the default
+pipeline once, cached; about two minutes a seed on 2 cores the first time), so that the model knows short flights
+as well as long ones. The reporting threshold is chosen on the same findings (choose_threshold) and shipped with
+the weights. Held-out seeds (9001 and up) are refused: no fit may look at them.
 benchmarks/calibration.py checks the model on seeds 13-20, which no fit looks at either.
 """
 
@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,11 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from iiw.pipelines.evidence.calibration import CALIBRATION_FILE, CalibrationModel  # noqa: E402
 from iiw.pipelines.evidence.features import FEATURE_NAMES  # noqa: E402
 from training.calibration_data import (  # noqa: E402
-    DETECTOR,
+    FLIGHT_SHAPES,
     add_flight_set_arguments,
-    every_nth,
+    flights_of,
     labelled_findings,
-    located_flight,
     pooled,
 )
 
@@ -41,6 +41,11 @@ FIT_SEEDS = [*range(1, 13), *range(21, 41)]
 # infinite weight.
 L2_PENALTY = 1.0
 _NEWTON_STEPS = 50
+# The reporting threshold maximises F1 on the fit findings. F2 (recall weighted twice) chose 0.32 there, but on the
+# check seeds 13-20 that bought 3 % more recall for 10 % less precision than 0.5, since the fit's own findings
+# flatter it; on the real TUM office recordings it reported six false findings where 0.5 reported two.
+THRESHOLD_BETA = 1.0
+_CANDIDATE_THRESHOLDS = np.round(np.arange(0.05, 0.951, 0.01), 2)
 
 
 def fit_logistic(x: np.ndarray, y: np.ndarray, *, penalty: float = L2_PENALTY) -> tuple[np.ndarray, float]:
@@ -60,14 +65,32 @@ def fit_logistic(x: np.ndarray, y: np.ndarray, *, penalty: float = L2_PENALTY) -
     return beta[:-1], float(beta[-1])
 
 
+def choose_threshold(probability: np.ndarray, real: np.ndarray, *, beta: float = THRESHOLD_BETA) -> float:
+    """The threshold among 0.05, 0.06 ... 0.95 whose reported findings (probability at or above it) give the
+    highest F-beta against the labels `real` (N,) bool; of equal ones, the highest threshold."""
+    total_real = int(np.count_nonzero(real))
+    best, best_score = 0.5, -1.0
+    for threshold in _CANDIDATE_THRESHOLDS:
+        reported = probability >= threshold
+        hits = int(np.count_nonzero(reported & real))
+        if hits == 0:
+            continue
+        precision, recall = hits / int(np.count_nonzero(reported)), hits / total_real
+        score = (1 + beta**2) * precision * recall / (beta**2 * precision + recall)
+        if score >= best_score:
+            best, best_score = float(threshold), score
+    return best
+
+
 def fit_model(features: np.ndarray, real: np.ndarray, *, fitted_on: str) -> CalibrationModel:
     mean = features.mean(axis=0)
     scale = features.std(axis=0)
     scale = np.where(scale > 1e-9, scale, 1.0)
     weights, bias = fit_logistic((features - mean) / scale, real.astype(np.float64))
-    return CalibrationModel(
+    model = CalibrationModel(
         features=FEATURE_NAMES, mean=mean, scale=scale, weights=weights, bias=bias, fitted_on=fitted_on
     )
+    return replace(model, report_threshold=choose_threshold(model.probability(features), real))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,22 +101,24 @@ def main(argv: list[str] | None = None) -> int:
     held_out = [s for s in args.seeds if s >= FIRST_HELD_OUT_SEED]
     if held_out:
         parser.error(f"seeds {held_out} are held out for the final check; fit on development seeds only")
-    flights = [located_flight(s, frames=args.frames, cache_dir=args.cache) for s in args.seeds]
-    data = pooled([labelled_findings(every_nth(flight, step)) for flight in flights for step in args.steps])
+    flights = flights_of(args.seeds, shapes=args.shapes, cache_dir=args.cache)
+    data = pooled([labelled_findings(flight) for flight in flights])
     seeds = " ".join(map(str, sorted(args.seeds)))
-    steps = [step for step in args.steps if step != 1]
-    thinned = f", and each as every n-th frame of it for n = {' '.join(map(str, steps))}" if steps else ""
+    shapes = ", ".join(
+        f"{FLIGHT_SHAPES[n].frames} frames at {FLIGHT_SHAPES[n].frame_rate_hz:g} Hz" for n in args.shapes
+    )
     model = fit_model(
         data.features,
         data.real,
-        fitted_on=f"{len(data.real)} findings ({int(data.real.sum())} real) of the {DETECTOR} detector on "
-        f"{len(args.seeds)} sample flights of seeds {seeds}, {args.frames} frames each{thinned}",
+        fitted_on=f"{len(data.real)} findings ({int(data.real.sum())} real) of the default pipeline on "
+        f"{len(flights)} sample flights: seeds {seeds}, each flown as {shapes}",
     )
     args.output.write_text(json.dumps(model.to_json(), indent=2) + "\n", encoding="utf-8")
     print(model.fitted_on)
     for name, weight in zip(FEATURE_NAMES, model.weights, strict=True):
         print(f"  {name:24s} {weight:+.3f}")
     print(f"  {'bias':24s} {model.bias:+.3f}")
+    print(f"reporting threshold (F{THRESHOLD_BETA:g} on the fit findings): {model.report_threshold:.2f}")
     return 0
 
 

@@ -21,7 +21,9 @@ class CalibrationModel:
     """p = 1 / (1 + exp(-(bias + weights . (features - mean) / scale))).
 
     features: the names of the features in order (FEATURE_NAMES). mean, scale, weights: (F,) float64.
-    fitted_on: what it was fitted on.
+    fitted_on: what it was fitted on. report_threshold: the reporting threshold the fit chose on the same findings
+    (training/fit_calibration.py: the one that best serves an inspector, recall weighted above precision);
+    LocalizationParams.report_threshold defaults to it.
     """
 
     features: tuple[str, ...]
@@ -30,6 +32,7 @@ class CalibrationModel:
     weights: np.ndarray
     bias: float
     fitted_on: str = ""
+    report_threshold: float = 0.5
 
     def probability(self, features: np.ndarray) -> np.ndarray:
         """(N, F) or (F,) features -> (N,) or () probabilities in (0, 1)."""
@@ -44,6 +47,7 @@ class CalibrationModel:
             "weights": [float(v) for v in self.weights],
             "bias": float(self.bias),
             "fitted_on": self.fitted_on,
+            "report_threshold": float(self.report_threshold),
         }
 
     @classmethod
@@ -60,6 +64,7 @@ class CalibrationModel:
             weights=np.asarray(record["weights"], dtype=np.float64),
             bias=float(record["bias"]),
             fitted_on=str(record.get("fitted_on", "")),
+            report_threshold=float(record.get("report_threshold", 0.5)),
         )
 
 

@@ -156,8 +156,10 @@ class LocalizationParams(BaseModel):
         help="The finest crack, in pixels across, the detector finds: a frame where a finding's measured width "
         "spans fewer pixels (seen from further away) could not have seen it. 0 turns the test off",
     )
+    # The default is the threshold the shipped calibration's fit chose (pipelines/evidence/calibration.json,
+    # training/fit_calibration.py; a test keeps the two equal).
     report_threshold: float = slider(
-        0.5,
+        0.49,
         ge=0.0,
         le=1.0,
         step=0.01,

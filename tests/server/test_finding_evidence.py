@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 
+from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
 from iiw.server.cli import main as iiw
 from iiw.server.config import Settings, get_settings
 from iiw.server.db import make_engine, session_factory, transaction, upgrade
@@ -109,9 +110,10 @@ def test_weak_findings_are_listed_on_request_and_a_reviewed_one_keeps_its_review
     settings, flight_id = evidenced
     ids = [f["id"] for f in _every(inspector, flight_id, sort="id")]
     assert len(ids) >= 3
-    # The default threshold is 0.5: one finding just below it, one at it, the rest well above.
+    # One finding just below the default threshold, one at it, the rest well above.
+    threshold = DEFAULT_LOCALIZATION.report_threshold
     weak, at, strong = ids[0], ids[1], ids[2:]
-    _set_confidences(settings, {weak: 0.49, at: 0.5, **dict.fromkeys(strong, 0.9)})
+    _set_confidences(settings, {weak: threshold - 0.01, at: threshold, **dict.fromkeys(strong, 0.9)})
 
     shown = inspector.get(f"/api/flights/{flight_id}/findings", params={"sort": "id"}).json()
     assert [f["id"] for f in shown] == ids[1:]
@@ -120,7 +122,7 @@ def test_weak_findings_are_listed_on_request_and_a_reviewed_one_keeps_its_review
     assert [(f["id"], f["weak_evidence"]) for f in every] == [(weak, True)] + [(i, False) for i in ids[1:]]
 
     exported = inspector.get(f"/api/flights/{flight_id}/findings.json").json()["findings"]
-    assert [f["id"] for f in exported] == sorted(ids[1:], key=lambda i: (-0.9 if i != at else -0.5, i))
+    assert [f["id"] for f in exported] == sorted(ids[1:], key=lambda i: (-0.9 if i != at else -threshold, i))
     rows = list(csv.DictReader(io.StringIO(inspector.get(f"/api/flights/{flight_id}/findings.csv?all=true").text)))
     assert {int(r["id"]): r["weak_evidence"] for r in rows} == {i: str(i == weak) for i in ids}
     assert all(int(r["frames_detected"]) >= 1 for r in rows)
