@@ -168,6 +168,11 @@ class FlightPipeline:
 
     def run(self, frames: Iterable[Frame], *, camera: CameraModel) -> tuple[list[FrameResult], FlightFindings]:
         """A whole flight: the result of each frame the frame policy picks, in order, and their fusion."""
+        results = self.picked_results(frames, camera=camera)
+        return results, self.fuse(results)
+
+    def picked_results(self, frames: Iterable[Frame], *, camera: CameraModel) -> list[FrameResult]:
+        """The result of each frame of a flight that the frame policy picks, in order, processed one by one."""
 
         def process(frame: Frame) -> Future[FrameResult]:
             done: Future[FrameResult] = Future()
@@ -175,8 +180,7 @@ class FlightPipeline:
             return done
 
         picked = self.select(((frame, frame) for frame in frames), camera=camera, submit=process, result_of=_itself)
-        results = [result for _, _, result in picked if result is not None]
-        return results, self.fuse(results)
+        return [result for _, _, result in picked if result is not None]
 
     def select(
         self,

@@ -122,7 +122,8 @@ def located_flight(seed: int, *, shape: FlightShape, cache_dir: Path) -> Located
     flight = generate_flight(
         trajectory=trajectory, seed=seed, frames=shape.frames, options=options, variation=Variation.draw(seed)
     )
-    results, _ = pipeline.run(flight.frames(), camera=flight.camera)
+    # Fused later, from the cache (labelled_findings), so that a refit needs no frame processed again.
+    results = pipeline.picked_results(flight.frames(), camera=flight.camera)
     located = [(o, r.index) for r in results for o in r.observations if o is not None]
     flown = LocatedFlight(
         name=flight.name,

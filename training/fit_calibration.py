@@ -42,8 +42,8 @@ FIT_SEEDS = [*range(1, 13), *range(21, 41)]
 L2_PENALTY = 1.0
 _NEWTON_STEPS = 50
 # The reporting threshold maximises F1 on the fit findings. F2 (recall weighted twice) chose 0.32 there, but on the
-# check seeds 13-20 that bought 3 % more recall for 10 % less precision than 0.5, since the fit's own findings
-# flatter it; on the real TUM office recordings it reported six false findings where 0.5 reported two.
+# check seeds 13-20 (benchmarks/calibration.py) 0.3 bought 3 % more recall for 11 % less precision than 0.5, since
+# the fit's own findings flatter it, and it let more false findings through on the real TUM office recordings.
 THRESHOLD_BETA = 1.0
 _CANDIDATE_THRESHOLDS = np.round(np.arange(0.05, 0.951, 0.01), 2)
 

@@ -35,15 +35,7 @@ def test_every_layout_is_read_back_as_its_own_format(tmp_path):
     assert set(LAYOUTS) == set(FORMAT_OF_LAYOUT)
     flight = generate_flight(trajectory="line", seed=0, frames=2, options=RenderOptions(stereo_baseline_m=0.1))
     for layout, expected in FORMAT_OF_LAYOUT.items():
-        out = write_recording(
-            tmp_path / f"{layout}{SUFFIX.get(layout, '')}",
-            layout=layout,
-            name=flight.name,
-            structure=flight.structure,
-            camera=flight.camera,
-            frames=flight.frames(),
-            ground_truth=flight.ground_truth,
-        )
+        out = flight.write(tmp_path / f"{layout}{SUFFIX.get(layout, '')}", layout=layout)
         assert detect_format(out) == expected, layout
         recording = open_recording(out)
         assert recording.format == expected and recording.frame_count == 2, layout

@@ -13,7 +13,6 @@ from sqlalchemy import select
 
 from iiw.pipelines.flight import PipelineChoice
 from iiw.pipelines.recordings import open_recording
-from iiw.pipelines.recordings.writers import write_native
 from iiw.pipelines.sample import generate_flight
 from iiw.server.db import make_engine, session_factory
 from iiw.server.findings.service import export_json
@@ -35,14 +34,7 @@ EVERY_FRAME = {"mode": "every_frame"}
 @pytest.fixture(scope="module")
 def short_flight(tmp_path_factory):
     flight = generate_flight(trajectory="line", seed=5, frames=4)
-    return write_native(
-        tmp_path_factory.mktemp("live") / "flight",
-        name=flight.name,
-        structure=flight.structure,
-        camera=flight.camera,
-        frames=flight.frames(),
-        ground_truth=flight.ground_truth,
-    )
+    return flight.write(tmp_path_factory.mktemp("live") / "flight")
 
 
 def _factory(settings):

@@ -14,7 +14,6 @@ import pytest
 from iiw.pipelines.flight import PipelineChoice
 from iiw.pipelines.frames import Frame
 from iiw.pipelines.recordings import open_recording
-from iiw.pipelines.recordings.writers import write_native
 from iiw.pipelines.sample import generate_flight
 from iiw.pipelines.sample.options import RenderOptions
 from iiw.server.db import make_engine, session_factory
@@ -126,14 +125,7 @@ def _ingest_decisions(frames: list[Frame], camera, frame_policy: dict) -> list[b
 def fast_flight(tmp_path_factory):
     """24 frames at 30 Hz along the line (a quick flight: the policy picks runs of frames, then skips)."""
     flight = generate_flight(trajectory="line", seed=5, frames=24, options=RenderOptions(frame_rate_hz=30.0))
-    return write_native(
-        tmp_path_factory.mktemp("live-policy") / "flight",
-        name=flight.name,
-        structure=flight.structure,
-        camera=flight.camera,
-        frames=flight.frames(),
-        ground_truth=flight.ground_truth,
-    )
+    return flight.write(tmp_path_factory.mktemp("live-policy") / "flight")
 
 
 def test_a_live_flight_decides_and_finds_what_its_ingest_does(fast_flight, migrated_settings, tmp_path):

@@ -10,7 +10,6 @@ from sqlalchemy import select
 from iiw.pipelines.fusion.lines import median_distance_to_line
 from iiw.pipelines.geometry.evaluation import score_localization, visible_defects
 from iiw.pipelines.recordings import open_recording
-from iiw.pipelines.recordings.writers import write_native
 from iiw.pipelines.sample import generate_flight
 from iiw.pipelines.sample.options import RenderOptions
 from iiw.server.db import make_engine, session_factory
@@ -37,14 +36,7 @@ def test_a_stereo_only_recording_ingests_with_findings_on_the_cracks(migrated_se
     flight = generate_flight(
         trajectory="line", seed=7, frames=6, options=RenderOptions(stereo_baseline_m=0.095, depth=False)
     )
-    folder = write_native(
-        tmp_path / "stereo",
-        name=flight.name,
-        structure=flight.structure,
-        camera=flight.camera,
-        frames=flight.frames(),
-        ground_truth=flight.ground_truth,
-    )
+    folder = flight.write(tmp_path / "stereo")
     recording = open_recording(folder)
     assert recording.camera.right.baseline_m == pytest.approx(0.095)
     assert all(f.depth is None and f.right is not None for f in recording.frames())
@@ -89,14 +81,7 @@ def test_a_stereo_only_recording_ingests_with_findings_on_the_cracks(migrated_se
 @pytest.mark.slow
 def test_zigzag_flight_has_no_duplicate_findings(migrated_settings, tmp_path):
     flight = generate_flight(trajectory="zigzag", seed=101, frames=16)
-    folder = write_native(
-        tmp_path / "zigzag",
-        name=flight.name,
-        structure=flight.structure,
-        camera=flight.camera,
-        frames=flight.frames(),
-        ground_truth=flight.ground_truth,
-    )
+    folder = flight.write(tmp_path / "zigzag")
     recording = open_recording(folder)
     factory, flight_id = _ingest(migrated_settings, recording)
     with factory() as session:
@@ -125,14 +110,7 @@ def test_scene_draws_crack_lines_and_a_loaded_structure_model(migrated_settings,
     from iiw.server.scene.servers import SceneServers
 
     flight = generate_flight(trajectory="line", seed=7, frames=4)
-    folder = write_native(
-        tmp_path / "line",
-        name=flight.name,
-        structure=flight.structure,
-        camera=flight.camera,
-        frames=flight.frames(),
-        ground_truth=flight.ground_truth,
-    )
+    folder = flight.write(tmp_path / "line")
     trimesh.creation.box(extents=(0.01, 3.0, 1.3)).export(tmp_path / "panel.stl")
     placed = np.eye(4)
     placed[:3, 3] = [1.005, 0.0, 1.0]  # the panel's skin, 10 mm thick, behind the painted face at x = 1 m

@@ -8,7 +8,7 @@ import pytest
 from sqlalchemy import func, select
 
 from iiw.pipelines.recordings import open_recording, write_recording
-from iiw.pipelines.recordings.writers import write_native, write_tum
+from iiw.pipelines.recordings.writers import write_tum
 from iiw.pipelines.sample import generate_flight
 from iiw.pipelines.sample.options import RenderOptions
 from iiw.server import cli
@@ -41,14 +41,7 @@ def recordings(tmp_path_factory):
     flight = generate_flight(trajectory="line", seed=3, frames=FRAMES, options=RenderOptions(stereo_baseline_m=0.1))
     root = tmp_path_factory.mktemp("formats")
     paths = {
-        "native": write_native(
-            root / NAMES["native"],
-            name=flight.name,
-            structure=flight.structure,
-            camera=flight.camera,
-            frames=flight.frames(),
-            ground_truth=flight.ground_truth,
-        ),
+        "native": flight.write(root / NAMES["native"]),
         "tum": write_tum(root / NAMES["tum"], camera=flight.camera, frames=flight.frames(), ground_truth=None),
     }
     for layout in [*FORMATS[1:], "video", "stereo"]:
