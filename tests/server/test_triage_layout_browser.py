@@ -151,11 +151,13 @@ def test_frame_boxes_are_coloured_by_status_and_the_frame_zooms_and_pans(console
         )
         detections = http.get(f"/api/flights/{flight_id}/frames/{best}/detections").json()
         statuses = {f["id"]: f["status"] for f in http.get(f"/api/flights/{flight_id}/findings?all=true").json()}
-        drawn = page.eval_on_selector_all(
-            "#frame-boxes rect",
-            "rs => rs.map(r => [r.dataset.findingId ? Number(r.dataset.findingId) : null,"
+        # Queried and read in one script: the boxes are redrawn whenever a finding's status arrives, and a box
+        # read after a redraw has left the document has no computed style.
+        drawn = page.evaluate(
+            "() => [...document.querySelectorAll('#frame-boxes rect')].map(r =>"
+            " [r.dataset.findingId ? Number(r.dataset.findingId) : null,"
             " getComputedStyle(r).stroke, r.classList.contains('selected'),"
-            " [r.x.baseVal.value, r.y.baseVal.value, r.width.baseVal.value, r.height.baseVal.value]])",
+            " [r.x.baseVal.value, r.y.baseVal.value, r.width.baseVal.value, r.height.baseVal.value]])"
         )
         assert len(drawn) == len(detections)
         expected = sorted(
