@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/detector_photos.py [--shared-data DIR]   (default: IIW_SHARED_DATA_DIR or ../shared/data)
 
 Two settings: the defaults (tuned for riveted aircraft panels, which reject long straight dark lines as seams)
-and the same with the seam limits lifted, since road and concrete cracks often cross the whole photo.
+and the photo settings (baseline.PHOTO_PARAMS: the seam limits lifted, since road and concrete cracks often cross
+the whole photo).
 """
 
 from __future__ import annotations
@@ -18,12 +19,12 @@ import numpy as np
 from machine import machine_description
 
 from iiw.pipelines import registry
+from iiw.pipelines.detect.baseline import PHOTO_PARAMS
 from iiw.pipelines.detect.evaluation import PixelScore
 from iiw.pipelines.recordings.images import load_still
 from iiw.server.config import Settings
 
 SETS = {"cfd_crackforest": "*.jpg", "deepcrack_samples": "*.png", "uav75": "*.jpg"}
-SEAM_LIMITS_LIFTED = {"max_span_fraction": 1.0, "max_length_px": 5000.0, "straight_line_px": 5000.0}
 
 
 def score_set(folder: Path, pattern: str, params: dict) -> PixelScore:
@@ -51,7 +52,7 @@ def main() -> None:
             print(f"{name}: absent, skipped")
             continue
         images = len(list((folder / "images").glob(pattern)))
-        for setting, params in (("defaults", {}), ("seam limits lifted", SEAM_LIMITS_LIFTED)):
+        for setting, params in (("defaults", {}), ("seam limits lifted", PHOTO_PARAMS)):
             score = score_set(folder, pattern, params)
             rows.append(
                 {

@@ -27,6 +27,7 @@ from machine import machine_description
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from iiw.pipelines import registry  # noqa: E402
+from iiw.pipelines.detect.baseline import PHOTO_PARAMS  # noqa: E402
 from iiw.pipelines.detect.evaluation import PixelScore, within  # noqa: E402
 from iiw.pipelines.detect.iiw.detector import IIWParams, find_image_rivets  # noqa: E402
 from iiw.server.config import Settings  # noqa: E402
@@ -34,7 +35,7 @@ from training.iiw_sets import REAL_SETS, flight_frames, half_of, polyline_mask, 
 
 BASELINE_SETTINGS = {
     "defaults": {},
-    "seam limits lifted": {"max_span_fraction": 1.0, "max_length_px": 5000.0, "straight_line_px": 5000.0},
+    "seam limits lifted": PHOTO_PARAMS,
 }
 # Seeds the classifier never saw (it trained on flights 100-101 and sweeps 100-103).
 FLIGHT_SEEDS = (0,)

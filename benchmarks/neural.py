@@ -29,6 +29,7 @@ from machine import machine_description
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from iiw.pipelines import registry  # noqa: E402
+from iiw.pipelines.detect.baseline import PHOTO_PARAMS  # noqa: E402
 from iiw.pipelines.detect.box_evaluation import BoxScorer  # noqa: E402
 from iiw.pipelines.detect.crackseg import SHIPPED_MODEL as SHIPPED_CRACK_MODEL  # noqa: E402
 from iiw.pipelines.detect.crackseg import crack_probability  # noqa: E402
@@ -47,8 +48,6 @@ from training.skin_data import CLASS_NAMES, image_paths, read_labels  # noqa: E4
 
 MASK_DETECTORS = ("crackseg", "baseline", "iiw")
 DEFECT_MODELS = {"with SE": "skin_defects_se.onnx", "without SE": "skin_defects_plain.onnx"}
-# The classical detectors' settings for road and concrete photos, where cracks may cross the whole image.
-SEAM_LIMITS_LIFTED = {"max_span_fraction": 1.0, "max_length_px": 5000.0, "straight_line_px": 5000.0}
 
 
 def speed(valid: Path, runs: int) -> list[dict]:
@@ -161,7 +160,7 @@ def masks(shared_data: Path, crack_models: list[str], kinds: list[str]) -> list[
         if entry.name == "iiw":
             detectors.append(("iiw", {"scope": "image"}, "iiw (scope image)"))
         if entry.name == "baseline":
-            detectors.append(("baseline", SEAM_LIMITS_LIFTED, "baseline (seam limits lifted)"))
+            detectors.append(("baseline", PHOTO_PARAMS, "baseline (seam limits lifted)"))
     detectors = [detector for detector in detectors if detector[0] in kinds]
     rows = []
     for set_name, split in crack_sets(shared_data).items():

@@ -51,6 +51,11 @@ _CONTINUATION_GAP_PX = 3.0
 _MIN_CONTINUATION_INSIDE = 0.5
 
 
+# The baseline on road and concrete photographs (the defaults are for flights over riveted panels): their cracks
+# may cross the whole photo, so the seam limits are lifted.
+PHOTO_PARAMS = {"max_span_fraction": 1.0, "max_length_px": 5000.0, "straight_line_px": 5000.0}
+
+
 class BaselineParams(BaseModel):
     """Parameters of the baseline crack detector."""
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from iiw.pipelines import registry
-from iiw.pipelines.detect.baseline import BaselineParams, detect_baseline
+from iiw.pipelines.detect.baseline import PHOTO_PARAMS, BaselineParams, detect_baseline
 from iiw.pipelines.detect.evaluation import PixelScore, within
 from iiw.pipelines.errors import ParameterError
 from tests.conftest import shared_data
@@ -313,7 +313,7 @@ def test_real_road_cracks_crackforest_pixel_precision_and_recall():
     0.79 and 0.72 (all 59 images: 0.85 and 0.71; with the aircraft-panel defaults 0.79 and 0.48).
     """
     crackforest = shared_data("cfd_crackforest")
-    params = BaselineParams(max_span_fraction=1.0, max_length_px=5000.0, straight_line_px=5000.0)
+    params = BaselineParams(**PHOTO_PARAMS)
     score = PixelScore()
     for path in sorted((crackforest / "images").glob("*.jpg"))[:20]:
         image = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
