@@ -151,6 +151,15 @@ def test_frame_boxes_are_coloured_by_status_and_the_frame_zooms_and_pans(console
         )
         detections = http.get(f"/api/flights/{flight_id}/frames/{best}/detections").json()
         statuses = {f["id"]: f["status"] for f in http.get(f"/api/flights/{flight_id}/findings?all=true").json()}
+        # A box is drawn in the "new" colour until its finding's status has been fetched (one request a finding),
+        # so the read waits for every box's status, not only the selected one's.
+        page.wait_for_function(
+            "([count, statuses]) => { const rs = [...document.querySelectorAll('#frame-boxes rect')];"
+            " return rs.length === count && rs.every(r => !r.dataset.findingId ||"
+            " r.dataset.status === statuses[r.dataset.findingId]); }",
+            arg=[len(detections), {str(k): v for k, v in statuses.items()}],
+            **PATIENT,
+        )
         # Queried and read in one script: the boxes are redrawn whenever a finding's status arrives, and a box
         # read after a redraw has left the document has no computed style.
         drawn = page.evaluate(
