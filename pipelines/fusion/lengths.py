@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from iiw.pipelines.fusion.robust import median
 from iiw.pipelines.geometry.backproject import Observation
 
 # A length counts as consistent with the others within this many robust standard deviations of their median,
@@ -38,16 +39,17 @@ def consistent_length(lengths: Sequence[float | None]) -> FusedLength | None:
     known = np.array([v for v in lengths if v is not None], dtype=np.float64)
     if not known.size:
         return None
-    median = float(np.median(known))
-    sigma = _spread(known, median)
-    consistent = known[np.abs(known - median) <= _LENGTH_CONSISTENCY_SIGMAS * sigma]
-    length = float(np.median(consistent))
+    middle = float(median(known))
+    sigma = _spread(known, middle)
+    consistent = known[np.abs(known - middle) <= _LENGTH_CONSISTENCY_SIGMAS * sigma]
+    length = float(median(consistent))
     return FusedLength(length, _spread(consistent, length) if len(consistent) > 1 else None)
 
 
-def _spread(lengths: np.ndarray, median: float) -> float:
-    """Robust standard deviation of lengths (metres) about their median, floored at _LENGTH_SPREAD_FLOOR of it."""
-    return max(1.4826 * float(np.median(np.abs(lengths - median))), _LENGTH_SPREAD_FLOOR * median)
+def _spread(lengths: np.ndarray, middle: float) -> float:
+    """Robust standard deviation of lengths (metres) about their median `middle`, floored at _LENGTH_SPREAD_FLOOR
+    of it."""
+    return max(1.4826 * float(median(np.abs(lengths - middle))), _LENGTH_SPREAD_FLOOR * middle)
 
 
 # A crack's length is taken from the views that found its rivet once at least this many did, and at least

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from iiw.pipelines.fusion.robust import median
+
 
 def shape_distance(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None = None) -> float:
     """How far apart two crack lines (N, 3) and (M, 3) run, metres: the median distance from the points of
@@ -13,31 +15,60 @@ def shape_distance(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None = No
     view: (3,) viewing direction; distances along it are left out, since depth error moves a whole line along
     the ray while two different cracks lie apart across it.
     """
-    if view is not None:
-        unit = np.asarray(view, dtype=np.float64) / np.linalg.norm(view)
-        across = np.eye(3) - np.outer(unit, unit)
-        a, b = a @ across, b @ across
+    a, b = _across(a, b, view)
     return min(median_distance_to_line(a, b), median_distance_to_line(b, a))
+
+
+def lines_apart(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None, distance: float) -> bool:
+    """Whether shape_distance(a, b, view=view) is at least `distance` metres. Decided at once when the lines'
+    bounding boxes (across the view) are that far apart, since no point of one is then nearer the other: fusion
+    asks this of every pair of findings near each other, and most such pairs are two cracks side by side."""
+    a, b = _across(a, b, view)
+    gap = np.maximum(b.min(axis=0) - a.max(axis=0), a.min(axis=0) - b.max(axis=0))
+    if float(np.sqrt((np.maximum(gap, 0.0) ** 2).sum())) >= distance:
+        return True
+    return min(median_distance_to_line(a, b), median_distance_to_line(b, a)) >= distance
+
+
+def _across(a: np.ndarray, b: np.ndarray, view: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Both lines with their offsets along `view` removed (unchanged without one)."""
+    if view is None:
+        return a, b
+    unit = np.asarray(view, dtype=np.float64) / np.linalg.norm(view)
+    across = np.eye(3) - np.outer(unit, unit)
+    return a @ across, b @ across
 
 
 def median_distance_to_line(points: np.ndarray, line: np.ndarray) -> float:
     """Median over (N, 3) points of the distance to the nearest segment of an (M, 3) polyline."""
-    return float(np.median(nearest_on_line(points, line)[0]))
+    return float(median(np.sqrt(_squared_gaps(points, line)[1].min(axis=1))))
 
 
 def nearest_on_line(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For (N, 3) points, the distance to the nearest point of an (M, 3) polyline and that point's arc length
     along it: two (N,) arrays."""
+    t, squared = _squared_gaps(points, line)
     if len(line) == 1:
-        return np.linalg.norm(points - line[0], axis=1), np.zeros(len(points))
+        return np.sqrt(squared[:, 0]), np.zeros(len(points))
+    along = np.diff(line, axis=0)
+    segment = np.argmin(squared, axis=1)
+    rows = np.arange(len(points))
+    lengths = np.sqrt((along * along).sum(axis=1))
+    offsets = np.concatenate([[0.0], np.cumsum(lengths)])
+    return np.sqrt(squared[rows, segment]), offsets[segment] + t[rows, segment] * lengths[segment]
+
+
+def _squared_gaps(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For (N, 3) points and each segment of an (M, 3) polyline (its one point when M is 1): where along the
+    segment (0..1) its nearest point lies, and the squared distance to it; two (N, max(M - 1, 1)) arrays."""
+    if len(line) == 1:
+        gaps = points - line[0]
+        return np.zeros((len(points), 1)), (gaps * gaps).sum(axis=1)[:, None]
     start, along = line[:-1], np.diff(line, axis=0)
     t = np.clip(
         np.einsum("nmk,mk->nm", points[:, None] - start[None], along) / np.maximum((along**2).sum(axis=1), 1e-18),
         0.0,
         1.0,
     )
-    gaps = np.linalg.norm(points[:, None] - (start[None] + t[..., None] * along[None]), axis=2)
-    segment = np.argmin(gaps, axis=1)
-    rows = np.arange(len(points))
-    offsets = np.concatenate([[0.0], np.cumsum(np.linalg.norm(along, axis=1))])
-    return gaps[rows, segment], offsets[segment] + t[rows, segment] * np.linalg.norm(along[segment], axis=1)
+    gaps = points[:, None] - (start[None] + t[..., None] * along[None])
+    return t, (gaps * gaps).sum(axis=2)

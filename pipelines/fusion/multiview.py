@@ -13,8 +13,8 @@ import numpy as np
 
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.fusion.lengths import consistent_length, measured_from_rivets
-from iiw.pipelines.fusion.lines import nearest_on_line, shape_distance
-from iiw.pipelines.fusion.robust import robust_mean
+from iiw.pipelines.fusion.lines import lines_apart, nearest_on_line
+from iiw.pipelines.fusion.robust import median, robust_mean
 from iiw.pipelines.geometry.backproject import Observation
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
 from iiw.pipelines.geometry.sizing import polyline_length
@@ -58,7 +58,7 @@ def fuse_members(members: list[int], observations: Sequence[Observation]) -> Fus
 
     def median_of(values):
         known = [v for v in values if v is not None]
-        return float(np.median(known)) if known else None
+        return float(median(np.array(known))) if known else None
 
     fused_length = consistent_length([o.length_m for o in measured_from_rivets(whole)])
     length = None if fused_length is None else fused_length.length_m
@@ -95,7 +95,7 @@ def compatible(a: FusedCrack, b: FusedCrack, *, observations, frames, gate_m, sh
     if np.linalg.norm(offset - along * view) >= gate_m or abs(along) >= max(depth_gate_m, gate_m):
         return False
     if a.polyline is not None and b.polyline is not None:
-        if shape_distance(a.polyline, b.polyline, view=view) >= shape_gate_m:
+        if lines_apart(a.polyline, b.polyline, view=view, distance=shape_gate_m):
             return False
     if frames is not None:
         for frame in {frames[m] for m in a.members} & {frames[m] for m in b.members}:
@@ -135,7 +135,7 @@ def _stretches_of_one_line(
         spans.append([])
         for piece in pieces:
             distances, positions = nearest_on_line(piece @ across, line)
-            if np.median(distances) >= shape_gate_m:
+            if median(distances) >= shape_gate_m:
                 return False
             spans[-1].append((positions.min(), positions.max()))
     for low_a, high_a in spans[0]:

@@ -16,6 +16,14 @@ _FUSION_ITERATIONS = 10
 _CONVERGED_M = 1e-9
 
 
+def median(values: np.ndarray) -> np.ndarray:
+    """np.median(values, axis=0), the same value, without np.median's general machinery: fusion takes medians of
+    a few values many thousand times a flight. values: (N, ...), N at least 1, no NaN."""
+    ordered = np.sort(np.asarray(values), axis=0)
+    middle = len(ordered) // 2
+    return ordered[middle] if len(ordered) % 2 else (ordered[middle - 1] + ordered[middle]) / 2.0
+
+
 def robust_mean(positions: np.ndarray, covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Robust information-form mean of (N, 3) positions with (N, 3, 3) covariances.
 
@@ -31,12 +39,12 @@ def robust_mean(positions: np.ndarray, covariances: np.ndarray) -> tuple[np.ndar
         return positions[0].copy(), np.array(covariances[0], dtype=np.float64)
     information = np.linalg.inv(np.asarray(covariances, dtype=np.float64))
     weights = np.ones(len(positions))
-    mean = np.median(positions, axis=0)
+    mean = median(positions)
     for _ in range(_FUSION_ITERATIONS):
         previous = mean
         offsets = positions - mean
         mahalanobis = np.sqrt(np.einsum("ni,nij,nj->n", offsets, information, offsets))
-        spread = max(1.0, float(np.median(mahalanobis)) / _CHI3_MEDIAN)
+        spread = max(1.0, float(median(mahalanobis)) / _CHI3_MEDIAN)
         u = np.clip((mahalanobis / spread - _FULL_WEIGHT_SIGMAS) / (_ZERO_WEIGHT_SIGMAS - _FULL_WEIGHT_SIGMAS), 0, 1)
         weights = (1.0 - u * u) ** 2
         if not weights.any():

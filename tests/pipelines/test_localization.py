@@ -12,9 +12,9 @@ import pytest
 from iiw.pipelines.detect.types import Detection
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.frames import CameraModel
-from iiw.pipelines.fusion.lines import shape_distance
+from iiw.pipelines.fusion.lines import lines_apart, shape_distance
 from iiw.pipelines.fusion.multiview import fuse_cracks
-from iiw.pipelines.fusion.robust import robust_mean
+from iiw.pipelines.fusion.robust import median, robust_mean
 from iiw.pipelines.geometry.backproject import Observation, locate_crack, pixel_rays, pixel_to_camera
 from iiw.pipelines.geometry.params import LocalizationParams
 from iiw.pipelines.geometry.poses import (
@@ -318,6 +318,26 @@ def test_shape_distance_ignores_depth_along_the_view_and_partial_lines():
     assert shape_distance(line, line + [0, 0.03, 0]) == pytest.approx(0.03)
     assert shape_distance(line, line + [0, 0, 0.04], view=np.array([0, 0, 1.0])) == pytest.approx(0.0)
     assert shape_distance(line[:2], line) == pytest.approx(0.0)  # cut off at the border: part of the whole
+
+
+def test_lines_apart_decides_as_shape_distance_does():
+    # Random crack lines near one another, some far enough apart that their boxes decide, some crossing: the
+    # shortcut must agree with the full median distances every time, and with numpy's own median.
+    rng = np.random.default_rng(7)
+    boxed = 0
+    for _ in range(300):
+        a = np.cumsum(rng.normal(0, 0.01, (int(rng.integers(1, 9)), 3)), axis=0)
+        b = np.cumsum(rng.normal(0, 0.01, (int(rng.integers(1, 9)), 3)), axis=0) + rng.normal(0, 0.03, 3)
+        view = rng.normal(size=3)
+        distance = float(rng.uniform(0.002, 0.03))
+        assert lines_apart(a, b, view=view, distance=distance) == (shape_distance(a, b, view=view) >= distance)
+        across = np.eye(3) - np.outer(view, view) / (view @ view)
+        gap = np.maximum((b @ across).min(0) - (a @ across).max(0), (a @ across).min(0) - (b @ across).max(0))
+        boxed += np.linalg.norm(np.maximum(gap, 0)) >= distance
+    assert 30 < boxed < 270, "both ways of deciding were tried"
+    for shape in [(1,), (2,), (7,), (8, 3), (5, 3)]:
+        values = rng.normal(size=shape)
+        assert np.array_equal(median(values), np.median(values, axis=0))
 
 
 def test_fusion_merges_one_crack_and_keeps_a_parallel_neighbour_apart():
