@@ -52,10 +52,10 @@ class RivetEnd:
     contrast: float
 
 
-def rim_contrast(grey: np.ndarray, centres: np.ndarray, *, rim_px: float) -> np.ndarray:
+def rim_contrast(grey: np.ndarray, centres: np.ndarray, *, rim_px: float, brightness: float) -> np.ndarray:
     """(K,) how much brighter the head is than its rim, for candidate centres (K, 2) x, y in `grey` ((H, W)
     float32): the mean on a circle of _HEAD_FRACTION x rim_px minus the (_BRIGHT_RIM_SAMPLES + 1)-th brightest
-    of _RIM_SAMPLES samples on the circle of rim_px, over the window's median brightness. A rivet's dark rim
+    of _RIM_SAMPLES samples on the circle of rim_px, over `brightness` (window_brightness(grey)). A rivet's dark rim
     goes all the way round, so even its brighter samples are darker than the head; beside a crack, the far
     side of the circle lies on paint and the contrast is about zero."""
     angles = np.arange(_RIM_SAMPLES) * 2 * np.pi / _RIM_SAMPLES
@@ -68,15 +68,25 @@ def rim_contrast(grey: np.ndarray, centres: np.ndarray, *, rim_px: float) -> np.
 
     head = sampled(_HEAD_FRACTION * rim_px, circle[::3]).mean(axis=1)
     rim = np.sort(sampled(rim_px, circle), axis=1)[:, -(_BRIGHT_RIM_SAMPLES + 1)]
-    return (head - rim) / max(float(np.median(grey)), 1.0)
+    return (head - rim) / brightness
 
 
-def rivet_at_end(grey: np.ndarray, end_px: np.ndarray, *, radius_px: float, min_contrast: float) -> RivetEnd | None:
+def window_brightness(grey: np.ndarray) -> float:
+    """The median brightness of a window (at least 1), that rim contrasts are fractions of."""
+    return max(float(np.median(grey)), 1.0)
+
+
+def rivet_at_end(
+    grey: np.ndarray, end_px: np.ndarray, *, radius_px: float, min_contrast: float, brightness: float | None = None
+) -> RivetEnd | None:
     """The rivet head whose rim best surrounds a point near `end_px` (x, y) in `grey` ((H, W) float32), or
-    None when no candidate reaches min_contrast (rim_contrast). radius_px: the rivet's radius there."""
+    None when no candidate reaches min_contrast (rim_contrast). radius_px: the rivet's radius there.
+    brightness: window_brightness(grey), when the caller has it already."""
     best = None
     if radius_px <= 0:
         return None
+    if brightness is None:
+        brightness = window_brightness(grey)
     for factor in _RIM_FACTORS:
         rim_px = factor * radius_px
         reach = rim_px + _CENTRE_MARGIN_PX
@@ -84,7 +94,7 @@ def rivet_at_end(grey: np.ndarray, end_px: np.ndarray, *, radius_px: float, min_
         dx, dy = (v.ravel() for v in np.meshgrid(offsets, offsets))
         inside = np.hypot(dx, dy) <= reach
         centres = np.column_stack([end_px[0] + dx[inside], end_px[1] + dy[inside]])
-        contrast = rim_contrast(grey, centres, rim_px=rim_px)
+        contrast = rim_contrast(grey, centres, rim_px=rim_px, brightness=brightness)
         k = int(np.argmax(contrast))
         if contrast[k] >= min_contrast and (best is None or contrast[k] > best.contrast):
             best = RivetEnd(float(centres[k, 0]), float(centres[k, 1]), radius_px, float(contrast[k]))
@@ -114,8 +124,11 @@ def refine_ends(
         None,
         None,
     ]  # rivet at the last end, then at the first (as the line is reversed in turn)
+    brightness = window_brightness(grey)
     for end in range(2):
-        rivet = rivet_at_end(grey, line[-1], radius_px=float(radius_px[1 - end]), min_contrast=min_contrast)
+        rivet = rivet_at_end(
+            grey, line[-1], radius_px=float(radius_px[1 - end]), min_contrast=min_contrast, brightness=brightness
+        )
         if rivet is not None:
             shortened = _cut_last(line, rivet, max_cut_fraction=max_cut_fraction)
             if shortened is not None:
