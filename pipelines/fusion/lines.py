@@ -15,8 +15,7 @@ def shape_distance(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None = No
     view: (3,) viewing direction; distances along it are left out, since depth error moves a whole line along
     the ray while two different cracks lie apart across it.
     """
-    a, b = _across(a, b, view)
-    return min(median_distance_to_line(a, b), median_distance_to_line(b, a))
+    return _nearer_way_round(*_across(a, b, view))
 
 
 def lines_apart(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None, distance: float) -> bool:
@@ -27,7 +26,12 @@ def lines_apart(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None, distan
     gap = np.maximum(b.min(axis=0) - a.max(axis=0), a.min(axis=0) - b.max(axis=0))
     if float(np.sqrt((np.maximum(gap, 0.0) ** 2).sum())) >= distance:
         return True
-    return min(median_distance_to_line(a, b), median_distance_to_line(b, a)) >= distance
+    return _nearer_way_round(a, b) >= distance
+
+
+def _nearer_way_round(a: np.ndarray, b: np.ndarray) -> float:
+    """shape_distance of two lines already taken across the view."""
+    return min(median_distance_to_line(a, b), median_distance_to_line(b, a))
 
 
 def _across(a: np.ndarray, b: np.ndarray, view: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:

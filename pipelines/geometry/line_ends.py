@@ -77,16 +77,14 @@ def window_brightness(grey: np.ndarray) -> float:
 
 
 def rivet_at_end(
-    grey: np.ndarray, end_px: np.ndarray, *, radius_px: float, min_contrast: float, brightness: float | None = None
+    grey: np.ndarray, end_px: np.ndarray, *, radius_px: float, min_contrast: float, brightness: float
 ) -> RivetEnd | None:
     """The rivet head whose rim best surrounds a point near `end_px` (x, y) in `grey` ((H, W) float32), or
     None when no candidate reaches min_contrast (rim_contrast). radius_px: the rivet's radius there.
-    brightness: window_brightness(grey), when the caller has it already."""
+    brightness: window_brightness(grey), taken once for both ends of a line."""
     best = None
     if radius_px <= 0:
         return None
-    if brightness is None:
-        brightness = window_brightness(grey)
     for factor in _RIM_FACTORS:
         rim_px = factor * radius_px
         reach = rim_px + _CENTRE_MARGIN_PX

@@ -8,7 +8,7 @@ import pytest
 
 from iiw.pipelines.detect.types import Detection
 from iiw.pipelines.geometry.backproject import locate_crack
-from iiw.pipelines.geometry.line_ends import refine_ends, rivet_at_end
+from iiw.pipelines.geometry.line_ends import refine_ends, rivet_at_end, window_brightness
 from iiw.pipelines.geometry.sizing import polyline_length
 from iiw.pipelines.sample.camera import SAMPLE_CAMERA
 from iiw.pipelines.sample.layout import CRACK_COLOUR, RIVET_RADIUS_MM, Defect, PanelLayout
@@ -121,9 +121,12 @@ def test_no_rivet_is_found_at_a_crack_end_on_paint_nor_at_one_beside_a_rivet():
         (60, 90), [rivet((30.0, 30.0), radius_px=2.0, rim_px=0.8), bar((40.0, 30.0), (80.0, 30.0), width_px=1.2)]
     )
     # The crack's left end is 8 px from the rivet's centre: past its rim and the search margin.
-    assert rivet_at_end(image, np.array([40.0, 30.0]), radius_px=2.0, min_contrast=0.03) is None
-    assert rivet_at_end(image, np.array([80.0, 30.0]), radius_px=2.0, min_contrast=0.03) is None
-    assert rivet_at_end(image, np.array([30.5, 31.0]), radius_px=2.0, min_contrast=0.03) is not None
+    brightness = window_brightness(image)
+    found = [
+        rivet_at_end(image, np.array(end), radius_px=2.0, min_contrast=0.03, brightness=brightness)
+        for end in ([40.0, 30.0], [80.0, 30.0], [30.5, 31.0])
+    ]
+    assert found[0] is None and found[1] is None and found[2] is not None
 
 
 @pytest.mark.parametrize("standoff_m", [0.5, 1.0])
