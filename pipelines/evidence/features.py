@@ -27,7 +27,12 @@ FEATURE_NAMES = (
     "log_width_mrad",
     "log_width_mrad_squared",
     "log_relative_range",
+    "log_lateral_deviation",
+    "log_length_x_log_frames_detected",
 )
+# The floor under a line's relative lateral deviation before its log: 0.1 % of its length, well below what depth
+# noise gives a straight line (the median over the calibration flights' false findings is 1.7 %, over cracks 2.4 %).
+_DEVIATION_FLOOR = 1e-3
 
 
 def evidence_features(
@@ -47,7 +52,11 @@ def evidence_features(
     locator measures none); the width in milliradians is the width over the range it was seen at (what decides
     its size in pixels), and the squares let a model prefer a middle size to both extremes. flight_range_m: the
     distance (metres) to the structure the flight inspects (assess: the near quartile of all its observations'
-    ranges); a finding seen much further away lies on something behind it.
+    ranges); a finding seen much further away lies on something behind it. The lateral deviation (_lateral_deviation)
+    tells a crack, which wanders, from a seam, a lap joint or a desk's edge, which run straight. The product of
+    log length and log frames detected lets a long finding seen in many frames (a crack far off, a few pixels wide)
+    read otherwise than a long one seen in a few (a seam or an edge the detector fires on now and then), which the
+    length's own terms cannot.
     """
     scores = np.array([o.confidence for o in members], dtype=np.float64)
     positions = np.array([o.position for o in members], dtype=np.float64)
@@ -77,6 +86,8 @@ def evidence_features(
             log_width_mrad,
             log_width_mrad**2,
             np.log(float(np.median(ranges)) / flight_range_m),
+            np.log(_DEVIATION_FLOOR + _lateral_deviation(members)),
+            log_length * np.log(detected),
         ]
     )
 
@@ -85,6 +96,23 @@ def _relative_spread(values: np.ndarray) -> float:
     """Median absolute deviation over the median (0 when the median is 0)."""
     median = float(np.median(values))
     return float(np.median(np.abs(values - median))) / median if median > 0 else 0.0
+
+
+def _lateral_deviation(members: Sequence[Observation]) -> float:
+    """The median over the members' lines (world polylines of 3 points or more) of their root-mean-square distance
+    across their main direction, within the plane of their two main directions, over their extent along it; 0 when
+    no member has such a line (two points make a straight one)."""
+    deviations = []
+    for o in members:
+        if o.polyline is None or len(o.polyline) < 3:
+            continue
+        points = np.asarray(o.polyline, dtype=np.float64)
+        points = points - points.mean(axis=0)
+        _, _, axes = np.linalg.svd(points, full_matrices=False)
+        extent = float(np.ptp(points @ axes[0]))
+        if extent > 0:
+            deviations.append(float(np.sqrt(np.mean((points @ axes[1]) ** 2))) / extent)
+    return float(np.median(deviations)) if deviations else 0.0
 
 
 def _orientation_spread(members: Sequence[Observation]) -> float:

@@ -159,7 +159,7 @@ class LocalizationParams(BaseModel):
     # The default is the threshold the shipped calibration's fit chose (pipelines/evidence/calibration.json,
     # training/fit_calibration.py; a test keeps the two equal).
     report_threshold: float = slider(
-        0.49,
+        0.46,
         ge=0.0,
         le=1.0,
         step=0.01,

@@ -3,6 +3,8 @@ calibration model's arithmetic."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -191,6 +193,36 @@ def test_features_by_hand():
     assert features["log_width_mrad"] == pytest.approx(np.log(6.0))
     assert features["log_width_mrad_squared"] == pytest.approx(np.log(6.0) ** 2)
     assert features["log_relative_range"] == pytest.approx(np.log(2.0))  # seen at 1 m, the flight at 0.5 m
+    # Every line is straight: lateral deviation 0, the log of the floor.
+    assert features["log_lateral_deviation"] == pytest.approx(np.log(1e-3))
+    assert features["log_length_x_log_frames_detected"] == pytest.approx(np.log(121.0) * np.log(3))
+
+
+def test_lateral_deviation_by_hand():
+    # Two lines bent 10 mm out of a 100 mm chord, one straight. The bent ones' points lie -1/3, 2/3, -1/3 of 10 mm
+    # across their mean: an RMS of sqrt((1 + 4 + 1) / 27) * 10 mm = sqrt(2) / 3 * 10 mm, over an extent of 100 mm.
+    # The median of the three deviations is the bent ones'.
+    bent = np.array([[-0.05, 0.0, 1.0], [0.0, 0.01, 1.0], [0.05, 0.0, 1.0]])
+    members = [
+        replace(_observation([0.0, 0.0, 1.0]), polyline=bent),
+        replace(_observation([0.0, 0.0, 1.0]), polyline=bent + [0.0, 0.0, 0.001]),
+        _observation([0.0, 0.0, 1.0]),
+    ]
+    features = dict(
+        zip(
+            FEATURE_NAMES,
+            evidence_features(
+                Evidence(detected=(0, 1, 2), missed=()),
+                members=members,
+                position=np.array([0.0, 0.0, 1.0]),
+                length_m=0.1,
+                flight_range_m=1.0,
+            ),
+            strict=True,
+        )
+    )
+    deviation = np.sqrt(2.0) / 3.0 * 0.01 / 0.1
+    assert features["log_lateral_deviation"] == pytest.approx(np.log(1e-3 + deviation))
 
 
 def _model(weights, bias=0.0) -> CalibrationModel:
