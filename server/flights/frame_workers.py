@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-import threading
-import time
 from collections import deque
 from collections.abc import Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -32,6 +30,7 @@ from iiw.pipelines.recordings import Recording
 from iiw.pipelines.recordings.types import StreamedRecording
 from iiw.server.flights.stored import EncodedFrame, write_frame
 from iiw.server.frames.storage import FlightStore
+from iiw.server.parent_watch import exit_with_parent
 
 # Below this many frames a pool's start (a few seconds of imports per worker) costs more than it saves.
 MIN_PARALLEL_FRAMES = 150
@@ -39,8 +38,6 @@ MIN_PARALLEL_FRAMES = 150
 # coordinator waits for a processed frame's result (about a second, some 30 frames at 30 frames/s: storing one
 # takes a worker 20-40 ms), few enough that memory stays flat (an 848x480 RGB-D frame is about 1 MB here).
 STORE_AHEAD_PER_WORKER = 16
-# How often a worker checks that its ingest is still alive (seconds).
-PARENT_POLL_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -71,19 +68,11 @@ def _start(work: _Work) -> None:
 
 
 def _start_worker(work: _Work, parent: int) -> None:
-    """parent: the ingest's pid, given by the ingest itself: a worker still starting when its ingest is killed
-    would read its new parent (init) from os.getppid() and wait for it forever."""
+    """parent: the ingest's pid (server.parent_watch)."""
     _start(work)
     # One process per core already: OpenCV's own threads would only contend with the other workers.
     cv2.setNumThreads(1)
-    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
-
-
-def _exit_with_parent(parent: int) -> None:
-    """A worker whose ingest was killed would wait for tasks forever: it ends itself once its parent is gone."""
-    while os.getppid() == parent:
-        time.sleep(PARENT_POLL_S)
-    os._exit(1)
+    exit_with_parent(parent)
 
 
 def _decodes_by_index(recording: Recording) -> bool:

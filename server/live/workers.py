@@ -9,6 +9,7 @@ so the first real frames pay for neither the imports nor the first call of each 
 from __future__ import annotations
 
 import multiprocessing
+import os
 from concurrent.futures import Future, ProcessPoolExecutor, wait
 
 import numpy as np
@@ -17,6 +18,7 @@ from iiw.pipelines.flight import FlightPipeline
 from iiw.pipelines.frames import CameraModel, Frame
 from iiw.pipelines.processing import FrameResult
 from iiw.server.flights.stored import EncodedFrame
+from iiw.server.parent_watch import exit_with_parent
 
 _session: tuple[FlightPipeline, CameraModel] | None = None
 
@@ -33,8 +35,10 @@ def warm_up(pipeline: FlightPipeline, camera: CameraModel) -> None:
     pipeline.process(blank, camera=camera)
 
 
-def _start(pipeline: FlightPipeline, camera: CameraModel) -> None:
+def _start(pipeline: FlightPipeline, camera: CameraModel, console: int) -> None:
+    """console: the console's pid (server.parent_watch): a worker of a killed console ends with it."""
     global _session
+    exit_with_parent(console)
     _session = (pipeline, camera)
     warm_up(pipeline, camera)
 
@@ -57,7 +61,7 @@ class FrameProcesses:
             max_workers=workers,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_start,
-            initargs=(pipeline, camera),
+            initargs=(pipeline, camera, os.getpid()),
         )
         # The pool starts a process for each task that finds none idle: `workers` tasks start them all.
         wait([self._pool.submit(_ready) for _ in range(workers)])

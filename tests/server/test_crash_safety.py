@@ -2,7 +2,7 @@
 frames are written, while results are fused and committed, at start-up), then restarted: the database ends with one
 flight identical to an uninterrupted ingest (nothing lost, nothing duplicated) and no artefact folder a flight does
 not own. A real `iiw serve` SIGKILLed during a live session: the next start marks the flight failed, and the frames
-committed before are whole and each there once."""
+committed before are whole and each there once, and its worker processes end with it."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import psutil
 import pytest
 from sqlalchemy import select
 
@@ -215,9 +216,13 @@ def test_a_console_killed_during_a_live_session_keeps_whole_frames_and_marks_it_
         )
         assert live_frames() != -1, "the live session ended before the kill point"
         time.sleep(delay)
+        workers = psutil.Process(server.pid).children(recursive=True)
+        assert workers, "the live session's worker processes should be running by now"
         server.send_signal(signal.SIGKILL)
         assert server.wait(timeout=30) == -signal.SIGKILL
         stream.wait(timeout=120)
+        _, alive = psutil.wait_procs(workers, timeout=60)
+        assert not alive, f"the live session's workers outlived their console: {alive}"
     finally:
         for process in (stream, server):
             if process is not None and process.poll() is None:
