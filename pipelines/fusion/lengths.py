@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from iiw.pipelines.fusion.robust import median
 from iiw.pipelines.geometry.backproject import Observation
+from iiw.pipelines.statistics import median
 
 # A length counts as consistent with the others within this many robust standard deviations of their median,
 # the deviation being at least _LENGTH_SPREAD_FLOOR of the median (so that identical lengths do not make every

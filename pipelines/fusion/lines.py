@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from iiw.pipelines.fusion.robust import median
+from iiw.pipelines.statistics import median
 
 
 def shape_distance(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None = None) -> float:

@@ -14,10 +14,11 @@ import numpy as np
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.fusion.lengths import consistent_length, measured_from_rivets
 from iiw.pipelines.fusion.lines import lines_apart, nearest_on_line
-from iiw.pipelines.fusion.robust import median, robust_mean
+from iiw.pipelines.fusion.robust import robust_mean
 from iiw.pipelines.geometry.backproject import Observation
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
 from iiw.pipelines.geometry.sizing import polyline_length
+from iiw.pipelines.statistics import median
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from iiw.pipelines.statistics import median
+
 # Members within _FULL_WEIGHT_SIGMAS (Mahalanobis, scaled by the members' robust spread) count fully; beyond,
 # their weight falls smoothly (a biweight taper) to zero at _ZERO_WEIGHT_SIGMAS.
 _FULL_WEIGHT_SIGMAS = 3.0
@@ -14,14 +16,6 @@ _CHI3_MEDIAN = 1.538
 _FUSION_ITERATIONS = 10
 # A nanometre: far below any position's uncertainty, so further iterations change nothing that matters.
 _CONVERGED_M = 1e-9
-
-
-def median(values: np.ndarray) -> np.ndarray:
-    """np.median(values, axis=0), the same value, without np.median's general machinery: fusion takes medians of
-    a few values many thousand times a flight. values: (N, ...), N at least 1, no NaN."""
-    ordered = np.sort(np.asarray(values), axis=0)
-    middle = len(ordered) // 2
-    return ordered[middle] if len(ordered) % 2 else (ordered[middle - 1] + ordered[middle]) / 2.0
 
 
 def robust_mean(positions: np.ndarray, covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

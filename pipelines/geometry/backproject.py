@@ -37,6 +37,7 @@ from iiw.pipelines.geometry.sizing import (
     widths_px,
 )
 from iiw.pipelines.geometry.surface import PlaneFit, fit_inverse_depth_plane
+from iiw.pipelines.statistics import median
 
 # Depth noise of real sensors is correlated between neighbouring pixels (matching windows, speckle), so
 # averaging many pixels stops helping at about this fraction of one pixel's noise.
@@ -207,9 +208,9 @@ def _surface_depth(
 def _level_plane(depth_m: np.ndarray, *, noise_per_m2: float) -> PlaneFit:
     """A plane at the robust (median, outliers beyond 3 MADs dropped) depth of too few or too clustered pixels
     for a tilted fit: 1 / z constant."""
-    median = np.median(depth_m)
-    mad = 1.4826 * np.median(np.abs(depth_m - median))
-    kept = depth_m[np.abs(depth_m - median) <= max(3 * mad, noise_per_m2 * median**2)]
+    middle = median(depth_m)
+    mad = 1.4826 * median(np.abs(depth_m - middle))
+    kept = depth_m[np.abs(depth_m - middle) <= max(3 * mad, noise_per_m2 * middle**2)]
     z = float(np.mean(kept))
     inverse_var = noise_per_m2**2 / len(kept)
     covariance = np.zeros((3, 3))
@@ -259,7 +260,7 @@ def _scene_depth_m(depth: np.ndarray) -> float:
     """Median valid (> 0) depth of the frame ((H, W) float32 metres) on a sparse grid; inf when none is valid."""
     sampled = depth[::_SCENE_DEPTH_STRIDE, ::_SCENE_DEPTH_STRIDE]
     valid = sampled[sampled > 0]
-    return float(np.median(valid)) if valid.size else float("inf")
+    return float(median(valid)) if valid.size else float("inf")
 
 
 def _depth_step_m(depth: np.ndarray, line_px: np.ndarray, *, offset_px: float) -> float:
@@ -280,7 +281,7 @@ def _depth_step_m(depth: np.ndarray, line_px: np.ndarray, *, offset_px: float) -
         values = values[values > 0]
         if not values.size:
             return 0.0
-        sides.append(float(np.median(values)))
+        sides.append(float(median(values)))
     return abs(sides[0] - sides[1])
 
 

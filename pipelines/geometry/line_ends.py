@@ -25,6 +25,8 @@ import cv2
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+from iiw.pipelines.statistics import median
+
 # The dark rim is looked for at these fractions of the rivet's radius: blur and the head's own shading draw
 # the darkest ring inside the rim's outer edge, and rivet heads come in sizes.
 _RIM_FACTORS = (0.6, 0.75, 0.9)
@@ -52,28 +54,30 @@ class RivetEnd:
     contrast: float
 
 
-def rim_contrast(grey: np.ndarray, centres: np.ndarray, *, rim_px: float, brightness: float) -> np.ndarray:
+def rim_contrast(grey: np.ndarray, centres: np.ndarray, *, rim_px: np.ndarray | float, brightness: float) -> np.ndarray:
     """(K,) how much brighter the head is than its rim, for candidate centres (K, 2) x, y in `grey` ((H, W)
     float32): the mean on a circle of _HEAD_FRACTION x rim_px minus the (_BRIGHT_RIM_SAMPLES + 1)-th brightest
-    of _RIM_SAMPLES samples on the circle of rim_px, over `brightness` (window_brightness(grey)). A rivet's dark rim
-    goes all the way round, so even its brighter samples are darker than the head; beside a crack, the far
-    side of the circle lies on paint and the contrast is about zero."""
+    of _RIM_SAMPLES samples on the circle of rim_px, over `brightness` (window_brightness(grey)). rim_px: one rim
+    radius for all, or (K,) one for each centre. A rivet's dark rim goes all the way round, so even its brighter
+    samples are darker than the head; beside a crack, the far side of the circle lies on paint and the contrast
+    is about zero."""
     angles = np.arange(_RIM_SAMPLES) * 2 * np.pi / _RIM_SAMPLES
     circle = np.column_stack([np.cos(angles), np.sin(angles)])
+    radius = np.broadcast_to(np.asarray(rim_px, dtype=np.float64), (len(centres),))[:, None]
 
-    def sampled(radius: float, around: np.ndarray) -> np.ndarray:
-        x = (centres[:, None, 0] + radius * around[None, :, 0]).astype(np.float32)
-        y = (centres[:, None, 1] + radius * around[None, :, 1]).astype(np.float32)
+    def sampled(scale: float, around: np.ndarray) -> np.ndarray:
+        x = (centres[:, None, 0] + scale * radius * around[None, :, 0]).astype(np.float32)
+        y = (centres[:, None, 1] + scale * radius * around[None, :, 1]).astype(np.float32)
         return cv2.remap(grey, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
-    head = sampled(_HEAD_FRACTION * rim_px, circle[::3]).mean(axis=1)
-    rim = np.sort(sampled(rim_px, circle), axis=1)[:, -(_BRIGHT_RIM_SAMPLES + 1)]
+    head = sampled(_HEAD_FRACTION, circle[::3]).mean(axis=1)
+    rim = np.sort(sampled(1.0, circle), axis=1)[:, -(_BRIGHT_RIM_SAMPLES + 1)]
     return (head - rim) / brightness
 
 
 def window_brightness(grey: np.ndarray) -> float:
     """The median brightness of a window (at least 1), that rim contrasts are fractions of."""
-    return max(float(np.median(grey)), 1.0)
+    return max(float(median(grey.ravel())), 1.0)
 
 
 def rivet_at_end(
@@ -81,22 +85,26 @@ def rivet_at_end(
 ) -> RivetEnd | None:
     """The rivet head whose rim best surrounds a point near `end_px` (x, y) in `grey` ((H, W) float32), or
     None when no candidate reaches min_contrast (rim_contrast). radius_px: the rivet's radius there.
-    brightness: window_brightness(grey), taken once for both ends of a line."""
-    best = None
+    brightness: window_brightness(grey), taken once for both ends of a line. Every rim size of _RIM_FACTORS is
+    tried on a grid of centres within its reach; the best contrast over all of them wins (the smaller rim on a
+    tie)."""
     if radius_px <= 0:
         return None
+    centres, rims = [], []
     for factor in _RIM_FACTORS:
         rim_px = factor * radius_px
         reach = rim_px + _CENTRE_MARGIN_PX
         offsets = np.arange(-reach, reach + 1e-9, _GRID_STEP_PX)
-        dx, dy = (v.ravel() for v in np.meshgrid(offsets, offsets))
+        dx, dy = np.tile(offsets, len(offsets)), np.repeat(offsets, len(offsets))  # np.meshgrid, ravelled
         inside = np.hypot(dx, dy) <= reach
-        centres = np.column_stack([end_px[0] + dx[inside], end_px[1] + dy[inside]])
-        contrast = rim_contrast(grey, centres, rim_px=rim_px, brightness=brightness)
-        k = int(np.argmax(contrast))
-        if contrast[k] >= min_contrast and (best is None or contrast[k] > best.contrast):
-            best = RivetEnd(float(centres[k, 0]), float(centres[k, 1]), radius_px, float(contrast[k]))
-    return best
+        centres.append(np.column_stack([end_px[0] + dx[inside], end_px[1] + dy[inside]]))
+        rims.append(np.full(int(np.count_nonzero(inside)), rim_px))
+    candidates = np.concatenate(centres)
+    contrast = rim_contrast(grey, candidates, rim_px=np.concatenate(rims), brightness=brightness)
+    k = int(np.argmax(contrast))
+    if contrast[k] < min_contrast:
+        return None
+    return RivetEnd(float(candidates[k, 0]), float(candidates[k, 1]), radius_px, float(contrast[k]))
 
 
 def refine_ends(
@@ -133,7 +141,7 @@ def refine_ends(
                 line, ends[end] = shortened, rivet
         line = line[::-1]
     # Tips after both rivet cuts, so that the typical contrast is measured on the crack alone.
-    typical = float(np.median(line_contrast(grey, _resampled(line, step_px=1.0), side_px=side_px)))
+    typical = float(median(line_contrast(grey, _resampled(line, step_px=1.0), side_px=side_px)))
     if typical > 0:
         for end in range(2):
             if ends[end] is None:

@@ -137,39 +137,40 @@ def _pixel_graph(points: np.ndarray, *, bridge_px: float):
     first, so that one path can cross the whole detection)."""
     tree = cKDTree(points)
     pairs = tree.query_pairs(_NEIGHBOUR_PX, output_type="ndarray")
-    rows, cols = list(pairs[:, 0]), list(pairs[:, 1])
-    weights = list(np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1))
+    weights = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
     n = len(points)
-    count, labels = connected_components(_symmetric(rows, cols, weights, n), directed=False)
-    if count > 1:
-        members = [np.flatnonzero(labels == k) for k in range(count)]
-        bridges = []
-        for i in range(count):
-            tree_i = cKDTree(points[members[i]])
-            for j in range(i + 1, count):
-                gaps, nearest = tree_i.query(points[members[j]])
-                best = int(np.argmin(gaps))
-                bridges.append((float(gaps[best]), int(members[i][nearest[best]]), int(members[j][best]), i, j))
-        # Kruskal over the fragments: join the closest first, so far-off fragments hang on at their nearest point.
-        parent = list(range(count))
+    neighbours = _symmetric(pairs[:, 0], pairs[:, 1], weights, n)
+    count, labels = connected_components(neighbours, directed=False)
+    if count == 1:
+        return neighbours
+    members = [np.flatnonzero(labels == k) for k in range(count)]
+    bridges = []
+    for i in range(count):
+        tree_i = cKDTree(points[members[i]])
+        for j in range(i + 1, count):
+            gaps, nearest = tree_i.query(points[members[j]])
+            best = int(np.argmin(gaps))
+            bridges.append((float(gaps[best]), int(members[i][nearest[best]]), int(members[j][best]), i, j))
+    # Kruskal over the fragments: join the closest first, so far-off fragments hang on at their nearest point.
+    parent = list(range(count))
 
-        def root(k: int) -> int:
-            while parent[k] != k:
-                parent[k] = parent[parent[k]]
-                k = parent[k]
-            return k
+    def root(k: int) -> int:
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
 
-        for gap, a, b, i, j in sorted(bridges):
-            if root(i) != root(j) or gap <= bridge_px:
-                parent[root(i)] = root(j)
-                rows.append(a)
-                cols.append(b)
-                weights.append(gap)
-    return _symmetric(rows, cols, weights, n)
+    joined = []
+    for gap, a, b, i, j in sorted(bridges):
+        if root(i) != root(j) or gap <= bridge_px:
+            parent[root(i)] = root(j)
+            joined.append((a, b, gap))
+    a, b, gap = np.array(joined).T
+    return _symmetric(np.r_[pairs[:, 0], a], np.r_[pairs[:, 1], b], np.r_[weights, gap], n)
 
 
-def _symmetric(rows, cols, weights, n):
-    r, c, w = np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64), np.asarray(weights, dtype=float)
+def _symmetric(rows: np.ndarray, cols: np.ndarray, weights: np.ndarray, n: int):
+    r, c, w = rows.astype(np.int64), cols.astype(np.int64), weights.astype(float)
     return coo_matrix((np.concatenate([w, w]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n)).tocsr()
 
 

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from iiw.pipelines.statistics import median
+
 _TUKEY_C = 4.685
 _ITERATIONS = 8
 # Normal equations square the condition number: 1e-12 here is about 1e-6 on the points themselves.
@@ -60,7 +62,7 @@ def fit_inverse_depth_plane(rays: np.ndarray, depth_m: np.ndarray, *, noise_per_
             return None
         residuals = target - design @ coefficients
         kept = weights > 0
-        mad = np.median(np.abs(residuals[kept] - np.median(residuals[kept])))
+        mad = median(np.abs(residuals[kept] - median(residuals[kept])))
         scale = max(1.4826 * mad, noise_per_m2)
         u = residuals / (_TUKEY_C * scale)
         weights = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)

@@ -14,7 +14,7 @@ from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.frames import CameraModel
 from iiw.pipelines.fusion.lines import lines_apart, shape_distance
 from iiw.pipelines.fusion.multiview import fuse_cracks
-from iiw.pipelines.fusion.robust import median, robust_mean
+from iiw.pipelines.fusion.robust import robust_mean
 from iiw.pipelines.geometry.backproject import Observation, locate_crack, pixel_rays, pixel_to_camera
 from iiw.pipelines.geometry.params import LocalizationParams
 from iiw.pipelines.geometry.poses import (
@@ -29,6 +29,7 @@ from iiw.pipelines.geometry.rigs import ACIS_CAMERA_TO_BODY, compose_chain, pres
 from iiw.pipelines.geometry.sizing import centre_line_px, polyline_length, widths_px
 from iiw.pipelines.sample.panel import PANEL_X, TEXTURE_HEIGHT, TEXTURE_WIDTH, panel_to_world
 from iiw.pipelines.sample.render import render_colour, render_depth
+from iiw.pipelines.statistics import median
 
 CAMERA = CameraModel(fx=500.0, fy=500.0, cx=320.0, cy=240.0, width=640, height=480)
 
@@ -335,9 +336,12 @@ def test_lines_apart_decides_as_shape_distance_does():
         gap = np.maximum((b @ across).min(0) - (a @ across).max(0), (a @ across).min(0) - (b @ across).max(0))
         boxed += np.linalg.norm(np.maximum(gap, 0)) >= distance
     assert 30 < boxed < 270, "both ways of deciding were tried"
-    for shape in [(1,), (2,), (7,), (8, 3), (5, 3)]:
+    for shape in [(1,), (2,), (7,), (8, 3), (5, 3), (4000,), (3001,)]:
         values = rng.normal(size=shape)
-        assert np.array_equal(median(values), np.median(values, axis=0))
+        values[1:3] = values[0]  # ties
+        for typed in (values, values.astype(np.float32)):
+            expected = np.median(typed, axis=0)
+            assert np.array_equal(median(typed), expected) and median(typed).dtype == expected.dtype
 
 
 def test_fusion_merges_one_crack_and_keeps_a_parallel_neighbour_apart():
