@@ -63,7 +63,7 @@ def fit_inverse_depth_plane(rays: np.ndarray, depth_m: np.ndarray, *, noise_per_
         residuals = target - design @ coefficients
         kept = weights > 0
         mad = median(np.abs(residuals[kept] - median(residuals[kept])))
-        scale = max(1.4826 * mad, noise_per_m2)
+        scale = max(1.4826 * float(mad), noise_per_m2)
         u = residuals / (_TUKEY_C * scale)
         weights = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
         if np.count_nonzero(weights) < 6:
