@@ -54,16 +54,15 @@ class RivetEnd:
     contrast: float
 
 
-def rim_contrast(grey: np.ndarray, centres: np.ndarray, *, rim_px: np.ndarray | float, brightness: float) -> np.ndarray:
+def rim_contrast(grey: np.ndarray, centres: np.ndarray, *, rim_px: np.ndarray, brightness: float) -> np.ndarray:
     """(K,) how much brighter the head is than its rim, for candidate centres (K, 2) x, y in `grey` ((H, W)
     float32): the mean on a circle of _HEAD_FRACTION x rim_px minus the (_BRIGHT_RIM_SAMPLES + 1)-th brightest
-    of _RIM_SAMPLES samples on the circle of rim_px, over `brightness` (window_brightness(grey)). rim_px: one rim
-    radius for all, or (K,) one for each centre. A rivet's dark rim goes all the way round, so even its brighter
-    samples are darker than the head; beside a crack, the far side of the circle lies on paint and the contrast
-    is about zero."""
+    of _RIM_SAMPLES samples on the circle of rim_px ((K,), each centre's rim radius in pixels), over `brightness`
+    (window_brightness(grey)). A rivet's dark rim goes all the way round, so even its brighter samples are darker
+    than the head; beside a crack, the far side of the circle lies on paint and the contrast is about zero."""
     angles = np.arange(_RIM_SAMPLES) * 2 * np.pi / _RIM_SAMPLES
     circle = np.column_stack([np.cos(angles), np.sin(angles)])
-    radius = np.broadcast_to(np.asarray(rim_px, dtype=np.float64), (len(centres),))[:, None]
+    radius = rim_px[:, None]
 
     def sampled(scale: float, around: np.ndarray) -> np.ndarray:
         x = (centres[:, None, 0] + scale * radius * around[None, :, 0]).astype(np.float32)
