@@ -6,6 +6,9 @@ import numpy as np
 
 from iiw.pipelines.statistics import median
 
+# Far above the rounding of the products of metre-scale coordinates, far below any distance that matters.
+_ROUNDING_SLACK_M = 1e-9
+
 
 def shape_distance(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None = None) -> float:
     """How far apart two crack lines (N, 3) and (M, 3) run, metres: the median distance from the points of
@@ -27,6 +30,29 @@ def lines_apart(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None, distan
     if float(np.sqrt((np.maximum(gap, 0.0) ** 2).sum())) >= distance:
         return True
     return _nearer_way_round(a, b) >= distance
+
+
+def boxes_apart(line: np.ndarray, others: list[np.ndarray | None], *, views: np.ndarray, distance: float) -> np.ndarray:
+    """lines_apart's first test for many pairs at once: (K,) bool, whether the bounding boxes of `line` (M, 3) and
+    of others[k] ((N_k, 3); None gives False), both taken across views[k] ((K, 3), not necessarily unit), lie at
+    least `distance` metres apart. Where it says True, lines_apart says True too."""
+    apart = np.zeros(len(others), dtype=bool)
+    kept = [k for k, other in enumerate(others) if other is not None]
+    lines = [other for other in others if other is not None]
+    if not kept:
+        return apart
+    units = views[kept] / np.linalg.norm(views[kept], axis=1, keepdims=True)
+    sizes = np.array([len(other) for other in lines])
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    points = np.concatenate(lines)
+    owner = units[np.repeat(np.arange(len(kept)), sizes)]
+    theirs = points - np.einsum("nk,nk->n", points, owner)[:, None] * owner
+    low, high = np.minimum.reduceat(theirs, starts, axis=0), np.maximum.reduceat(theirs, starts, axis=0)
+    mine = line[None] - np.einsum("mk,jk->jm", line, units)[..., None] * units[:, None]  # (K', M, 3)
+    gap = np.maximum(mine.min(axis=1) - high, low - mine.max(axis=1))
+    # The slack covers rounding: these products differ from lines_apart's in the last bits.
+    apart[kept] = np.sqrt((np.maximum(gap, 0.0) ** 2).sum(axis=1)) >= distance + _ROUNDING_SLACK_M
+    return apart
 
 
 def _nearer_way_round(a: np.ndarray, b: np.ndarray) -> float:

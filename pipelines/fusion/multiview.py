@@ -13,7 +13,7 @@ import numpy as np
 
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.fusion.lengths import consistent_length, measured_from_rivets
-from iiw.pipelines.fusion.lines import lines_apart, nearest_on_line
+from iiw.pipelines.fusion.lines import boxes_apart, lines_apart, nearest_on_line
 from iiw.pipelines.fusion.robust import robust_mean
 from iiw.pipelines.geometry.backproject import Observation
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
@@ -166,9 +166,11 @@ def crack_tests(
 
 def within_gates(found: Sequence[FusedCrack], finding: FusedCrack, tests: dict, *, after: int = -1) -> list[int]:
     """Indices (after `after`, in order) of the findings of `finding`'s kind that pass compatible()'s gates with
-    it, across the viewing ray and along it, computed for all of them at once (with a hair of slack for
-    rounding). It only spares compatible() pairs that it would reject, so fusion's result is the same; without
-    it a flight of a few hundred detections spends most of its fusion time testing pairs one by one."""
+    it, across the viewing ray and along it, and whose crack line's bounding box (across the ray) lies nearer
+    `finding`'s than shape_gate_m (boxes_apart, lines_apart's first test), computed for all of them at once (with
+    a hair of slack for rounding). It only spares compatible() pairs that it would reject, so fusion's result is
+    the same; without it a flight of a few hundred detections spends most of its fusion time testing pairs one
+    by one (nine in ten near pairs are two lines side by side)."""
     rest = found[after + 1 :]
     if not rest:
         return []
@@ -180,7 +182,13 @@ def within_gates(found: Sequence[FusedCrack], finding: FusedCrack, tests: dict, 
     across = np.linalg.norm(offsets - along[:, None] * views, axis=1)
     slack = 1e-9
     near = (across < tests["gate_m"] + slack) & (np.abs(along) < max(tests["depth_gate_m"], tests["gate_m"]) + slack)
-    return [after + 1 + int(k) for k in np.flatnonzero(near) if rest[int(k)].kind == finding.kind]
+    kept = [int(k) for k in np.flatnonzero(near) if rest[int(k)].kind == finding.kind]
+    if kept and finding.polyline is not None:
+        apart = boxes_apart(
+            finding.polyline, [rest[k].polyline for k in kept], views=views[kept], distance=tests["shape_gate_m"]
+        )
+        kept = [k for k, box_apart in zip(kept, apart, strict=True) if not box_apart]
+    return [after + 1 + k for k in kept]
 
 
 def require_covariances(observations: Sequence[Observation]) -> None:

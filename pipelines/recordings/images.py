@@ -10,15 +10,21 @@ import numpy as np
 from iiw.pipelines.errors import RecordingError
 
 
-def _decode(path: Path) -> np.ndarray:
-    """The image at `path` as stored (any depth, any channel count); RecordingError if it cannot be decoded."""
+def _read(path: Path) -> np.ndarray:
+    """The bytes of the file at `path`; RecordingError if it cannot be read or is empty."""
     try:
         encoded = np.fromfile(path, dtype=np.uint8)
     except OSError as error:
         raise RecordingError(path, f"cannot be read ({error.strerror or error})") from error
     if encoded.size == 0:
         raise RecordingError(path, "is empty")
-    image = cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED)
+    return encoded
+
+
+def _decode(path: Path, encoded: np.ndarray | None = None) -> np.ndarray:
+    """The image at `path` (its bytes `encoded`, when already read) as stored (any depth, any channel count);
+    RecordingError if it cannot be decoded."""
+    image = cv2.imdecode(_read(path) if encoded is None else encoded, cv2.IMREAD_UNCHANGED)
     if image is None:
         raise RecordingError(path, "is not a decodable PNG or JPEG image (corrupt or truncated)")
     return image
@@ -44,14 +50,21 @@ def load_colour(path: Path, *, width: int, height: int) -> np.ndarray:
 
 def load_depth(path: Path, *, width: int, height: int, depth_scale: float) -> np.ndarray:
     """(height, width) float32 metres from a 16-bit single-channel depth PNG: raw / depth_scale, 0 stays 0."""
-    image = _decode(path)
+    _, raw = read_depth_png(path, width=width, height=height)
+    return raw.astype(np.float32) / np.float32(depth_scale)
+
+
+def read_depth_png(path: Path, *, width: int, height: int) -> tuple[bytes, np.ndarray]:
+    """A 16-bit single-channel depth PNG's bytes and its (height, width) uint16 raw values, read once."""
+    encoded = _read(path)
+    image = _decode(path, encoded)
     if image.ndim != 2:
         raise RecordingError(path, f"has {image.shape[2]} channels; depth frames must be single-channel")
     if image.dtype != np.uint16:
         bits = image.dtype.itemsize * 8
         raise RecordingError(path, f"is a {bits}-bit image; depth frames must be 16-bit")
     _check_size(path, image, width=width, height=height)
-    return image.astype(np.float32) / np.float32(depth_scale)
+    return encoded.tobytes(), image
 
 
 def load_still(path: Path) -> np.ndarray:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from iiw.pipelines.frames import CameraModel, Frame
-from iiw.pipelines.recordings.images import load_colour, load_depth
+from iiw.pipelines.recordings.images import load_colour, load_depth, read_depth_png
 
 Intrinsics = tuple[float, float, float, float]
 
@@ -28,6 +28,15 @@ class FrameSource:
     depth: Path | None
     body_to_world: np.ndarray
     right: Path | None = None
+
+
+@dataclass(frozen=True)
+class MillimetreDepth:
+    """A frame's depth in the form a flight stores it: a 16-bit PNG's bytes and the (H, W) uint16 millimetres it
+    holds (0 where missing), so that it can be stored as it is, neither encoded nor decoded again."""
+
+    png: bytes
+    millimetres: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -58,13 +67,14 @@ class Recording:
         for index in range(len(self.sources)):
             yield self.frame(index)
 
-    def frame(self, index: int) -> Frame:
-        """Decode frame `index` alone (workers of a parallel ingest decode a folder's frames apart)."""
+    def frame(self, index: int, *, with_depth: bool = True) -> Frame:
+        """Decode frame `index` alone (workers of a parallel ingest decode a folder's frames apart). with_depth:
+        False leaves its depth None (for a caller that has it as millimetre_depth)."""
         camera = self.camera
         source = self.sources[index]
         colour = load_colour(source.colour, width=camera.width, height=camera.height)
         depth = None
-        if source.depth is not None:
+        if source.depth is not None and with_depth:
             depth = load_depth(source.depth, width=camera.width, height=camera.height, depth_scale=camera.depth_scale)
         right = None
         if source.right is not None:
@@ -78,13 +88,14 @@ class Recording:
             right=right,
         )
 
-    def millimetre_depth_file(self, index: int) -> Path | None:
-        """Frame `index`'s depth file when it is a 16-bit PNG in millimetres (depth_scale 1000), which is how a
+    def millimetre_depth(self, index: int) -> MillimetreDepth | None:
+        """Frame `index`'s depth when its file is a 16-bit PNG in millimetres (depth_scale 1000), which is how a
         flight stores depth: such a file can be stored as it is. None otherwise."""
         path = self.sources[index].depth
         if path is None or self.camera.depth_scale != 1000.0 or path.suffix.lower() != ".png":
             return None
-        return path
+        png, millimetres = read_depth_png(path, width=self.camera.width, height=self.camera.height)
+        return MillimetreDepth(png=png, millimetres=millimetres)
 
 
 @dataclass(frozen=True)

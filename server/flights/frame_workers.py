@@ -85,9 +85,9 @@ def _store_source(index: int) -> EncodedFrame:
     """Decode frame `index` of a folder recording and store it."""
     assert _work is not None and _work.recording is not None
     recording = _work.recording
-    frame = recording.frame(index)
-    exact = recording.millimetre_depth_file(index)
-    return write_frame(_work.store, frame, index=index, exact_depth_png=None if exact is None else exact.read_bytes())
+    exact = recording.millimetre_depth(index)
+    frame = recording.frame(index, with_depth=exact is None)
+    return write_frame(_work.store, frame, index=index, exact_depth=exact)
 
 
 def _store_frame(frame: Frame) -> EncodedFrame:

@@ -13,10 +13,10 @@ import numpy as np
 
 from iiw.pipelines.frame_policy import PosedFrame
 from iiw.pipelines.frames import Frame
+from iiw.pipelines.recordings.types import MillimetreDepth
 from iiw.server.frames.storage import (
     FlightStore,
     decode_colour,
-    decode_depth_millimetres,
     depth_millimetres,
     encode_depth_millimetres,
     encode_jpeg,
@@ -81,23 +81,23 @@ def write_frame(
     *,
     index: int,
     colour_jpeg: bytes | None = None,
-    depth_png: bytes | None = None,
-    exact_depth_png: bytes | None = None,
+    exact_depth: MillimetreDepth | None = None,
 ) -> EncodedFrame:
     """Write `frame` as the flight's frame `index`; returns it as stored (images not decoded again).
 
-    colour_jpeg, depth_png: the frame's images already in stored form (as a live message may carry them), written
-    as they are instead of being encoded again; the stored depth is decoded from depth_png.
-    exact_depth_png: a millimetre PNG known to hold exactly frame.depth (a recording's own millimetre depth file),
-    written as it is; neither encoded (a 16-bit PNG costs 30 ms) nor decoded.
+    colour_jpeg: the frame's colour image already in stored form (as a live message may carry it), written as it
+    is instead of being encoded again.
+    exact_depth: the frame's depth as a millimetre PNG and the millimetres it holds (a recording's own millimetre
+    depth file, a live message's depth part), written and kept as it is, neither encoded (a 16-bit PNG costs
+    30 ms) nor converted from frame.depth, which it stands for (frame.depth may then be None).
     """
     colour_jpeg = colour_jpeg or encode_jpeg(frame.colour)
-    depth_mm = None
-    if depth_png is not None:
-        depth_mm = decode_depth_millimetres(depth_png, name=store.depth_path(index))
+    depth_mm, depth_png = None, None
+    if exact_depth is not None:
+        depth_mm, depth_png = exact_depth.millimetres, exact_depth.png
     elif frame.depth is not None:
         depth_mm = depth_millimetres(frame.depth)
-        depth_png = exact_depth_png or encode_depth_millimetres(depth_mm)
+        depth_png = encode_depth_millimetres(depth_mm)
     colour_path, depth_path = store.save_encoded_frame(index, colour_jpeg=colour_jpeg, depth_png=depth_png)
     right_path, right_jpeg = None, None
     if frame.right is not None:
@@ -113,12 +113,3 @@ def write_frame(
         # save_encoded_frame names a depth path exactly when it was given depth to store.
         depth_mm=None if depth_path is None else depth_mm,
     )
-
-
-def store_frame(
-    store: FlightStore, frame: Frame, *, index: int, colour_jpeg: bytes | None = None, depth_png: bytes | None = None
-) -> tuple[StoredImages, Frame]:
-    """Write `frame` as the flight's frame `index` (write_frame) and return where its images went and the frame as
-    it was stored (images decoded from the bytes written; index, time and pose as given)."""
-    encoded = write_frame(store, frame, index=index, colour_jpeg=colour_jpeg, depth_png=depth_png)
-    return encoded.images, encoded.decoded()

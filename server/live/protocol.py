@@ -12,6 +12,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from iiw.pipelines.frames import CameraModel, Frame
+from iiw.pipelines.recordings.types import MillimetreDepth
 from iiw.server.errors import BadInput
 from iiw.server.frames.storage import encode_jpeg
 from iiw.server.images import declared_size
@@ -74,10 +75,11 @@ def read_header(message: bytes) -> tuple[FrameHeader, int]:
 @dataclass(frozen=True)
 class StorableParts:
     """The parts of a frame message that are already in the form FlightStore keeps: a JPEG colour image and a
-    millimetre depth PNG (None where the message's part is in another form and must be encoded)."""
+    millimetre depth PNG with the millimetres it holds (None where the message's part is in another form and must
+    be encoded)."""
 
     colour_jpeg: bytes | None
-    depth_png: bytes | None
+    depth: MillimetreDepth | None
 
 
 def decode_message(message: bytes, *, camera: CameraModel, index: int) -> tuple[Frame, StorableParts]:
@@ -110,12 +112,14 @@ def decode_message(message: bytes, *, camera: CameraModel, index: int) -> tuple[
     colour = take(header.colour)
     if colour.ndim != 3 or colour.dtype != np.uint8:
         raise BadInput(f"frame {index}: the colour image must be 8-bit colour")
-    depth = None
+    depth, exact_depth = None, None
     if header.depth is not None:
         raw = take(header.depth)
         if raw.ndim != 2 or raw.dtype != np.uint16:
             raise BadInput(f"frame {index}: depth must be a 16-bit single-channel PNG")
         depth = raw.astype(np.float32) / np.float32(header.depth.scale)
+        if "depth" in kept:
+            exact_depth = MillimetreDepth(png=kept["depth"], millimetres=raw)
     right = None
     if header.right is not None:
         right = cv2.cvtColor(take(header.right)[:, :, :3], cv2.COLOR_BGR2RGB)
@@ -127,4 +131,4 @@ def decode_message(message: bytes, *, camera: CameraModel, index: int) -> tuple[
         body_to_world=np.asarray(header.body_to_world, dtype=np.float64),
         right=right,
     )
-    return frame, StorableParts(colour_jpeg=kept.get("colour"), depth_png=kept.get("depth"))
+    return frame, StorableParts(colour_jpeg=kept.get("colour"), depth=exact_depth)

@@ -122,9 +122,7 @@ class LiveSession:
         index = self.next_index
         parts = parts or StorableParts(None, None)
         # The message's depth PNG holds exactly frame.depth (it was decoded from it), so it is written as it came.
-        encoded = write_frame(
-            self.files, frame, index=index, colour_jpeg=parts.colour_jpeg, exact_depth_png=parts.depth_png
-        )
+        encoded = write_frame(self.files, frame, index=index, colour_jpeg=parts.colour_jpeg, exact_depth=parts.depth)
         images = encoded.images
         with transaction(self.factory) as session:
             row = FrameRow(

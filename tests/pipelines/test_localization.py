@@ -12,7 +12,7 @@ import pytest
 from iiw.pipelines.detect.types import Detection
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.frames import CameraModel
-from iiw.pipelines.fusion.lines import lines_apart, shape_distance
+from iiw.pipelines.fusion.lines import boxes_apart, lines_apart, shape_distance
 from iiw.pipelines.fusion.multiview import fuse_cracks
 from iiw.pipelines.fusion.robust import robust_mean
 from iiw.pipelines.geometry.backproject import Observation, locate_crack, pixel_rays, pixel_to_camera
@@ -319,6 +319,33 @@ def test_shape_distance_ignores_depth_along_the_view_and_partial_lines():
     assert shape_distance(line, line + [0, 0.03, 0]) == pytest.approx(0.03)
     assert shape_distance(line, line + [0, 0, 0.04], view=np.array([0, 0, 1.0])) == pytest.approx(0.0)
     assert shape_distance(line[:2], line) == pytest.approx(0.0)  # cut off at the border: part of the whole
+
+
+def test_boxes_apart_decides_many_pairs_as_the_box_test_of_each():
+    # One line against many, each pair across its own view: True exactly where the pair's boxes, worked out one
+    # pair at a time with the projection matrix, lie the distance apart, and then lines_apart agrees.
+    rng = np.random.default_rng(11)
+    for _ in range(40):
+        line = np.cumsum(rng.normal(0, 0.01, (int(rng.integers(1, 9)), 3)), axis=0)
+        others = [
+            None
+            if rng.random() < 0.1
+            else np.cumsum(rng.normal(0, 0.01, (int(rng.integers(1, 9)), 3)), axis=0) + rng.normal(0, 0.03, 3)
+            for _ in range(int(rng.integers(1, 12)))
+        ]
+        views = rng.normal(size=(len(others), 3))
+        distance = float(rng.uniform(0.002, 0.03))
+        apart = boxes_apart(line, others, views=views, distance=distance)
+        for other, view, said in zip(others, views, apart, strict=True):
+            if other is None:
+                assert not said
+                continue
+            across = np.eye(3) - np.outer(view, view) / (view @ view)
+            gap = np.maximum(
+                (other @ across).min(0) - (line @ across).max(0), (line @ across).min(0) - (other @ across).max(0)
+            )
+            assert said == (np.linalg.norm(np.maximum(gap, 0)) >= distance)
+            assert not said or lines_apart(line, other, view=view, distance=distance)
 
 
 def test_lines_apart_decides_as_shape_distance_does():
