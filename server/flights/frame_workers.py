@@ -5,8 +5,9 @@ receives the recording, the flight's store and the pipeline once, when it starts
 small tasks: store frame i (decode it from the recording, write its images; a folder recording's frames are
 decoded by the workers themselves, a streamed one's by the coordinator, which reads the stream), and process an
 EncodedFrame (decode the stored images, detect and locate, and compute the frame's share of the structure and its
-surface fit). The results come back in frame order, through Futures; `workers=0` runs the same tasks in this
-process, one after another, which is what a parallel run must equal.
+surface fit). Processing a picked frame goes to the first worker free, before any frame still to be stored, since
+the decisions after it wait for its result. The results come back in frame order, through Futures; `workers=0`
+runs the same tasks in this process, one after another, which is what a parallel run must equal.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from iiw.pipelines.geometry.structure import FrameVoxels, TsdfVolume
 from iiw.pipelines.processing import FrameResult
 from iiw.pipelines.recordings import Recording
 from iiw.pipelines.recordings.types import StreamedRecording
+from iiw.server.flights.dispatch import Dispatch
 from iiw.server.flights.stored import EncodedFrame, write_frame
 from iiw.server.frames.storage import FlightStore
 from iiw.server.parent_watch import exit_with_parent
@@ -35,8 +37,9 @@ from iiw.server.parent_watch import exit_with_parent
 # Below this many frames a pool's start (a few seconds of imports per worker) costs more than it saves.
 MIN_PARALLEL_FRAMES = 150
 # Frames being stored ahead of the one being decided, per worker: enough to keep the workers busy while the
-# coordinator waits for a processed frame's result (about a second, some 30 frames at 30 frames/s: storing one
-# takes a worker 20-40 ms), few enough that memory stays flat (an 848x480 RGB-D frame is about 1 MB here).
+# coordinator waits for a processed frame's result (about half a second, some 15 frames at 30 frames/s: storing
+# one takes a worker 15-25 ms), few enough that memory stays flat (an 848x480 RGB-D frame is about 1 MB here).
+# They are handed to the pool a few at a time (server.flights.dispatch), so a picked frame never waits behind them.
 STORE_AHEAD_PER_WORKER = 16
 
 
@@ -139,6 +142,7 @@ class FrameWorkers:
             ),
         )
         self._pool: ProcessPoolExecutor | None = None
+        self._dispatch: Dispatch | None = None
 
     def __enter__(self) -> FrameWorkers:
         if self.workers > 0:
@@ -148,11 +152,15 @@ class FrameWorkers:
                 initializer=_start_worker,
                 initargs=(self._work, os.getpid()),
             )
+            self._dispatch = Dispatch(self._pool, in_pool=self.workers)
         else:
             _start(self._work)
         return self
 
     def __exit__(self, *_: Any) -> None:
+        if self._dispatch is not None:
+            self._dispatch.close()
+            self._dispatch = None
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
@@ -163,10 +171,10 @@ class FrameWorkers:
         queued: deque[Future[EncodedFrame]] = deque()
         if not _decodes_by_index(self.recording):
             tasks: Iterator[Future[EncodedFrame]] = (
-                self._submit(_store_frame, frame) for frame in self.recording.frames()
+                self._run(_store_frame, frame) for frame in self.recording.frames()
             )
         else:
-            tasks = (self._submit(_store_source, index) for index in range(self.recording.frame_count))
+            tasks = (self._run(_store_source, index) for index in range(self.recording.frame_count))
         for task in tasks:
             queued.append(task)
             if len(queued) > ahead:
@@ -175,11 +183,13 @@ class FrameWorkers:
             yield queued.popleft().result()
 
     def process(self, encoded: EncodedFrame) -> Future[ProcessedFrame]:
-        return self._submit(_process, encoded)
+        """Process a stored frame, ahead of the frames still to be stored: the decisions that follow a picked
+        frame wait for its result."""
+        return self._run(_process, encoded, urgent=True)
 
-    def _submit(self, task: Any, argument: Any) -> Future:
-        if self._pool is not None:
-            return self._pool.submit(task, argument)
+    def _run(self, task: Any, argument: Any, *, urgent: bool = False) -> Future:
+        if self._dispatch is not None:
+            return self._dispatch.submit(task, argument, urgent=urgent)
         done: Future = Future()
         try:
             done.set_result(task(argument))
