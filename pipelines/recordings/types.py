@@ -21,13 +21,43 @@ Intrinsics = tuple[float, float, float, float]
 @dataclass(frozen=True)
 class FrameSource:
     """Where one frame's data lives: timestamp in seconds, colour and (optional) depth image paths,
-    and the (4, 4) float64 body-to-world pose already matched to the frame; right: the stereo right image."""
+    and the (4, 4) float64 body-to-world pose already matched to the frame; right: the stereo right image.
+
+    A frame is decoded from its source alone (with the recording's camera), so the workers of a parallel ingest
+    are each handed the sources of the frames they decode, not the whole recording."""
 
     timestamp: float
     colour: Path
     depth: Path | None
     body_to_world: np.ndarray
     right: Path | None = None
+
+    def decode(self, index: int, *, camera: CameraModel, with_depth: bool = True) -> Frame:
+        """The recording's frame `index`, decoded; RecordingError names any image that cannot be. with_depth:
+        False leaves its depth None (for a caller that has it as millimetre_depth)."""
+        colour = load_colour(self.colour, width=camera.width, height=camera.height)
+        depth = None
+        if self.depth is not None and with_depth:
+            depth = load_depth(self.depth, width=camera.width, height=camera.height, depth_scale=camera.depth_scale)
+        right = None
+        if self.right is not None:
+            right = load_colour(self.right, width=camera.width, height=camera.height)
+        return Frame(
+            index=index,
+            timestamp=self.timestamp,
+            colour=colour,
+            depth=depth,
+            body_to_world=self.body_to_world.copy(),
+            right=right,
+        )
+
+    def millimetre_depth(self, *, camera: CameraModel) -> MillimetreDepth | None:
+        """The frame's depth when its file is a 16-bit PNG in millimetres (depth_scale 1000), which is how a
+        flight stores depth: such a file can be stored as it is. None otherwise."""
+        if self.depth is None or camera.depth_scale != 1000.0 or self.depth.suffix.lower() != ".png":
+            return None
+        png, millimetres = read_depth_png(self.depth, width=camera.width, height=camera.height)
+        return MillimetreDepth(png=png, millimetres=millimetres)
 
 
 @dataclass(frozen=True)
@@ -67,35 +97,9 @@ class Recording:
         for index in range(len(self.sources)):
             yield self.frame(index)
 
-    def frame(self, index: int, *, with_depth: bool = True) -> Frame:
-        """Decode frame `index` alone (workers of a parallel ingest decode a folder's frames apart). with_depth:
-        False leaves its depth None (for a caller that has it as millimetre_depth)."""
-        camera = self.camera
-        source = self.sources[index]
-        colour = load_colour(source.colour, width=camera.width, height=camera.height)
-        depth = None
-        if source.depth is not None and with_depth:
-            depth = load_depth(source.depth, width=camera.width, height=camera.height, depth_scale=camera.depth_scale)
-        right = None
-        if source.right is not None:
-            right = load_colour(source.right, width=camera.width, height=camera.height)
-        return Frame(
-            index=index,
-            timestamp=source.timestamp,
-            colour=colour,
-            depth=depth,
-            body_to_world=source.body_to_world.copy(),
-            right=right,
-        )
-
-    def millimetre_depth(self, index: int) -> MillimetreDepth | None:
-        """Frame `index`'s depth when its file is a 16-bit PNG in millimetres (depth_scale 1000), which is how a
-        flight stores depth: such a file can be stored as it is. None otherwise."""
-        path = self.sources[index].depth
-        if path is None or self.camera.depth_scale != 1000.0 or path.suffix.lower() != ".png":
-            return None
-        png, millimetres = read_depth_png(path, width=self.camera.width, height=self.camera.height)
-        return MillimetreDepth(png=png, millimetres=millimetres)
+    def frame(self, index: int) -> Frame:
+        """Decode frame `index` alone (FrameSource.decode)."""
+        return self.sources[index].decode(index, camera=self.camera)
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,9 @@
 """Ingest's per-frame work on both cores: storing every frame and processing the picked ones in worker processes.
 
 A pool of worker processes (spawned, so a server's threads and database connections never cross into them) each
-receives the recording, the flight's store and the pipeline once, when it starts. The coordinator then hands out
-small tasks: store frame i (decode it from the recording, write its images; a folder recording's frames are
-decoded by the workers themselves, a streamed one's by the coordinator, which reads the stream), and process an
+receives the camera, the flight's store and the pipeline once, when it starts. The coordinator then hands out
+small tasks: store frame i (decode it, write its images; a folder recording's frames are decoded by the workers
+themselves, each task carrying its frame's source, a streamed one's by the coordinator, which reads the stream), and process an
 EncodedFrame (decode the stored images, detect and locate, and compute the frame's share of the structure and its
 surface fit). Processing a picked frame goes to the first worker free, before any frame still to be stored, since
 the decisions after it wait for its result. The results come back in frame order, through Futures; `workers=0`
@@ -28,7 +28,7 @@ from iiw.pipelines.frames import CameraModel, Frame
 from iiw.pipelines.geometry.structure import FrameVoxels, TsdfVolume
 from iiw.pipelines.processing import FrameResult
 from iiw.pipelines.recordings import Recording
-from iiw.pipelines.recordings.types import StreamedRecording
+from iiw.pipelines.recordings.types import FrameSource, StreamedRecording
 from iiw.server.flights.dispatch import Dispatch
 from iiw.server.flights.stored import EncodedFrame, write_frame
 from iiw.server.frames.storage import FlightStore
@@ -55,8 +55,9 @@ class ProcessedFrame:
 
 @dataclass(frozen=True)
 class _Work:
+    # Small, so that a worker's start never waits on it: a pipe takes 64 KB at once, and a folder recording's
+    # sources (some 350 bytes a frame) go with the tasks that decode them instead.
     camera: CameraModel
-    recording: Recording | None  # a folder recording the workers decode; None for a streamed one
     store: FlightStore
     pipeline: FlightPipeline
     structure: TsdfVolume  # empty: its settings give each frame's voxels
@@ -84,12 +85,12 @@ def _decodes_by_index(recording: Recording) -> bool:
     return isinstance(recording, Recording) and not isinstance(recording, StreamedRecording)
 
 
-def _store_source(index: int) -> EncodedFrame:
-    """Decode frame `index` of a folder recording and store it."""
-    assert _work is not None and _work.recording is not None
-    recording = _work.recording
-    exact = recording.millimetre_depth(index)
-    frame = recording.frame(index, with_depth=exact is None)
+def _store_source(task: tuple[int, FrameSource]) -> EncodedFrame:
+    """Decode frame `index` of a folder recording from its source, and store it."""
+    assert _work is not None
+    index, source = task
+    exact = source.millimetre_depth(camera=_work.camera)
+    frame = source.decode(index, camera=_work.camera, with_depth=exact is None)
     return write_frame(_work.store, frame, index=index, exact_depth=exact)
 
 
@@ -134,7 +135,6 @@ class FrameWorkers:
         self.recording = recording
         self._work = _Work(
             camera=recording.camera,
-            recording=recording if _decodes_by_index(recording) else None,
             store=store,
             pipeline=pipeline,
             structure=TsdfVolume(
@@ -174,7 +174,7 @@ class FrameWorkers:
                 self._run(_store_frame, frame) for frame in self.recording.frames()
             )
         else:
-            tasks = (self._run(_store_source, index) for index in range(self.recording.frame_count))
+            tasks = (self._run(_store_source, task) for task in enumerate(self.recording.sources))
         for task in tasks:
             queued.append(task)
             if len(queued) > ahead:

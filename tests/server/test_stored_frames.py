@@ -15,13 +15,16 @@ from iiw.server.frames.storage import FlightStore, load_colour, load_depth
 def test_a_recordings_millimetre_depth_is_stored_byte_for_byte_and_read_back_as_written(tiny_recording, tmp_path):
     recording = open_recording(tiny_recording)
     store = FlightStore(tmp_path, "flights/one")
-    exact = recording.millimetre_depth(1)
-    assert exact is not None and exact.png == recording.sources[1].depth.read_bytes()
+    source = recording.sources[1]
+    exact = source.millimetre_depth(camera=recording.camera)
+    assert exact is not None and source.depth is not None and exact.png == source.depth.read_bytes()
     assert exact.millimetres.dtype == np.uint16
     frame = recording.frame(1)
     assert np.array_equal(exact.millimetres.astype(np.float32) / np.float32(1000.0), frame.depth)
     # Ingest's workers decode the colour image only and take the depth as it is in the file.
-    encoded = write_frame(store, recording.frame(1, with_depth=False), index=1, exact_depth=exact)
+    colour_only = source.decode(1, camera=recording.camera, with_depth=False)
+    assert colour_only.depth is None and np.array_equal(colour_only.colour, frame.colour)
+    encoded = write_frame(store, colour_only, index=1, exact_depth=exact)
     written = tmp_path / encoded.images.depth_path
     assert written.read_bytes() == exact.png
     stored = encoded.decoded()
@@ -45,6 +48,6 @@ def test_a_frame_encoded_here_reads_back_as_its_files_decode(tiny_recording, tmp
 
 def test_only_a_millimetre_png_is_stored_as_it_is(tiny_recording):
     recording = open_recording(tiny_recording)
-    tenth_mm = replace(recording, camera=replace(recording.camera, depth_scale=10000.0))
-    assert tenth_mm.millimetre_depth(0) is None
-    assert recording.millimetre_depth(0) is not None
+    source = recording.sources[0]
+    assert source.millimetre_depth(camera=replace(recording.camera, depth_scale=10000.0)) is None
+    assert source.millimetre_depth(camera=recording.camera) is not None
