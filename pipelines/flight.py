@@ -31,7 +31,7 @@ from iiw.pipelines.frame_policy import FrameDecision, FramePolicyParams, FrameSe
 from iiw.pipelines.frames import CameraModel, Frame
 from iiw.pipelines.fusion.acis import Cluster, fuse_observations
 from iiw.pipelines.fusion.incremental import CrackFusion
-from iiw.pipelines.fusion.multiview import FusedCrack, fuse_cracks
+from iiw.pipelines.fusion.multiview import CrackJoiner, FusedCrack
 from iiw.pipelines.geometry.backproject import Observation
 from iiw.pipelines.geometry.params import LocalizationParams, Locator
 from iiw.pipelines.geometry.stereo import StereoParams
@@ -222,48 +222,14 @@ class FlightPipeline:
     def fuse(self, results: Sequence[FrameResult]) -> FlightFindings:
         """Fuse the located detections and the rivet sightings of `results` (frames in order) into findings and
         rivets, and judge each finding by its evidence over the flight's frames (its calibrated confidence)."""
-        located = [
-            ((position, number), observation, result.index)
-            for position, result in enumerate(results)
-            for number, observation in enumerate(result.observations)
-            if observation is not None
-        ]
-        observations = tuple(observation for _, observation, _ in located)
-        frames = tuple(index for _, _, index in located)
-        findings: tuple[FusedCrack | Cluster, ...] = tuple(self._fuse_observations(observations, frames))
-        views = [result.view for result in results if result.view is not None]
-        assessments = (
-            ()
-            if len(views) < len(results)
-            else tuple(
-                assess_findings(
-                    findings, observations=observations, frames=frames, views=views, params=self.localization
-                )
-            )
-        )
-        return FlightFindings(
-            observations=observations,
-            frames=frames,
-            sources=tuple(source for source, _, _ in located),
-            findings=findings,
-            rivets=tuple(_fuse_rivets(results)),
-            assessments=assessments,
-        )
+        fusion = self.fusion()
+        for result in results:
+            fusion.add(result)
+        return fusion.finish()
 
-    def _fuse_observations(
-        self, observations: Sequence[Observation], frames: Sequence[int]
-    ) -> list[FusedCrack] | list[Cluster]:
-        params = self.localization
-        apart = frames if params.keep_same_frame_apart else None
-        if self.fusion_method == "multiview":
-            return fuse_cracks(
-                observations,
-                gate_m=params.gate_m,
-                shape_gate_m=params.shape_gate_m,
-                depth_gate_m=params.depth_gate_m,
-                frames=apart,
-            )
-        return fuse_observations(observations, gate_m=params.gate_m, frames=apart)
+    def fusion(self) -> FlightFusion:
+        """`fuse` in steps, for frame results that arrive one by one (an ingest's)."""
+        return FlightFusion(self)
 
     def incremental(self) -> IncrementalFlight:
         """Incremental mode (live sessions); needs multi-view fusion (locator 'crack_line')."""
@@ -295,6 +261,66 @@ class FlightPipeline:
                 "schema": FramePolicyParams.model_json_schema(),
             },
         }
+
+
+class FlightFusion:
+    """FlightPipeline.fuse over frame results added one by one, in frame order: multi-view fusion joins each
+    frame's observations to the findings as it comes (CrackJoiner), so that what is left when the flight ends is
+    merging the findings that drifted together, the evidence and the rivets. `finish`, once, gives what `fuse`
+    of the same results gives. results: those added (what the evidence and the rivets are taken from)."""
+
+    def __init__(self, pipeline: FlightPipeline):
+        self.pipeline = pipeline
+        self.results: list[FrameResult] = []
+        self._located: list[tuple[Source, Observation, int]] = []
+        params = pipeline.localization
+        self._joiner = (
+            CrackJoiner(
+                gate_m=params.gate_m,
+                shape_gate_m=params.shape_gate_m,
+                depth_gate_m=params.depth_gate_m,
+                keep_frames_apart=params.keep_same_frame_apart,
+            )
+            if pipeline.fusion_method == "multiview"
+            else None
+        )
+
+    def add(self, result: FrameResult) -> None:
+        """The next frame's result (its detections may be left out: fusion reads observations, rivets, views)."""
+        position = len(self.results)
+        self.results.append(result)
+        located = [
+            ((position, number), observation, result.index)
+            for number, observation in enumerate(result.observations)
+            if observation is not None
+        ]
+        self._located.extend(located)
+        if self._joiner is not None:
+            self._joiner.join([o for _, o, _ in located], frames=[result.index] * len(located))
+
+    def finish(self) -> FlightFindings:
+        params = self.pipeline.localization
+        observations = tuple(observation for _, observation, _ in self._located)
+        frames = tuple(index for _, _, index in self._located)
+        if self._joiner is not None:
+            findings: tuple[FusedCrack | Cluster, ...] = tuple(self._joiner.finish())
+        else:
+            apart = frames if params.keep_same_frame_apart else None
+            findings = tuple(fuse_observations(observations, gate_m=params.gate_m, frames=apart))
+        views = [result.view for result in self.results if result.view is not None]
+        assessments = (
+            ()
+            if len(views) < len(self.results)
+            else tuple(assess_findings(findings, observations=observations, frames=frames, views=views, params=params))
+        )
+        return FlightFindings(
+            observations=observations,
+            frames=frames,
+            sources=tuple(source for source, _, _ in self._located),
+            findings=findings,
+            rivets=tuple(_fuse_rivets(self.results)),
+            assessments=assessments,
+        )
 
 
 def _fuse_rivets(results: Sequence[FrameResult]) -> list[FusedRivet]:

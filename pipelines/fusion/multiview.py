@@ -257,14 +257,43 @@ def fuse_cracks(
     re-fused as members join; afterwards, findings that have drifted together (the same tests, between fused
     findings) are merged until none is left to merge. Returns findings in order of their first observation.
     """
-    tests = crack_tests(
-        observations=observations, gate_m=gate_m, shape_gate_m=shape_gate_m, depth_gate_m=depth_gate_m, frames=frames
-    )
     if frames is not None and len(frames) != len(observations):
         raise ParameterError(f"frames has {len(frames)} entries for {len(observations)} observations")
-    require_covariances(observations)
-    found: list[FusedCrack] = []
-    for index in range(len(observations)):
-        join_finding(found, index, observations, tests)
-    merge_drifted(found, observations, tests)
-    return sorted(found, key=lambda f: f.members[0])
+    joiner = CrackJoiner(
+        gate_m=gate_m, shape_gate_m=shape_gate_m, depth_gate_m=depth_gate_m, keep_frames_apart=frames is not None
+    )
+    joiner.join(observations, frames=frames if frames is not None else [0] * len(observations))
+    return joiner.finish()
+
+
+class CrackJoiner:
+    """fuse_cracks in two steps, for observations that arrive in order (an ingest's frames): each joins the
+    findings so far as it comes (`join`), and `finish`, once, merges the findings that drifted together. The
+    findings are those of fuse_cracks over all the observations. keep_frames_apart: whether the frame of each
+    observation keeps it from a finding already seen in that frame (fuse_cracks' `frames`)."""
+
+    def __init__(self, *, gate_m: float, shape_gate_m: float, depth_gate_m: float, keep_frames_apart: bool):
+        self.observations: list[Observation] = []
+        self.frames: list[int] = []
+        self._tests = crack_tests(
+            observations=self.observations,
+            gate_m=gate_m,
+            shape_gate_m=shape_gate_m,
+            depth_gate_m=depth_gate_m,
+            frames=self.frames if keep_frames_apart else None,
+        )
+        self._found: list[FusedCrack] = []
+
+    def join(self, observations: Sequence[Observation], *, frames: Sequence[int]) -> None:
+        """Observations (in order) and the frame index of each join the findings."""
+        require_covariances(observations)
+        first = len(self.observations)
+        self.observations.extend(observations)
+        self.frames.extend(frames)
+        for index in range(first, len(self.observations)):
+            join_finding(self._found, index, self.observations, self._tests)
+
+    def finish(self) -> list[FusedCrack]:
+        """The findings, drifted ones merged, in order of their first observation."""
+        merge_drifted(self._found, self.observations, self._tests)
+        return sorted(self._found, key=lambda f: f.members[0])

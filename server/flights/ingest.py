@@ -84,7 +84,7 @@ def ingest_recording(
             )
             writer = RunWriter(session, run=run, pipeline=pipeline)
             structure = TsdfVolume()
-            results = []
+            fusion = pipeline.fusion()
             surfaces = []
             frames = 0
             with FrameWorkers(
@@ -101,8 +101,9 @@ def ingest_recording(
                     frames += 1
                     if processed is not None:
                         writer.add_result(processed.result)
-                        # Fusion reads observations, rivets and coarse depth; the rows hold the detections.
-                        results.append(replace(processed.result, detections=()))
+                        # Fusion reads observations, rivets and coarse depth; the rows hold the detections. It
+                        # joins each frame's observations to the findings now, while the workers process frames.
+                        fusion.add(replace(processed.result, detections=()))
                         structure.merge(processed.voxels)
                         if processed.surface is not None:
                             surfaces.append(processed.surface)
@@ -111,11 +112,11 @@ def ingest_recording(
             store.save_structure(structure.points(), structure.colours())
             if structure_model is not None:
                 store.save_structure_model(structure_model.vertices, structure_model.faces)
-            writer.finish(results=results, fused=pipeline.fuse(results))
+            writer.finish(results=fusion.results, fused=fusion.finish())
             provenance = dict(run.pipeline)
             provenance["frame_policy"] = {
                 **provenance["frame_policy"],
-                "processed_frames": [result.index for result in results],
+                "processed_frames": [result.index for result in fusion.results],
             }
             run.pipeline = provenance
             flight.frame_count = frames
