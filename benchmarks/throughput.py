@@ -249,7 +249,7 @@ def memory(work: Path, *, lengths: tuple[int, ...], workers: int | None) -> list
 # processing), so the split is read per line, not summed.
 PROFILED_STAGES = (
     ("store a frame: decode the recording's images, write the stored ones", "frame_workers.py", "_store_source"),
-    ("  decode the recording's colour and depth", "recordings/types.py", "frame"),
+    ("  decode the recording's colour and depth", "recordings/types.py", "decode"),
     ("  encode and write the stored images", "flights/stored.py", "write_frame"),
     ("frame policy: decide every frame", "frame_policy.py", "decide"),
     ("database rows (frames, detections, findings)", "runs/writer.py", "add_frame"),
@@ -264,8 +264,9 @@ PROFILED_STAGES = (
     ("    centre line and sizing", "geometry/sizing.py", "centre_line_px"),
     ("  structure voxels", "geometry/structure.py", "frame_voxels"),
     ("  surface fit (domain check)", "pipelines/domain.py", "surface_fit"),
-    ("fusion of the flight's detections", "pipelines/flight.py", "fuse"),
-    ("  multi-view crack fusion", "fusion/multiview.py", "fuse_cracks"),
+    ("fusion: each processed frame's observations joined to the findings", "fusion/multiview.py", "join"),
+    ("fusion at the flight's end: drifted findings merged, evidence, rivets", "pipelines/flight.py", "finish"),
+    ("  drifted findings merged", "fusion/multiview.py", "merge_drifted"),
     ("  evidence and calibrated confidence", "evidence/assess.py", "assess_findings"),
     ("3D structure: merge and save", "geometry/structure.py", "merge"),
 )

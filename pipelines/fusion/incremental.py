@@ -6,13 +6,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from iiw.pipelines.fusion.multiview import (
+    CrackJoiner,
     FusedCrack,
     compatible,
-    crack_tests,
     fuse_cracks,
     fuse_members,
-    join_finding,
-    require_covariances,
     within_gates,
 )
 from iiw.pipelines.geometry.backproject import Observation
@@ -29,7 +27,7 @@ class FusionUpdate:
     removed: set[int]
 
 
-class CrackFusion:
+class CrackFusion(CrackJoiner):
     """fuse_cracks as a flight's frames arrive (live sessions): each frame's observations join the findings so
     far by the same tests (gate across and along the ray, kind, crack line, never two from one frame), and a
     finding that changed is merged with any finding it has become compatible with.
@@ -48,17 +46,13 @@ class CrackFusion:
         depth_gate_m: float = DEFAULT_LOCALIZATION.depth_gate_m,
         keep_same_frame_apart: bool = True,
     ):
-        self.observations: list[Observation] = []
-        self.frames: list[int] = []
-        self.keep_same_frame_apart = keep_same_frame_apart
-        self._tests = crack_tests(
-            observations=self.observations,
+        # The findings are kept in order of their keys, as fuse_cracks keeps them.
+        super().__init__(
             gate_m=gate_m,
             shape_gate_m=shape_gate_m,
             depth_gate_m=depth_gate_m,
-            frames=self.frames if keep_same_frame_apart else None,
+            keep_frames_apart=keep_same_frame_apart,
         )
-        self._found: list[FusedCrack] = []  # in order of their keys, as fuse_cracks keeps them
 
     @property
     def findings(self) -> list[FusedCrack]:
@@ -66,14 +60,10 @@ class CrackFusion:
 
     def add_frame(self, observations: Sequence[Observation], *, frame: int) -> FusionUpdate:
         """Fuse one frame's observations (all from frame index `frame`) into the findings."""
-        require_covariances(observations)
         first = len(self.observations)
-        self.observations.extend(observations)
-        self.frames.extend([frame] * len(observations))
-        changed = {
-            self._found[join_finding(self._found, index, self.observations, self._tests)].members[0]
-            for index in range(first, len(self.observations))
-        }
+        self.join(observations, frames=[frame] * len(observations))
+        # The findings the frame joined: those with a member from it (members are sorted, keys never change).
+        changed = {f.members[0] for f in self._found if f.members[-1] >= first}
         removed: set[int] = set()
         unchecked = set(changed)
         while unchecked:

@@ -3,11 +3,12 @@
 A pool of worker processes (spawned, so a server's threads and database connections never cross into them) each
 receives the camera, the flight's store and the pipeline once, when it starts. The coordinator then hands out
 small tasks: store frame i (decode it, write its images; a folder recording's frames are decoded by the workers
-themselves, each task carrying its frame's source, a streamed one's by the coordinator, which reads the stream), and process an
-EncodedFrame (decode the stored images, detect and locate, and compute the frame's share of the structure and its
-surface fit). Processing a picked frame goes to the first worker free, before any frame still to be stored, since
-the decisions after it wait for its result. The results come back in frame order, through Futures; `workers=0`
-runs the same tasks in this process, one after another, which is what a parallel run must equal.
+themselves, each task carrying its frame's source, a streamed one's by the coordinator, which reads the stream),
+and process an EncodedFrame (decode the stored images, detect and locate, and compute the frame's share of the
+structure and its surface fit). Processing a picked frame goes to the first worker free, before any frame still to
+be stored, since the decisions after it wait for its result. The results come back in frame order, through
+Futures; `workers=0` runs the same tasks in this process, one after another, which is what a parallel run must
+equal.
 """
 
 from __future__ import annotations
