@@ -299,6 +299,7 @@ class FlightFusion:
             self._joiner.join([o for _, o, _ in located], frames=[result.index] * len(located))
 
     def finish(self) -> FlightFindings:
+        """The flight's findings, their assessments and its rivets, from every result added."""
         params = self.pipeline.localization
         observations = tuple(observation for _, observation, _ in self._located)
         frames = tuple(index for _, _, index in self._located)
