@@ -21,21 +21,12 @@ def shape_distance(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None = No
     return _nearer_way_round(*_across(a, b, view))
 
 
-def lines_apart(a: np.ndarray, b: np.ndarray, *, view: np.ndarray | None, distance: float) -> bool:
-    """Whether shape_distance(a, b, view=view) is at least `distance` metres. Decided at once when the lines'
-    bounding boxes (across the view) are that far apart, since no point of one is then nearer the other: fusion
-    asks this of every pair of findings near each other, and most such pairs are two cracks side by side."""
-    a, b = _across(a, b, view)
-    gap = np.maximum(b.min(axis=0) - a.max(axis=0), a.min(axis=0) - b.max(axis=0))
-    if float(np.sqrt((np.maximum(gap, 0.0) ** 2).sum())) >= distance:
-        return True
-    return _nearer_way_round(a, b) >= distance
-
-
 def boxes_apart(line: np.ndarray, others: list[np.ndarray | None], *, views: np.ndarray, distance: float) -> np.ndarray:
-    """lines_apart's first test for many pairs at once: (K,) bool, whether the bounding boxes of `line` (M, 3) and
-    of others[k] ((N_k, 3); None gives False), both taken across views[k] ((K, 3), not necessarily unit), lie at
-    least `distance` metres apart. Where it says True, lines_apart says True too."""
+    """(K,) bool: whether the bounding boxes of `line` (M, 3) and of others[k] ((N_k, 3); None gives False), both
+    taken across views[k] ((K, 3), not necessarily unit), lie at least `distance` metres apart. Where it says True,
+    shape_distance across that view is at least `distance` too, since no point of one line is then nearer the
+    other: fusion asks this of every finding near a new one at once, and most such pairs are two cracks side by
+    side, so only the rest need shape_distance's median distances."""
     apart = np.zeros(len(others), dtype=bool)
     kept = [k for k, other in enumerate(others) if other is not None]
     lines = [other for other in others if other is not None]
@@ -50,7 +41,7 @@ def boxes_apart(line: np.ndarray, others: list[np.ndarray | None], *, views: np.
     low, high = np.minimum.reduceat(theirs, starts, axis=0), np.maximum.reduceat(theirs, starts, axis=0)
     mine = line[None] - np.einsum("mk,jk->jm", line, units)[..., None] * units[:, None]  # (K', M, 3)
     gap = np.maximum(mine.min(axis=1) - high, low - mine.max(axis=1))
-    # The slack covers rounding: these products differ from lines_apart's in the last bits.
+    # The slack covers rounding, so that True never stands for a pair whose boxes only just touch.
     apart[kept] = np.sqrt((np.maximum(gap, 0.0) ** 2).sum(axis=1)) >= distance + _ROUNDING_SLACK_M
     return apart
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.fusion.lengths import consistent_length, measured_from_rivets
-from iiw.pipelines.fusion.lines import boxes_apart, lines_apart, nearest_on_line
+from iiw.pipelines.fusion.lines import boxes_apart, nearest_on_line, shape_distance
 from iiw.pipelines.fusion.robust import robust_mean
 from iiw.pipelines.geometry.backproject import Observation
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
@@ -96,7 +96,7 @@ def compatible(a: FusedCrack, b: FusedCrack, *, observations, frames, gate_m, sh
     if np.linalg.norm(offset - along * view) >= gate_m or abs(along) >= max(depth_gate_m, gate_m):
         return False
     if a.polyline is not None and b.polyline is not None:
-        if lines_apart(a.polyline, b.polyline, view=view, distance=shape_gate_m):
+        if shape_distance(a.polyline, b.polyline, view=view) >= shape_gate_m:
             return False
     if frames is not None:
         for frame in {frames[m] for m in a.members} & {frames[m] for m in b.members}:
@@ -167,7 +167,7 @@ def crack_tests(
 def within_gates(found: Sequence[FusedCrack], finding: FusedCrack, tests: dict, *, after: int = -1) -> list[int]:
     """Indices (after `after`, in order) of the findings of `finding`'s kind that pass compatible()'s gates with
     it, across the viewing ray and along it, and whose crack line's bounding box (across the ray) lies nearer
-    `finding`'s than shape_gate_m (boxes_apart, lines_apart's first test), computed for all of them at once (with
+    `finding`'s than shape_gate_m (boxes_apart), computed for all of them at once (with
     a hair of slack for rounding). It only spares compatible() pairs that it would reject, so fusion's result is
     the same; without it a flight of a few hundred detections spends most of its fusion time testing pairs one
     by one (nine in ten near pairs are two lines side by side)."""

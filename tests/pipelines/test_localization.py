@@ -12,7 +12,7 @@ import pytest
 from iiw.pipelines.detect.types import Detection
 from iiw.pipelines.errors import ParameterError
 from iiw.pipelines.frames import CameraModel
-from iiw.pipelines.fusion.lines import boxes_apart, lines_apart, shape_distance
+from iiw.pipelines.fusion.lines import boxes_apart, shape_distance
 from iiw.pipelines.fusion.multiview import fuse_cracks
 from iiw.pipelines.fusion.robust import robust_mean
 from iiw.pipelines.geometry.backproject import Observation, locate_crack, pixel_rays, pixel_to_camera
@@ -323,7 +323,7 @@ def test_shape_distance_ignores_depth_along_the_view_and_partial_lines():
 
 def test_boxes_apart_decides_many_pairs_as_the_box_test_of_each():
     # One line against many, each pair across its own view: True exactly where the pair's boxes, worked out one
-    # pair at a time with the projection matrix, lie the distance apart, and then lines_apart agrees.
+    # pair at a time with the projection matrix, lie the distance apart, and then the full median distance agrees.
     rng = np.random.default_rng(11)
     for _ in range(40):
         line = np.cumsum(rng.normal(0, 0.01, (int(rng.integers(1, 9)), 3)), axis=0)
@@ -345,24 +345,11 @@ def test_boxes_apart_decides_many_pairs_as_the_box_test_of_each():
                 (other @ across).min(0) - (line @ across).max(0), (line @ across).min(0) - (other @ across).max(0)
             )
             assert said == (np.linalg.norm(np.maximum(gap, 0)) >= distance)
-            assert not said or lines_apart(line, other, view=view, distance=distance)
+            assert not said or shape_distance(line, other, view=view) >= distance
 
 
-def test_lines_apart_decides_as_shape_distance_does():
-    # Random crack lines near one another, some far enough apart that their boxes decide, some crossing: the
-    # shortcut must agree with the full median distances every time, and with numpy's own median.
+def test_median_is_numpys_exactly():
     rng = np.random.default_rng(7)
-    boxed = 0
-    for _ in range(300):
-        a = np.cumsum(rng.normal(0, 0.01, (int(rng.integers(1, 9)), 3)), axis=0)
-        b = np.cumsum(rng.normal(0, 0.01, (int(rng.integers(1, 9)), 3)), axis=0) + rng.normal(0, 0.03, 3)
-        view = rng.normal(size=3)
-        distance = float(rng.uniform(0.002, 0.03))
-        assert lines_apart(a, b, view=view, distance=distance) == (shape_distance(a, b, view=view) >= distance)
-        across = np.eye(3) - np.outer(view, view) / (view @ view)
-        gap = np.maximum((b @ across).min(0) - (a @ across).max(0), (a @ across).min(0) - (b @ across).max(0))
-        boxed += np.linalg.norm(np.maximum(gap, 0)) >= distance
-    assert 30 < boxed < 270, "both ways of deciding were tried"
     for shape in [(1,), (2,), (7,), (8, 3), (5, 3), (4000,), (3001,)]:
         values = rng.normal(size=shape)
         values[1:3] = values[0]  # ties
