@@ -8,6 +8,8 @@ The flight is written straight into the database (tests/large_flight.py: 30 fram
 structure cloud of ~930,000 points); the detector is not what is measured. "Scene ready" is when the viser client
 in the page has drawn a frame holding every marker: the time until its first render answers (viser's get_render,
 which the client handles after every scene message before it). The frame time is the median of further renders.
+The page is opened --opens times, each on a scene started afresh; each figure is the median over the opens, and
+the times are listed open by open.
 The console runs in this process (uvicorn in a thread) on SQLite; chromium draws WebGL in software (no GPU), so
 the scene's times grow with whatever else the machine runs: the results record its load average, and the CPU
 time chromium spent (its GPU process draws the WebGL), which other work on the machine changes far less: to open
@@ -39,6 +41,9 @@ PATIENT = {"polling": 50, "timeout": 120_000}
 API_REPEATS = 15
 RENDERS = 5
 IDLE_S = 10.0  # how long the idle scene's CPU use is averaged over
+# Software WebGL's times swing with the machine's state (the same scene drew in 4.7-7.4 s over a dozen opens), so
+# the page is opened several times and the median reported beside every value.
+OPENS = 5
 QUEUE_PAGE = 100  # web/js/queue.js PAGE
 
 
@@ -142,10 +147,19 @@ def open_in_console(live: LiveServer, browser, flight_id: int, *, findings: int)
     }
 
 
+def summarise_opens(opens: list[dict[str, float]]) -> dict:
+    """The median of each figure over the opens, and each time-to-shown figure's every value (seconds, in order)."""
+    summary: dict = {name: round(statistics.median(o[name] for o in opens), 2) for name in opens[0]}
+    summary["opens"] = len(opens)
+    summary["each open (s)"] = {name: [o[name] for o in opens] for name in opens[0] if name.endswith("(s)")}
+    return summary
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--frames", type=int, default=LARGE_FRAMES)
     parser.add_argument("--findings", type=int, default=LARGE_FINDINGS)
+    parser.add_argument("--opens", type=int, default=OPENS, help=f"times the page is opened (default {OPENS})")
     args = parser.parse_args()
     load_before = os.getloadavg()[0]
     root = Path(tempfile.mkdtemp(prefix="iiw-large-"))
@@ -156,7 +170,11 @@ def main() -> None:
     flight = make_large_flight(settings, frames=args.frames, findings=args.findings)
     written_s = time.perf_counter() - started
     with LiveServer(settings) as live, launched_chromium() as browser:
-        console = open_in_console(live, browser, flight.flight_id, findings=flight.findings)
+        opens = []
+        for _ in range(args.opens):
+            live.app.state.scenes.stop_all()  # each open starts the scene afresh, as the flight's first viewer does
+            opens.append(open_in_console(live, browser, flight.flight_id, findings=flight.findings))
+        console = summarise_opens(opens)
         latencies = api_latencies(live, flight.flight_id, findings=flight.findings, frames=flight.frames)
     result = {
         "machine": machine_description(),

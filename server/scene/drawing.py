@@ -33,6 +33,7 @@ STATUS_COLOURS = {  # RGB, shared with web/style.css's --status-* colours (serve
     "cosmetic": (38, 166, 154),
     "dismissed": (144, 164, 174),
 }
+UNREVIEWED = "new"  # the status of a finding no one has reviewed
 RIVET_COLOUR = (96, 125, 139)
 UNKNOWN_STATUS_COLOUR = (255, 176, 0)
 TRAJECTORY_COLOUR = (66, 165, 245)
@@ -50,15 +51,19 @@ SPHERE_FACES = np.asarray(_SPHERE.faces, dtype=np.int32)
 
 @dataclass(frozen=True)
 class MarkerFilter:
-    """Which markers a user's view shows: None for a criterion means any value passes it."""
+    """Which markers a user's view shows: None for a criterion means any value passes it. Unreviewed weak-evidence
+    markers only with include_weak, as the queue lists them (findings.service.list_findings)."""
 
     statuses: frozenset[str] | None = None
     kinds: frozenset[str] | None = None
     min_confidence: float = 0.0
     min_length_mm: float | None = None
     max_length_mm: float | None = None
+    include_weak: bool = False
 
     def shows(self, marker: Marker) -> bool:
+        if marker.weak and marker.status == UNREVIEWED and not self.include_weak:
+            return False
         if self.statuses is not None and marker.status not in self.statuses:
             return False
         if self.kinds is not None and marker.kind not in self.kinds:
@@ -114,7 +119,7 @@ class FlightScene:
     rivet_ids: tuple[int, ...] = ()  # the rivet of each instance of `rivets`
     scale: float = 1.0  # metres, what markers and lines are sized by (_scene_scale)
     views: dict[int, ClientView] = field(default_factory=dict)  # by viser client id
-    filters: dict[int, MarkerFilter] = field(default_factory=dict)  # by user id; absent: everything shown
+    filters: dict[int, MarkerFilter] = field(default_factory=dict)  # by user id; absent: MarkerFilter()
     selected: dict[int, str] = field(default_factory=dict)  # by user id: the side panel's text
     _lock: threading.RLock = field(default_factory=threading.RLock)
 
@@ -164,6 +169,10 @@ class FlightScene:
     def set_filter(self, shown: MarkerFilter, *, user_id: int) -> None:
         """Show `user_id` only the markers `shown` lets through, in every viewer of theirs and no one else's."""
         with self._lock:
+            # The page sends its queue's filter whenever its scene starts, mostly the defaults its views already
+            # draw with: a redraw would only make the browser build every marker again.
+            if self.filters.get(user_id, MarkerFilter()) == shown:
+                return
             self.filters[user_id] = shown
             for view in self.views_of(user_id):
                 self._draw_markers(view)

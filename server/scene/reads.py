@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session
 from iiw.pipelines.geometry.thinning import thin_points
 from iiw.server.config import Settings
 from iiw.server.errors import Conflict
-from iiw.server.findings.service import list_findings
+from iiw.server.findings.service import list_findings, weak_evidence
 from iiw.server.frames.storage import FlightStore
 from iiw.server.models import Flight, Frame, Rivet
 from iiw.server.runs.service import reported_run_id
@@ -31,6 +31,8 @@ class Marker:
     position: tuple[float, float, float]
     # The crack's line, [[x, y, z], ...] metres in the world, when localization measured it.
     polyline: list[list[float]] | None = None
+    # Below its run's reporting threshold (findings.service.weak_evidence): hidden, as in the queue, until reviewed.
+    weak: bool = False
 
     def describe(self) -> str:
         length = "not measured" if self.length_mm is None else f"{self.length_mm:.1f} mm"
@@ -92,8 +94,8 @@ def load_scene_content(
     ).all()
     poses = np.asarray(body_to_world, dtype=np.float64).reshape(-1, 4, 4) @ camera_to_body
     markers = [
-        Marker(f.id, f.kind, f.confidence, f.length_mm, f.status, (f.x, f.y, f.z), f.polyline)
-        for f in list_findings(session, flight_id=flight.id, include_weak=True)  # the panel's slider filters
+        Marker(f.id, f.kind, f.confidence, f.length_mm, f.status, (f.x, f.y, f.z), f.polyline, weak_evidence(f))
+        for f in list_findings(session, flight_id=flight.id, include_weak=True)  # each view's filter picks
     ]
     rivet_ids, rivets = _located_rivets(session, flight.id)
     return SceneContent(

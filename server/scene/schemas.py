@@ -36,6 +36,7 @@ class SceneFilterIn(BaseModel):
     min_confidence: float = Field(0.0, ge=0.0, le=1.0)
     min_length_mm: float | None = Field(None, ge=0.0, le=1e6)
     max_length_mm: float | None = Field(None, ge=0.0, le=1e6)
+    include_weak: bool = Field(False, description="Also the unreviewed findings below the run's reporting threshold.")
 
     def marker_filter(self) -> MarkerFilter:
         return MarkerFilter(
@@ -44,4 +45,5 @@ class SceneFilterIn(BaseModel):
             min_confidence=self.min_confidence,
             min_length_mm=self.min_length_mm,
             max_length_mm=self.max_length_mm,
+            include_weak=self.include_weak,
         )

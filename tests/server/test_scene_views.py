@@ -13,8 +13,10 @@ from websockets.sync.client import connect
 
 from iiw.pipelines.flight import PipelineChoice
 from iiw.server.db import make_engine, session_factory, upgrade
-from iiw.server.models import Flight, Rivet
+from iiw.server.findings.service import weak_evidence
+from iiw.server.models import Finding, Flight, Rivet
 from iiw.server.scene.drawing import NO_SELECTION, STATUS_COLOURS, MarkerFilter
+from iiw.server.scene.schemas import SceneFilterIn
 from iiw.server.scene.servers import SceneServers
 from iiw.server.scene.viewers import TICKET_HEADER
 from tests.support import ingest_into, wait_for
@@ -32,20 +34,34 @@ def scene(ingested, db, flight):
     servers.stop_all()
 
 
-@pytest.fixture(scope="module")
-def rivet_scene(module_database_url, tmp_path_factory, tiny_recording):
-    """A scene of a flight processed with the IIW detector, which locates rivets; and a session on its database."""
+def _scene_of(database_url, folder, recording, choice: PipelineChoice, *, port_offset: int):
+    """The scene of `recording` ingested as `choice` says into a database of its own, and a session on it."""
     from iiw.server.config import Settings
 
-    upgrade(module_database_url)
-    settings = Settings(data_dir=tmp_path_factory.mktemp("rivet-scene"), database_url=module_database_url)
-    flight_id = ingest_into(settings, tiny_recording, choice=PipelineChoice(detector="iiw"))
+    upgrade(database_url)
+    settings = Settings(data_dir=folder, database_url=database_url)
+    flight_id = ingest_into(settings, recording, choice=choice)
     engine = make_engine(settings.resolved_database_url)
-    servers = SceneServers(host="127.0.0.1", first_port=settings.viser_port + 71)
+    servers = SceneServers(host="127.0.0.1", first_port=settings.viser_port + port_offset)
     with session_factory(engine)() as db:
         yield servers.open(db, data_dir=settings.data_dir, flight=db.get(Flight, flight_id)), db
     servers.stop_all()
     engine.dispose()
+
+
+@pytest.fixture(scope="module")
+def weak_scene(module_database_url, tmp_path_factory, tiny_recording):
+    """A scene of a flight whose run reports nothing (reporting threshold 1), so that every finding is weak."""
+    everything_weak = PipelineChoice(localization={"report_threshold": 1.0})
+    folder = tmp_path_factory.mktemp("weak-scene")
+    yield from _scene_of(module_database_url, folder, tiny_recording, everything_weak, port_offset=72)
+
+
+@pytest.fixture(scope="module")
+def rivet_scene(module_database_url, tmp_path_factory, tiny_recording):
+    """A scene of a flight processed with the IIW detector, which locates rivets; and a session on its database."""
+    folder = tmp_path_factory.mktemp("rivet-scene")
+    yield from _scene_of(module_database_url, folder, tiny_recording, PipelineChoice(detector="iiw"), port_offset=71)
 
 
 def camera_message(eye: tuple[float, float, float]) -> bytes:
@@ -106,14 +122,16 @@ def test_each_user_has_their_own_markers_selection_and_camera(scene, flight):
     alice_socket, alice = open_viewer(scene, ALICE, (1.0, 2.0, 3.0))
     bob_socket, bob = open_viewer(scene, BOB, (4.0, 5.0, 6.0))
     with alice_socket, bob_socket:
-        everything = {f.id for f in flight.findings}
+        everything = {f.id for f in flight.findings if not weak_evidence(f) or f.status != "new"}
         assert set(alice.shown_ids) == set(bob.shown_ids) == everything
         for finding in flight.findings:
-            assert alice.colour_of(finding.id) == STATUS_COLOURS[finding.status]
+            shown = STATUS_COLOURS[finding.status] if finding.id in everything else None
+            assert alice.colour_of(finding.id) == shown
 
         confident = max(flight.findings, key=lambda f: f.confidence)
         scene.set_filter(MarkerFilter(min_confidence=confident.confidence), user_id=ALICE)
         assert alice.shown_ids == [f.id for f in flight.findings if f.confidence >= confident.confidence]
+        assert not weak_evidence(confident), "the most confident finding is reported"
         assert set(bob.shown_ids) == everything, "one user's filter never hides another's markers"
         np.testing.assert_allclose(
             np.asarray(alice.markers.batched_positions)[0], [confident.x, confident.y, confident.z], atol=1e-6
@@ -134,6 +152,22 @@ def test_each_user_has_their_own_markers_selection_and_camera(scene, flight):
         assert confident.id in bob.shown_ids or confident.status != "new"
         scene.set_filter(MarkerFilter(), user_id=ALICE)
         scene.set_filter(MarkerFilter(), user_id=BOB)
+
+
+def test_weak_markers_show_once_asked_for_or_reviewed_as_the_queue_lists_them(weak_scene):
+    scene, db = weak_scene
+    findings = db.scalars(select(Finding).where(Finding.flight_id == scene.flight_id)).all()
+    assert findings and all(weak_evidence(f) for f in findings), "a threshold of 1 reports nothing"
+    alice_socket, alice = open_viewer(scene, ALICE, (1.0, 2.0, 3.0))
+    with alice_socket:
+        assert alice.shown_ids == [] and alice.markers is None
+        scene.set_filter(SceneFilterIn(include_weak=True).marker_filter(), user_id=ALICE)
+        assert set(alice.shown_ids) == {f.id for f in findings}
+        scene.set_filter(MarkerFilter(), user_id=ALICE)
+        reviewed = findings[0]
+        scene.restyle(reviewed.id, status="confirmed")  # a weak finding an inspector reviewed stays in view
+        assert alice.shown_ids == [reviewed.id] and alice.colour_of(reviewed.id) == STATUS_COLOURS["confirmed"]
+        scene.restyle(reviewed.id, status="new")
 
 
 def test_a_marker_click_reaches_only_the_clicking_users_page(scene, flight):

@@ -245,7 +245,7 @@ def test_two_users_3d_views_are_their_own(console, browser, size):
         scene = wait_for(lambda: live.app.state.scenes.running(flight_id), timeout_s=60, what="the 3D scene")
         (alice_view,) = wait_for(lambda: scene.views_of(alice), timeout_s=90, what="the inspector's 3D view")
         (bob_view,) = wait_for(lambda: scene.views_of(bob), timeout_s=90, what="the lead's 3D view")
-        everything = set(scene.facts)
+        everything = {f["id"] for f in queue}  # the queue's own: the reported findings and the reviewed ones
         wait_for(lambda: set(bob_view.shown_ids) == everything, timeout_s=30, what="every marker in the lead's view")
         start = scene.server.initial_camera.look_at
         wait_for(
@@ -267,12 +267,14 @@ def test_two_users_3d_views_are_their_own(console, browser, size):
         assert abs(bob_view.client.camera.look_at - bob_camera).max() < 1e-9, "the lead's camera stays put"
 
         alice_page.select_option("#queue-status", "new")
-        new = {f["id"] for f in http.get(f"/api/flights/{flight_id}/findings?status=new&all=true").json()}
+        new = {f["id"] for f in http.get(f"/api/flights/{flight_id}/findings?status=new").json()}
         assert new and new != everything
         wait_for(lambda: set(alice_view.shown_ids) == new, timeout_s=30, what="the inspector's filter in 3D")
         assert set(bob_view.shown_ids) == everything, "the lead's markers are all still there"
         alice_page.select_option("#queue-status", "")
         wait_for(lambda: set(alice_view.shown_ids) == everything, timeout_s=30, what="the filter cleared")
+        alice_page.check("#queue-weak")
+        wait_for(lambda: set(alice_view.shown_ids) == set(scene.facts), timeout_s=30, what="the weak markers too")
 
         other = queue[1]
         scene.pick(other["id"], client_id=alice_view.client.client_id)  # what a click on its marker does

@@ -87,6 +87,7 @@ function queueFilter() {
     min_confidence: Number(value("queue-confidence")),
     min_length_mm: number("queue-min-length"),
     max_length_mm: number("queue-max-length"),
+    include_weak: byId("queue-weak").checked,
   };
 }
 
