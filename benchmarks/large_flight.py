@@ -41,8 +41,8 @@ PATIENT = {"polling": 50, "timeout": 120_000}
 API_REPEATS = 15
 RENDERS = 5
 IDLE_S = 10.0  # how long the idle scene's CPU use is averaged over
-# Software WebGL's times swing with the machine's state (the same scene drew in 4.7-7.4 s over a dozen opens), so
-# the page is opened several times and the median reported beside every value.
+# Software WebGL's times swing with the machine's state (one run's five opens of the same scene took 6.1-7.8 s),
+# so the page is opened several times and the median reported beside every value.
 OPENS = 5
 QUEUE_PAGE = 100  # web/js/queue.js PAGE
 

@@ -95,10 +95,10 @@ class BaselineParams(BaseModel):
         unit="px",
         help="Widest crack (dark width at half depth); wider dark areas such as paint chips are not cracks",
     )
-    # 15 px leaves no crack under 37 mm findable from 1.5 m (a 600 px focal length). At 8 px (tried 2026-12-18, the
-    # calibration refitted) the short cracks are detected, but the evidence model rates them with the far commoner
-    # short clutter: the findings benchmark found 33 of 43 development cracks at 1.5 m, not 32, and a 30 Hz ingest
-    # took 55 % longer.
+    # 15 px leaves no crack under 37 mm findable from 1.5 m (a 600 px focal length). 8 px was tried (2026-12-18, the
+    # calibration refitted; the runs were not kept): the short cracks are detected, but the evidence model rates
+    # them with the far commoner short clutter, so benchmarks/findings_quality.py found 33 of 43 development cracks
+    # at 1.5 m rather than 32, while a 30 Hz ingest took about 55 % longer (ad hoc, seed 1).
     min_length_px: float = slider(
         15.0, ge=1.0, le=500.0, step=1.0, unit="px", help="Shortest crack, by how far it reaches (its box diagonal)"
     )

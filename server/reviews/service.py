@@ -24,14 +24,15 @@ DISPOSITIONS: dict[str, tuple[str, str]] = {
     "false_alarm": ("False alarm", "dismissed"),
     "needs_ndi": ("Needs NDI follow-up (eddy current)", "follow-up"),
 }
-STATUSES = ("new", "confirmed", "follow-up", "defect", "cosmetic", "dismissed")
+UNREVIEWED = "new"  # the status of a finding with no disposition yet
+STATUSES = (UNREVIEWED, "confirmed", "follow-up", "defect", "cosmetic", "dismissed")
 SEVERITIES = ("minor", "major", "critical")
 REVIEW_FIELDS = ("disposition", "severity", "notes")
 MAX_NOTES = 4000
 
 
 def status_of(disposition: str | None) -> str:
-    return "new" if disposition is None else DISPOSITIONS[disposition][1]
+    return UNREVIEWED if disposition is None else DISPOSITIONS[disposition][1]
 
 
 def _validated(changes: Mapping[str, str | None]) -> dict[str, str | None]:

@@ -17,6 +17,7 @@ import viser
 import viser.transforms as vtf
 
 from iiw.server.errors import NotFound
+from iiw.server.reviews.service import UNREVIEWED
 from iiw.server.scene.reads import Marker, SceneContent
 from iiw.server.scene.viewers import SceneViewers
 
@@ -33,7 +34,6 @@ STATUS_COLOURS = {  # RGB, shared with web/style.css's --status-* colours (serve
     "cosmetic": (38, 166, 154),
     "dismissed": (144, 164, 174),
 }
-UNREVIEWED = "new"  # the status of a finding no one has reviewed
 RIVET_COLOUR = (96, 125, 139)
 UNKNOWN_STATUS_COLOUR = (255, 176, 0)
 TRAJECTORY_COLOUR = (66, 165, 245)
@@ -169,10 +169,6 @@ class FlightScene:
     def set_filter(self, shown: MarkerFilter, *, user_id: int) -> None:
         """Show `user_id` only the markers `shown` lets through, in every viewer of theirs and no one else's."""
         with self._lock:
-            # The page sends its queue's filter whenever its scene starts, mostly the defaults its views already
-            # draw with: a redraw would only make the browser build every marker again.
-            if self.filters.get(user_id, MarkerFilter()) == shown:
-                return
             self.filters[user_id] = shown
             for view in self.views_of(user_id):
                 self._draw_markers(view)

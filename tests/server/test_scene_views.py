@@ -15,6 +15,7 @@ from iiw.pipelines.flight import PipelineChoice
 from iiw.server.db import make_engine, session_factory, upgrade
 from iiw.server.findings.service import weak_evidence
 from iiw.server.models import Finding, Flight, Rivet
+from iiw.server.reviews.service import UNREVIEWED
 from iiw.server.scene.drawing import NO_SELECTION, STATUS_COLOURS, MarkerFilter
 from iiw.server.scene.schemas import SceneFilterIn
 from iiw.server.scene.servers import SceneServers
@@ -122,7 +123,7 @@ def test_each_user_has_their_own_markers_selection_and_camera(scene, flight):
     alice_socket, alice = open_viewer(scene, ALICE, (1.0, 2.0, 3.0))
     bob_socket, bob = open_viewer(scene, BOB, (4.0, 5.0, 6.0))
     with alice_socket, bob_socket:
-        everything = {f.id for f in flight.findings if not weak_evidence(f) or f.status != "new"}
+        everything = {f.id for f in flight.findings if not weak_evidence(f) or f.status != UNREVIEWED}
         assert set(alice.shown_ids) == set(bob.shown_ids) == everything
         for finding in flight.findings:
             shown = STATUS_COLOURS[finding.status] if finding.id in everything else None
