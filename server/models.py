@@ -26,6 +26,10 @@ def utcnow() -> datetime:
     return datetime.now(UTC)
 
 
+# The status of a finding with no disposition yet (server/reviews sets the others).
+UNREVIEWED = "new"
+
+
 class UtcDateTime(TypeDecorator):
     """A timestamp stored in UTC and read back timezone-aware on every backend (SQLite keeps no offset, so
     without this the API would send offset-less times from SQLite and offset ones from PostgreSQL)."""
@@ -246,7 +250,7 @@ class Finding(Base):
     width_max_mm: Mapped[float | None] = mapped_column(Float)
     width_mean_mm: Mapped[float | None] = mapped_column(Float)
     polyline: Mapped[list[Any] | None] = mapped_column(JSON)
-    status: Mapped[str] = mapped_column(String(40), default="new")
+    status: Mapped[str] = mapped_column(String(40), default=UNREVIEWED)
     # The inspector's review (server/reviews): status follows the disposition; every change is a ReviewEvent.
     disposition: Mapped[str | None] = mapped_column(String(40))
     severity: Mapped[str | None] = mapped_column(String(20))

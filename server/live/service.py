@@ -46,7 +46,7 @@ from iiw.server.flights.stored import EncodedFrame, write_frame
 from iiw.server.frames.storage import FlightStore, load_colour, load_depth
 from iiw.server.live.protocol import StorableParts
 from iiw.server.live.schemas import LatencySummary
-from iiw.server.models import Finding, FindingDetection, Flight, ProcessingRun, utcnow
+from iiw.server.models import UNREVIEWED, Finding, FindingDetection, Flight, ProcessingRun, utcnow
 from iiw.server.models import Frame as FrameRow
 from iiw.server.reviews.carry import retire_merged_findings
 from iiw.server.rivets.service import store_rivets
@@ -240,7 +240,7 @@ class LiveSession:
             finding = (
                 existing[finding_id]
                 if finding_id is not None
-                else Finding(flight_id=self.flight_id, run_id=self.run_id, status="new")
+                else Finding(flight_id=self.flight_id, run_id=self.run_id, status=UNREVIEWED)
             )
             assessment = None if settled is None else settled.assessment_of(fused)
             for name, value in finding_columns(fused, assessment).items():

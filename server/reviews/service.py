@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 from sqlalchemy.orm.exc import StaleDataError
 
 from iiw.server.errors import BadInput, Conflict, NotFound
-from iiw.server.models import Finding, ReviewEvent, utcnow
+from iiw.server.models import UNREVIEWED, Finding, ReviewEvent, utcnow
 
 # disposition -> (label, the finding status it implies). Status drives the marker colours and the report.
 DISPOSITIONS: dict[str, tuple[str, str]] = {
@@ -24,7 +24,6 @@ DISPOSITIONS: dict[str, tuple[str, str]] = {
     "false_alarm": ("False alarm", "dismissed"),
     "needs_ndi": ("Needs NDI follow-up (eddy current)", "follow-up"),
 }
-UNREVIEWED = "new"  # the status of a finding with no disposition yet
 STATUSES = (UNREVIEWED, "confirmed", "follow-up", "defect", "cosmetic", "dismissed")
 SEVERITIES = ("minor", "major", "critical")
 REVIEW_FIELDS = ("disposition", "severity", "notes")

@@ -15,7 +15,7 @@ from iiw.pipelines.fusion.multiview import FusedCrack
 from iiw.pipelines.geometry.backproject import Observation
 from iiw.pipelines.processing import FrameResult
 from iiw.server.frames.storage import encode_mask_png
-from iiw.server.models import Detection, Finding, ProcessingRun
+from iiw.server.models import UNREVIEWED, Detection, Finding, ProcessingRun
 from iiw.server.rivets.service import store_rivets
 
 
@@ -42,7 +42,7 @@ def store_results(
             Finding(
                 flight=run.flight,
                 run=run,
-                status="new",
+                status=UNREVIEWED,
                 detections=[rows[frame][number] for frame, number in fused.detections_of(finding)],
                 **finding_columns(finding, fused.assessment_of(finding)),
             )

@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session
 from iiw.pipelines.flight import FlightFindings, FlightPipeline
 from iiw.pipelines.processing import FrameResult
 from iiw.server.flights.stored import EncodedFrame
-from iiw.server.models import Finding, FindingDetection, Frame, ProcessingRun
+from iiw.server.models import UNREVIEWED, Finding, FindingDetection, Frame, ProcessingRun
 from iiw.server.rivets.service import store_rivets
 from iiw.server.runs.results import detection_rows, finding_columns
 
@@ -80,7 +80,7 @@ class RunWriter:
             row = Finding(
                 flight_id=self.flight_id,
                 run_id=self.run_id,
-                status="new",
+                status=UNREVIEWED,
                 **finding_columns(finding, fused.assessment_of(finding)),
             )
             self.session.add(row)
