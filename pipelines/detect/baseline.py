@@ -98,7 +98,11 @@ class BaselineParams(BaseModel):
     # 15 px leaves no crack under 37 mm findable from 1.5 m (a 600 px focal length). 8 px was tried (2026-12-18, the
     # calibration refitted; the runs were not kept): the short cracks are detected, but the evidence model rates
     # them with the far commoner short clutter, so benchmarks/findings_quality.py found 33 of 43 development cracks
-    # at 1.5 m rather than 32, while a 30 Hz ingest took about 55 % longer (ad hoc, seed 1).
+    # at 1.5 m rather than 32, while a 30 Hz ingest took about 55 % longer (ad hoc, seed 1). A 6 px minimum only for
+    # lines that start at a rivet head (where fatigue cracks grow) was tried next, the calibration refitted: on the
+    # check seeds 13-20 it reported 180 real and 4 false findings against 178 and 14, but findings_quality found 31
+    # of the 43 development cracks at 1.5 m rather than 32: the short lines it adds beside rivets are mostly not
+    # cracks, and the refitted model rated the short cracks among them low too (2026-12-18, not kept).
     min_length_px: float = slider(
         15.0, ge=1.0, le=500.0, step=1.0, unit="px", help="Shortest crack, by how far it reaches (its box diagonal)"
     )
