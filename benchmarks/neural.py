@@ -240,6 +240,10 @@ def main() -> None:
         use_model_folders(args.models_dir)
     valid = args.shared_data / "aircraft_skin_ih_valid"
     previous = json.loads(args.out.read_text()) if args.out.is_file() else {}
+    # A row kept from an earlier run keeps the date it was measured on; the file's date is this run's.
+    for part in ("speed", "defects", "crack_masks"):
+        for row in previous.get(part) or []:
+            row.setdefault("date", previous["date"])
     result = {"date": date.today().isoformat(), "machine": machine_description()}
     result["speed"] = previous.get("speed") if args.skip_speed else speed(valid, args.speed_images)
     kept = [row for row in previous.get("defects") or [] if args.skip_defects or row["variant"] not in args.variants]

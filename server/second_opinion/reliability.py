@@ -32,7 +32,8 @@ def reliability_from_benchmarks(results_dir: Path) -> dict[str, dict[str, Any]]:
         figures[detector] = {
             "metric": "crack pixel F1",
             "value": row["f1"],
-            "source": f"benchmarks/results/{path.name} ({results['date']}): {row_name} on {row['test_images']} {CRACK_MASK_SET} "
+            "source": f"benchmarks/results/{path.name} ({row.get('date', results['date'])}): {row_name} on "
+            f"{row['test_images']} {CRACK_MASK_SET} "
             "test images",
         }
     yolo = next(r for r in results["defects"] if r["model"] == YOLO_MODEL)
@@ -40,7 +41,8 @@ def reliability_from_benchmarks(results_dir: Path) -> dict[str, dict[str, Any]]:
     figures["yolo"] = {
         "metric": "crack AP50",
         "value": crack["AP50"],
-        "source": f"benchmarks/results/{path.name} ({results['date']}): {YOLO_MODEL} on {crack['labelled']} labelled cracks of the "
+        "source": f"benchmarks/results/{path.name} ({yolo.get('date', results['date'])}): {YOLO_MODEL} on "
+        f"{crack['labelled']} labelled cracks of the "
         "aircraft-skin validation set",
     }
     return figures
