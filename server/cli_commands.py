@@ -252,4 +252,11 @@ def _serve(settings: Settings, *, host: str, port: int) -> None:
     print(f"IIW console: http://{host}:{port}/  (API docs at /docs; Ctrl+C stops)", flush=True)
     # Forwarded headers are the app's to judge (IIW_TRUSTED_PROXIES, server.main), never uvicorn's loopback default.
     app = create_app(settings.model_copy(update={"host": host}))  # --host decides the default of Secure cookies
-    uvicorn.run(app, host=host, port=port, log_level="warning", proxy_headers=False)
+    uvicorn.run(
+        app,
+        host=host,
+        port=port,
+        log_level="warning",
+        proxy_headers=False,
+        timeout_keep_alive=settings.keep_alive_s,
+    )

@@ -16,6 +16,13 @@ class Settings(BaseSettings):
     database_url: str | None = Field(None, description="SQLAlchemy URL; default: SQLite file in the data dir.")
     host: str = Field("127.0.0.1", description="Address the console listens on.")
     port: int = Field(8000, description="Port of the console.")
+    keep_alive_s: int = Field(
+        75,
+        gt=0,
+        description="How long the console keeps an idle HTTP connection open (s). Longer than the pools of clients "
+        "and proxies (httpx 5 s, nginx 60 s), so the client always closes first and never sends a request down a "
+        "connection the console is closing (a 'connection reset by peer').",
+    )
     viser_host: str = Field("127.0.0.1", description="Address the viser 3D scene servers listen on.")
     viser_port: int = Field(8090, description="First port tried for a flight's 3D scene server.")
     secure_cookies: bool | None = Field(
