@@ -10,7 +10,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from iiw.pipelines.errors import RecordingError
+from iiw.pipelines.errors import ParameterError, RecordingError
 from iiw.pipelines.frames import CameraModel, Frame
 from iiw.pipelines.recordings import bagfile, file_writers, native, realsense, rosbag, stereo, tum, video, writers
 from iiw.pipelines.recordings.metadata import is_number
@@ -222,9 +222,13 @@ def open_recording(
     entry = FORMATS[detect_format(path) if format == AUTO else format]
     if intrinsics is not None:
         intrinsics = _checked_intrinsics(path, intrinsics)
-    return entry.open(
-        path, intrinsics=intrinsics, options=options or RecordingOptions(), pose_time_offset_s=pose_time_offset_s
-    )
+    try:
+        return entry.open(
+            path, intrinsics=intrinsics, options=options or RecordingOptions(), pose_time_offset_s=pose_time_offset_s
+        )
+    except ParameterError as error:
+        # A camera model out of pipelines.frames' bounds, from the recording's own calibration: name the recording.
+        raise RecordingError(path, str(error)) from None
 
 
 def write_recording(

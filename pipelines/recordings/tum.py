@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from iiw.pipelines.errors import RecordingError
-from iiw.pipelines.frames import CameraModel
+from iiw.pipelines.errors import ParameterError, RecordingError
+from iiw.pipelines.frames import CameraModel, check_position
 from iiw.pipelines.geometry.poses import interpolate_pose, pose_matrix
 from iiw.pipelines.recordings.images import image_size
 from iiw.pipelines.recordings.metadata import is_number, read_ground_truth, read_json_object
@@ -107,6 +107,10 @@ def read_pose_file(path: Path, *, indexed: bool = False) -> PoseTrack:
         quaternion = np.array(values[4:8])
         if np.linalg.norm(quaternion) < 1e-9:
             raise RecordingError(path, f"line {line}: quaternion qx qy qz qw is zero, not a rotation")
+        try:
+            check_position("position tx ty tz", np.array(values[1:4]))
+        except ParameterError as error:
+            raise RecordingError(path, f"line {line}: {error}") from None
         timestamps.append(values[0])
         poses.append(pose_matrix(np.array(values[1:4]), quaternion))
     if not poses:

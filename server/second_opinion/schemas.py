@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from iiw.pipelines.frames import MAX_POSITION_M
 from iiw.server.models import SecondOpinion, SecondOpinionVerdict
 from iiw.server.second_opinion.reliability import shipped_reliability
 from iiw.server.second_opinion.tally import DetectorTally, headline, tally, target_kind
@@ -16,7 +17,9 @@ class RegionIn(BaseModel):
     # NaN and infinities name no place: refused here (422), not deep inside the geometry.
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    center: list[float] = Field(min_length=3, max_length=3, description="x, y, z in metres, the flight's world frame.")
+    center: list[Annotated[float, Field(ge=-MAX_POSITION_M, le=MAX_POSITION_M)]] = Field(
+        min_length=3, max_length=3, description="x, y, z in metres, the flight's world frame."
+    )
     radius_m: float = Field(0.02, gt=0, le=1, description="Radius of the region, metres.")
 
 

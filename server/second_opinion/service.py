@@ -248,9 +248,10 @@ def _projected_box(
         return None
     u, v = camera.fx * local[0] / depth + camera.cx, camera.fy * local[1] / depth + camera.cy
     r = max(4.0, camera.fx * radius_m / depth)
-    box = (int(u - r), int(v - r), int(np.ceil(u + r)), int(np.ceil(v + r)))
-    if box[0] < 0 or box[1] < 0 or box[2] > camera.width or box[3] > camera.height:
+    # Compared as floats first: a sphere just in front of the camera projects to infinity, which no int holds.
+    if not (u - r > -1 and v - r > -1 and u + r <= camera.width and v + r <= camera.height):
         return None
+    box = (int(u - r), int(v - r), int(np.ceil(u + r)), int(np.ceil(v + r)))
     if frame.depth_path:
         stored = cv2.imread(str(data_dir / frame.depth_path), cv2.IMREAD_UNCHANGED)
         measured = float(stored[int(v), int(u)]) / 1000.0 if stored is not None else 0.0

@@ -3,6 +3,8 @@ here by hand, and on the real TUM subsets in ../shared/data when present."""
 
 from __future__ import annotations
 
+import re
+
 import json
 from pathlib import Path
 
@@ -223,6 +225,32 @@ def test_native_bad_manifest_values(native: Path, edit, message: str):
         open_recording(native)
 
 
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        # Finite numbers, so only bounds tell them from a camera: projecting through them overflows.
+        (
+            lambda m: m["camera"].update(fx=1e300),
+            r"camera fx must be a focal length in \(0, 1e\+06\] pixels, not 1e\+300",
+        ),
+        (lambda m: m["camera"].update(cy=-5e6), r"camera cy must be within 1e\+06 pixels, not -5000000\.0"),
+        (
+            lambda m: m["camera"].update(depth_scale=1e-9),
+            r"camera depth_scale must be 0\.001-1e\+06 raw units per metre",
+        ),
+        (lambda m: m["camera"].update(distortion=[0.0, 1e9, 0.0, 0.0]), r"camera distortion coefficients must be finite"),
+        (
+            lambda m: m["camera"].update(camera_to_body=[[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 1e6], [0, 0, 0, 1]]),
+            r"camera camera_to_body's translation \[0\.0, 0\.0, 1000000\.0\] is more than 100 m along an axis",
+        ),
+    ],
+)
+def test_native_camera_past_any_real_one_is_named(native: Path, edit, message: str):
+    edit_manifest(native, edit)
+    with raises_naming(re.escape(str(native)) + ": " + message):
+        open_recording(native)
+
+
 def test_native_invalid_json(native: Path):
     (native / "manifest.json").write_text('{"format": "iiw-flight",')
     with raises_naming(r"manifest\.json: is not valid JSON"):
@@ -242,6 +270,10 @@ def test_native_listed_file_absent(native: Path):
         ("# header\n0.0 0 0 0 0 0 0 1\n0.1 1 two 3 0 0 0 1\n", r"line 3: ty 'two' is not a number"),
         ("0.0 0 0 0 0 0 0 1\n0.1 1 2 3 0 0 0 0\n", r"line 2: quaternion qx qy qz qw is zero"),
         ("0.0 0 nan 0 0 0 0 1\n", r"line 1: ty is nan, not a finite number"),
+        (
+            "0.0 0 0 0 0 0 0 1\n0.1 1e300 2 3 0 0 0 1\n",
+            r"line 2: position tx ty tz \[1e\+300, 2\.0, 3\.0\] is not a place",
+        ),
         ("# nothing\n", "has no pose lines"),
     ],
 )

@@ -264,6 +264,11 @@ def test_a_second_opinion_on_a_region_uses_the_frames_that_saw_it(console, inspe
     assert len(frames & seen) >= len(seen) // 2  # the frames that saw the finding see its point
     far = inspector.post(f"/api/flights/{flight_id}/second-opinions", json={"center": [50, 50, 50], "radius_m": 0.01})
     assert far.status_code == 422 and "no frame" in far.json()["detail"]
+    # A finite centre no place has (found by fuzzing the API: it projected to infinity and was a 500).
+    nowhere = inspector.post(
+        f"/api/flights/{flight_id}/second-opinions", json={"center": [1.5, 1.79e308, 1.79e307], "radius_m": 0.01}
+    )
+    assert nowhere.status_code == 422 and nowhere.json()["detail"][0]["loc"][-2:] == ["center", 1], nowhere.text
 
 
 def triage(client, flight_id) -> list[dict]:

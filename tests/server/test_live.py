@@ -5,6 +5,7 @@ test_live_policy.py."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -142,6 +143,40 @@ def test_bad_start_and_bad_frames_are_refused_and_the_session_goes_on(short_flig
         assert status["status"] == "complete" and status["frame_count"] == 1
         view = client.get(f"/api/live/{started['flight_id']}/view.jpg")
         assert view.status_code == 200 and view.headers["content-type"] == "image/jpeg"
+
+
+@pytest.mark.parametrize(
+    "camera, named",
+    [
+        ({"fx": 1e300}, "camera.fx"),  # finite, but no projection through it stays finite
+        ({"fx": float("inf")}, "camera.fx"),
+        ({"cx": -1e9}, "camera.cx"),
+        ({"distortion": [0.1, 1e9]}, "camera.distortion"),
+        ({"camera_to_body": [[1, 0, 0, 1e6], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}, "camera.camera_to_body"),
+    ],
+)
+def test_a_camera_past_any_real_one_is_refused_by_name(short_flight, migrated_settings, camera, named):
+    start = _start(open_recording(short_flight).camera)
+    start["camera"] |= camera
+    with api_client(migrated_settings, role="inspector") as client, client.websocket_connect("/api/live") as socket:
+        socket.send_text(json.dumps(start))  # json writes inf as Infinity, which a lenient parser would take
+        answer = json.loads(socket.receive_text())
+    assert answer["type"] == "error" and answer["message"].startswith(f"start message: {named}"), answer
+
+
+def test_a_frame_posed_off_the_planet_is_refused_and_the_session_goes_on(short_flight, migrated_settings):
+    recording = open_recording(short_flight)
+    frame = next(recording.frames())
+    far = frame.body_to_world.copy()
+    far[0, 3] = 1e300
+    with api_client(migrated_settings, role="inspector") as client, client.websocket_connect("/api/live") as socket:
+        socket.send_text(json.dumps(_start(recording.camera, frame_policy=EVERY_FRAME)))
+        assert json.loads(socket.receive_text())["type"] == "started"
+        socket.send_bytes(encode_frame(dataclasses.replace(frame, body_to_world=far)))
+        rejected = json.loads(socket.receive_text())
+        assert rejected["type"] == "rejected" and "world origin" in rejected["message"], rejected
+        socket.send_bytes(encode_frame(frame))
+        assert json.loads(socket.receive_text())["type"] == "processed"
 
 
 def test_viewers_may_not_push_a_live_session(migrated_settings):
