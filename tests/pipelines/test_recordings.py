@@ -3,9 +3,8 @@ here by hand, and on the real TUM subsets in ../shared/data when present."""
 
 from __future__ import annotations
 
-import re
-
 import json
+import re
 from pathlib import Path
 
 import cv2
@@ -238,7 +237,10 @@ def test_native_bad_manifest_values(native: Path, edit, message: str):
             lambda m: m["camera"].update(depth_scale=1e-9),
             r"camera depth_scale must be 0\.001-1e\+06 raw units per metre",
         ),
-        (lambda m: m["camera"].update(distortion=[0.0, 1e9, 0.0, 0.0]), r"camera distortion coefficients must be finite"),
+        (
+            lambda m: m["camera"].update(distortion=[0.0, 1e9, 0.0, 0.0]),
+            r"camera distortion coefficients must be finite",
+        ),
         (
             lambda m: m["camera"].update(camera_to_body=[[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 1e6], [0, 0, 0, 1]]),
             r"camera camera_to_body's translation \[0\.0, 0\.0, 1000000\.0\] is more than 100 m along an axis",
