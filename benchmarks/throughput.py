@@ -1,6 +1,6 @@
 """Ingest throughput benchmark: 30 Hz 848x480 RGB-D sample flights ingested end to end, against their own length.
 
-    nice -n 10 .venv/bin/python benchmarks/throughput.py [--quick] [--workers N]
+    nice -n 10 .venv/bin/python benchmarks/throughput.py [--quick] [--workers N] [--detector NAME] [--parts ...]
 
 Three parts. Rate and quality: randomised sample flights (development seeds only, pipelines.sample.variation) at
 30 frames/s are written as native recordings and ingested as `iiw ingest` does (server.flights.ingest, a fresh
@@ -13,7 +13,9 @@ of the ingest and its worker processes, sampled every 0.2 s. Profile: cProfile o
 the time of each stage (storing, the policy, the database rows, each part of a processed frame, fusion) and the
 top functions by own time. Timings on a shared machine are upper bounds; each ingest also reports its CPU
 seconds (its workers' included), which other work inflates less, and the load average. Writes
-benchmarks/results/throughput.json and docs/images/throughput.png.
+benchmarks/results/throughput.json and docs/images/throughput.png; with another --detector than the default,
+throughput_NAME.json and throughput_NAME.png, so a learned detector's speed and quality on flights sit beside the
+default's.
 """
 
 from __future__ import annotations
@@ -37,10 +39,15 @@ import numpy as np
 import psutil
 from machine import machine_description
 
+from iiw.pipelines import registry
+from iiw.pipelines.errors import UnknownPipelineError
+from iiw.pipelines.flight import DEFAULT_DETECTOR
+
 ROOT = Path(__file__).resolve().parents[1]
 FRAME_RATE_HZ = 30.0
 DEVELOPMENT_SEEDS = (1, 2, 3)  # never 9001+: those are held out
 POLICIES = ("every_frame", "coverage")
+PARTS = ("rate", "memory", "profile")
 LENGTHS = (1000, 3000, 10000)
 LOOPED_SET = 90  # distinct rendered poses a long flight loops over (3 s)
 RSS_SAMPLE_S = 0.2
@@ -91,11 +98,11 @@ def looped_flight(base: Path, out: Path, *, frames: int) -> Path:
     return out
 
 
-def ingest_child(recording: Path, work: Path, *, policy: str, workers: int | None) -> dict:
-    """Ingest `recording` in a child process (this script with --child); its report, and the peak summed resident
-    memory of it and its workers in MB."""
+def ingest_child(recording: Path, work: Path, *, policy: str, workers: int | None, detector: str) -> dict:
+    """Ingest `recording` with `detector` in a child process (this script with --child); its report, and the peak
+    summed resident memory of it and its workers in MB."""
     out = work / "child.json"
-    command = [sys.executable, __file__, "--child", str(recording), str(work), policy, str(workers)]
+    command = [sys.executable, __file__, "--child", str(recording), str(work), policy, str(workers), detector]
     child = subprocess.Popen(command, cwd=ROOT / "benchmarks")
     watched = psutil.Process(child.pid)
     peak = 0
@@ -113,7 +120,7 @@ def ingest_child(recording: Path, work: Path, *, policy: str, workers: int | Non
     return report
 
 
-def child_main(recording: Path, work: Path, policy: str, workers: str) -> None:
+def child_main(recording: Path, work: Path, policy: str, workers: str, detector: str) -> None:
     """Runs in the child: ingest into a fresh database in `work`, write child.json."""
     from iiw.pipelines.flight import PipelineChoice
     from iiw.pipelines.recordings import open_recording
@@ -132,7 +139,7 @@ def child_main(recording: Path, work: Path, policy: str, workers: str) -> None:
         factory,
         recording=opened,
         data_dir=work / "data",
-        choice=PipelineChoice(frame_policy={"mode": policy}),
+        choice=PipelineChoice(detector=detector, frame_policy={"mode": policy}),
         workers=None if workers == "None" else int(workers),
     )
     seconds = time.perf_counter() - started
@@ -181,14 +188,16 @@ def score(report: dict, flight) -> dict:
     }
 
 
-def rate_and_quality(work: Path, *, seeds: tuple[int, ...], frames: int, workers: int | None) -> list[dict]:
+def rate_and_quality(
+    work: Path, *, seeds: tuple[int, ...], frames: int, workers: int | None, detector: str, policies: tuple[str, ...]
+) -> list[dict]:
     rows = []
     for seed in seeds:
         folder, flight = write_flight(work / f"flight-{seed}", seed=seed, frames=frames)
-        for policy in POLICIES:
+        for policy in policies:
             run_dir = work / f"run-{seed}-{policy}"
             run_dir.mkdir()
-            report = ingest_child(folder, run_dir, policy=policy, workers=workers)
+            report = ingest_child(folder, run_dir, policy=policy, workers=workers, detector=detector)
             recorded_s = frames / FRAME_RATE_HZ
             row = {
                 "seed": seed,
@@ -217,14 +226,14 @@ def rate_and_quality(work: Path, *, seeds: tuple[int, ...], frames: int, workers
     return rows
 
 
-def memory(work: Path, *, lengths: tuple[int, ...], workers: int | None) -> list[dict]:
+def memory(work: Path, *, lengths: tuple[int, ...], workers: int | None, detector: str) -> list[dict]:
     base, _ = write_flight(work / "looped-base", seed=DEVELOPMENT_SEEDS[0], frames=LOOPED_SET)
     rows = []
     for frames in lengths:
         folder = looped_flight(base, work / f"looped-{frames}", frames=frames)
         run_dir = work / f"memory-{frames}"
         run_dir.mkdir()
-        report = ingest_child(folder, run_dir, policy="coverage", workers=workers)
+        report = ingest_child(folder, run_dir, policy="coverage", workers=workers, detector=detector)
         rows.append(
             {
                 "frames": frames,
@@ -272,7 +281,7 @@ PROFILED_STAGES = (
 )
 
 
-def profile(work: Path, *, frames: int, top: int = 10) -> dict:
+def profile(work: Path, *, frames: int, detector: str, top: int = 10) -> dict:
     """cProfile of a serial coverage ingest of a 30 Hz flight: the time of each of PROFILED_STAGES (cumulative, s,
     and per call) and the `top` functions by own time."""
     folder, _ = write_flight(work / "profiled", seed=DEVELOPMENT_SEEDS[0], frames=frames)
@@ -280,7 +289,7 @@ def profile(work: Path, *, frames: int, top: int = 10) -> dict:
     run_dir.mkdir()
     profiler = cProfile.Profile()
     profiler.enable()
-    child_main(folder, run_dir, "coverage", "0")
+    child_main(folder, run_dir, "coverage", "0", detector)
     profiler.disable()
     processed = json.loads((run_dir / "child.json").read_text())["processed_frames"]
     stats = pstats.Stats(profiler, stream=io.StringIO())
@@ -364,20 +373,41 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="smoke run: one 4 s flight, flights of 300 and 1k frames")
     parser.add_argument("--workers", type=int, help="ingest worker processes (default: ingest's own choice)")
-    parser.add_argument("--output", type=Path, default=ROOT / "benchmarks" / "results" / "throughput.json")
-    parser.add_argument("--plot", type=Path, default=ROOT / "docs" / "images" / "throughput.png")
+    parser.add_argument(
+        "--detector", default=DEFAULT_DETECTOR, help=f"the detector every ingest runs ({DEFAULT_DETECTOR})"
+    )
+    parser.add_argument(
+        "--policies", nargs="+", choices=POLICIES, default=list(POLICIES), help="frame policies of the rate part"
+    )
+    parser.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), help="which parts run (all)")
+    parser.add_argument("--output", type=Path, help="results file (default: benchmarks/results/throughput[_NAME].json)")
+    parser.add_argument("--plot", type=Path, help="plot (default: docs/images/throughput[_NAME].png)")
     args = parser.parse_args()
+    try:
+        registry.get("detector", args.detector)
+    except UnknownPipelineError as error:
+        parser.error(f"--detector: {error}")
+    name = "throughput" if args.detector == DEFAULT_DETECTOR else f"throughput_{args.detector}"
+    output = args.output or ROOT / "benchmarks" / "results" / f"{name}.json"
+    plot_path = args.plot or ROOT / "docs" / "images" / f"{name}.png"
+    policies = tuple(p for p in POLICIES if p in args.policies)
     seeds = DEVELOPMENT_SEEDS[:1] if args.quick else DEVELOPMENT_SEEDS
     frames = 120 if args.quick else 900
     lengths = (300, 1000) if args.quick else LENGTHS
     started = time.perf_counter()
+    rate, by_length, hot = [], [], None
     with tempfile.TemporaryDirectory(prefix="iiw-throughput-") as temporary:
         work = Path(temporary)
-        rate = rate_and_quality(work, seeds=seeds, frames=frames, workers=args.workers)
-        by_length = memory(work, lengths=lengths, workers=args.workers)
-        hot = profile(work, frames=40 if args.quick else 150)
+        if "rate" in args.parts:
+            rate = rate_and_quality(
+                work, seeds=seeds, frames=frames, workers=args.workers, detector=args.detector, policies=policies
+            )
+        if "memory" in args.parts:
+            by_length = memory(work, lengths=lengths, workers=args.workers, detector=args.detector)
+        if "profile" in args.parts:
+            hot = profile(work, frames=40 if args.quick else 150, detector=args.detector)
     summary = {}
-    for policy in POLICIES:
+    for policy in policies if rate else ():
         group = [r for r in rate if r["policy"] == policy]
         shown = sum(r["cracks_shown"] for r in group)
         found = sum(r["found"] for r in group)
@@ -391,41 +421,46 @@ def main() -> None:
             "precision": found / counted if counted else float("nan"),
             "peak_rss_mb": float(max(r["peak_rss_mb"] for r in group)),
         }
-    coverage, every = summary["coverage"], summary["every_frame"]
     result = {
         "benchmark": "throughput",
         "date": date.today().isoformat(),
         "machine": machine_description(),
         "quick": args.quick,
+        "detector": args.detector,
         "recording": {"frame_rate_hz": FRAME_RATE_HZ, "size": "848x480 RGB-D", "seeds": list(seeds)},
         "summary": summary,
-        "coverage_against_every_frame": {
+    }
+    if {"coverage", "every_frame"} <= set(summary):
+        coverage, every = summary["coverage"], summary["every_frame"]
+        result["coverage_against_every_frame"] = {
             "recall_difference": coverage["recall"] - every["recall"],
             "precision_difference": coverage["precision"] - every["precision"],
             "keeps_up_with_the_camera": coverage["times_real_time"] >= 1.0,
-        },
-        "flights": rate,
-        "memory_by_length": by_length,
-        "profile": hot,
+        }
+    result |= {"flights": rate, "memory_by_length": by_length}
+    if hot is not None:
+        result["profile"] = hot
+    result |= {
         "seconds": time.perf_counter() - started,
         "note": "on a machine shared with other work the timings are upper bounds",
     }
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps(result, indent=2) + "\n")
-    plot(rate, by_length, args.plot)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    output.write_text(json.dumps(result, indent=2) + "\n")
+    plot(rate, by_length, plot_path)
     for policy, s in summary.items():
         print(
             f"{policy}: {s['frames_per_s']:.1f} frames/s ({s['times_real_time']:.2f}x real time), recall "
             f"{s['recall']:.2f}, precision {s['precision']:.2f}, peak {s['peak_rss_mb']:.0f} MB"
         )
-    print(f"profile of a serial coverage ingest ({hot['processed_frames']} of {hot['frames']} frames processed):")
-    for stage in hot["stages"]:
-        print(f"  {stage['stage']:70s} {stage['cumulative_s']:7.1f} s in {stage['calls']} calls")
-    print(f"wrote {args.output} in {result['seconds']:.0f} s")
+    if hot is not None:
+        print(f"profile of a serial coverage ingest ({hot['processed_frames']} of {hot['frames']} frames processed):")
+        for stage in hot["stages"]:
+            print(f"  {stage['stage']:70s} {stage['cumulative_s']:7.1f} s in {stage['calls']} calls")
+    print(f"wrote {output} in {result['seconds']:.0f} s")
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 6 and sys.argv[1] == "--child":
-        child_main(Path(sys.argv[2]), Path(sys.argv[3]), sys.argv[4], sys.argv[5])
+    if len(sys.argv) == 7 and sys.argv[1] == "--child":
+        child_main(Path(sys.argv[2]), Path(sys.argv[3]), sys.argv[4], sys.argv[5], sys.argv[6])
     else:
         main()
