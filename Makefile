@@ -73,7 +73,8 @@ RUNS := build/runs
 TRAIN := nice -n 19 $(BIN)/python -m training
 models: bootstrap
 	$(BIN)/pip install --quiet -e '.[train]'
-	$(TRAIN).train_crackseg --steps 6500 --batch 16 --val-every 500 --checkpoint-dir $(RUNS)/crackseg --resume --out $(MODELS)/crackseg.onnx
+	$(TRAIN).train_crackseg --steps 9000 --batch 16 --val-every 500 --flights 30 --flight-frames 4 \
+		--checkpoint-dir $(RUNS)/crackseg --resume --out $(MODELS)/crackseg.onnx
 	$(TRAIN).train_detector --se --epochs 4 --size 224 --checkpoint-dir $(RUNS)/skin_se_4 --resume \
 		--out $(RUNS)/skin_se_4.onnx
 	$(TRAIN).train_detector --se --epochs 4 --size 224 --init $(RUNS)/skin_se_4/last.pt \

@@ -1,4 +1,5 @@
-"""Train the crack-mask U-Net on the train part of every shared crack-mask set and export it to ONNX.
+"""Train the crack-mask U-Net on the train part of every shared crack-mask set (and, with --flights, on frames of
+randomised sample flights, masks drawn from their ground truth) and export it to ONNX.
 
     nice -n 19 .venv/bin/python -m training.train_crackseg --checkpoint-dir /work/train/crackseg \\
         --steps 3000 --time-budget 3000 --out /work/train/crackseg.onnx          # a run, in the background
@@ -7,7 +8,8 @@
     .venv/bin/python -m training.train_crackseg --checkpoint-dir /work/train/crackseg --export-only \\
         --out pipelines/models/crackseg.onnx                                     # the best checkpoint, exported
 
-Each step draws a batch of random crops: a set chosen uniformly (so the big sets do not drown the small ones),
+Each step draws a batch of random crops: a set chosen uniformly (so the big sets do not drown the small ones; the
+sample flights are one set, so photos stay most of what the net sees),
 an image of it, a crop (a share --crack-centred of them around a crack pixel, a share --look-alike-centred around
 a labelled look-alike: UAV75's planking joints) at a random scale, random flips and 90-degree turns,
 brightness/contrast jitter, and on a share --joints of the crops one or two straight dark joints drawn across
@@ -52,6 +54,7 @@ from training.checkpoints import (
 )
 from training.crack_net import WIDTHS, CrackUNet
 from training.crack_sets import CrackItem, crack_sets
+from training.iiw_sets import flight_frames
 from training.onnx_export import export_onnx
 
 # A resumed run must keep its checkpoint's network; its sampling and schedule may change (the run then goes on as
@@ -68,22 +71,39 @@ SAMPLING_KEYS = (
     "scale",
     "seed",
     "validation_fraction",
+    "flights",
+    "flight_frames",
 )
+# Randomised sample flights for --flights take seeds from here: past the evidence model's fit and check seeds
+# (1-40, training/fit_calibration.py) and far below the held-out 9001+.
+FIRST_FLIGHT_SEED = 41
 
 
-def load_sets(shared_data: Path, part: str, crop: int, validation_fraction: float) -> dict[str, list[tuple]]:
+def load_sets(shared_data: Path, part: str, args: argparse.Namespace) -> dict[str, list[tuple]]:
     """{set name: [(image, mask, crack pixel rows/columns, look-alike pixel rows/columns), ...]} of one part
-    ("train" or "validation"); small images padded (reflecting) to at least the crop."""
+    ("train" or "validation"); small images padded (reflecting) to at least the crop. With --flights, the frames
+    of that many randomised sample flights are one more set ("sample_flights"), split by flight."""
     sets = {}
-    for name, split in crack_sets(shared_data, validation_fraction=validation_fraction).items():
+    for name, split in crack_sets(shared_data, validation_fraction=args.validation_fraction).items():
         items = []
         for item in split[part]:
-            image, mask = _padded(item, crop)
+            image, mask = _padded(item, args.crop)
             distractors = item.distractors()
             look_alikes = np.zeros((0, 2), np.int64) if distractors is None else np.argwhere(distractors)
             items.append((image, mask, np.argwhere(mask), look_alikes))
         if items:
             sets[name] = items
+    if args.flights:
+        seeds = range(FIRST_FLIGHT_SEED, FIRST_FLIGHT_SEED + args.flights)
+        validating = math.ceil(args.flights * args.validation_fraction)
+        seeds = seeds[:validating] if part == "validation" else seeds[validating:]
+        no_look_alikes = np.zeros((0, 2), np.int64)
+        items = [
+            (example.image, example.cracks, np.argwhere(example.cracks), no_look_alikes)
+            for example, _ in flight_frames(seeds, frames=args.flight_frames, randomised=True)
+        ]
+        if items:
+            sets["sample_flights"] = items
     return sets
 
 
@@ -202,7 +222,7 @@ def train(args: argparse.Namespace) -> RunState:
     rng = np.random.default_rng(args.seed)
     model = CrackUNet(tuple(args.widths))
     optimiser = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
-    config = {key: getattr(args, key) for key in (*MODEL_KEYS, *SAMPLING_KEYS)} | {"steps": args.steps}
+    config = config_of(args)
     run = Run(
         args,
         script="train_crackseg",
@@ -213,8 +233,8 @@ def train(args: argparse.Namespace) -> RunState:
         fixed=MODEL_KEYS,
     )
     model.to(device)
-    training = list(load_sets(args.data, "train", args.crop, args.validation_fraction).values())
-    validation = load_sets(args.data, "validation", args.crop, args.validation_fraction)
+    training = list(load_sets(args.data, "train", args).values())
+    validation = load_sets(args.data, "validation", args)
     if not training:
         raise SystemExit(f"train_crackseg: error: no crack-mask set under {args.data}")
     running, counted = 0.0, 0
@@ -291,6 +311,14 @@ def parser() -> argparse.ArgumentParser:
     parser.add_argument("--joints", type=float, default=0.3, help="share of crops given drawn joints")
     parser.add_argument("--scale", type=float, default=0.5, help="crops are scaled by 2 ** U(-scale, scale)")
     parser.add_argument("--validation-fraction", type=float, default=0.25, help="share of train photos held out")
+    parser.add_argument(
+        "--flights",
+        type=int,
+        default=0,
+        help="randomised sample flights (0.5-2 m, line and zigzag) whose frames, masks drawn from ground truth, "
+        "are one more set; the same share of them validates",
+    )
+    parser.add_argument("--flight-frames", type=int, default=4, help="frames of each flight's line and zigzag")
     parser.add_argument("--log-every", type=int, default=25)
     parser.add_argument("--val-every", type=int, default=250)
     parser.add_argument("--seed", type=int, default=0)

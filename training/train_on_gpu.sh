@@ -14,5 +14,5 @@ $PY -m pip install --quiet -e '.[train]'
 $PY -m training.train_detector --device cuda --threads 8 --se --size 640 --epochs 100 --batch 32 --lr 2e-3 \
     --val-images 623 --checkpoint-every 200 --checkpoint-dir "$RUNS/skin_se_640" --resume \
     --out pipelines/models/skin_defects_se.onnx
-$PY -m training.train_crackseg --device cuda --threads 8 --steps 40000 --batch 32 --crop 256 \
+$PY -m training.train_crackseg --device cuda --threads 8 --steps 40000 --batch 32 --crop 256 --flights 60 \
     --checkpoint-dir "$RUNS/crackseg" --resume --out pipelines/models/crackseg.onnx

@@ -108,3 +108,17 @@ def test_the_export_gives_the_networks_own_probabilities(crack_photos, tmp_path)
         expected = network(torch.from_numpy(image).permute(2, 0, 1)[None].float() / 255.0)[0, 0].numpy()
     probability = crack_probability(load_model(tmp_path / "crack.onnx", threads=1), image, tile_px=512)
     np.testing.assert_allclose(probability, expected, atol=1e-4)
+
+
+def test_sample_flights_join_as_one_more_set_split_by_flight(crack_photos, tmp_path):
+    from training.train_crackseg import load_sets
+
+    args = _args(crack_photos, tmp_path, "--flights", "4", "--flight-frames", "1")
+    train_part, validation_part = load_sets(crack_photos, "train", args), load_sets(crack_photos, "validation", args)
+    # 4 flights at a validation share of 0.25: one validates, three train; each gives a line and a zigzag frame.
+    assert len(train_part["sample_flights"]) == 6 and len(validation_part["sample_flights"]) == 2
+    for image, mask, cracks, look_alikes in train_part["sample_flights"]:
+        assert image.shape == (480, 848, 3) and mask.shape == (480, 848)
+        assert len(cracks) == mask.sum() > 0 and len(look_alikes) == 0
+    seen = {image.tobytes() for image, *_ in train_part["sample_flights"]}
+    assert not seen & {image.tobytes() for image, *_ in validation_part["sample_flights"]}
