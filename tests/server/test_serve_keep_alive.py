@@ -6,18 +6,15 @@ closes it gets a 'connection reset by peer' instead of an answer; the console mu
 
 from __future__ import annotations
 
-import os
 import socket
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
-from tests.support import console_answers, free_port, wait_for
+from benchmarks.console_process import serve
+from iiw.server.db import upgrade
+from tests.support import free_port
 
-ROOT = Path(__file__).resolve().parents[2]
 HEALTH = b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"
 
 
@@ -41,17 +38,12 @@ def _ask(connection: socket.socket) -> bytes:
 def test_an_idle_connection_outlives_uvicorns_default_and_closes_after_the_setting(tmp_path):
     keep_alive_s = 8
     port = free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("IIW_")}
-    env.update(IIW_DATA_DIR=str(tmp_path), IIW_KEEP_ALIVE_S=str(keep_alive_s))
-    server = subprocess.Popen(
-        [sys.executable, "-m", "iiw.server.cli", "serve", "--port", str(port)],
-        env=env,
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+    database_url = f"sqlite:///{tmp_path / 'iiw.sqlite3'}"
+    upgrade(database_url)
+    server = serve(
+        tmp_path, database_url, port, viser_port=free_port(), settings={"IIW_KEEP_ALIVE_S": str(keep_alive_s)}
     )
     try:
-        wait_for(lambda: console_answers(f"http://127.0.0.1:{port}"), timeout_s=120, what="iiw serve to answer")
         reused, left_idle = (socket.create_connection(("127.0.0.1", port), timeout=10) for _ in range(2))
         with reused, left_idle:
             assert _ask(reused).startswith(b"HTTP/1.1 200")
