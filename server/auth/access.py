@@ -67,7 +67,9 @@ def authorize(connection: HTTPConnection) -> Principal | None:
         if principal is None:
             raise Unauthenticated("sign in first: this needs a session (POST /api/auth/login)")
         if principal.role < needed:
-            raise Forbidden(f"{principal.name} is a {principal.role.name}; this needs a {needed.name} or above")
+            raise Forbidden(
+                f"{principal.name} has the {principal.role.name} role; this needs the {needed.name} role or above"
+            )
         if method not in SAFE_METHODS:
             sent = connection.headers.get(CSRF_HEADER, "")
             if not secrets.compare_digest(sent.encode(), principal.csrf_token.encode()):

@@ -84,13 +84,15 @@ def test_a_viewers_writes_are_refused_with_403(migrated_settings):
             for p, m, e in api_operations(viewer.app)
             if p.startswith("/api/") and m not in SAFE_METHODS | {"WS"} and (p, m) not in PUBLIC_API
         ]
-        refused = [(p, m) for p, m, e in writes if required_role(e, m) > Role.viewer]
+        refused = {(p, m): required_role(e, m) for p, m, e in writes if required_role(e, m) > Role.viewer}
         assert ("/api/findings/{finding_id}/review", "PATCH") in refused
         assert ("/api/flights/{flight_id}/signoffs", "POST") in refused and ("/api/users", "POST") in refused
-        for path, method in refused:
+        for (path, method), needed in refused.items():
             response = viewer.request(method, concrete(path), json={})
             assert response.status_code == 403, (method, path, response.text)
-            assert "viewer" in response.json()["detail"]
+            assert response.json()["detail"] == (
+                f"{account_name('viewer')} has the viewer role; this needs the {needed.name} role or above"
+            )
         assert viewer.get("/api/flights").status_code == 200
         assert viewer.get("/api/auth/me").json()["role"] == "viewer"
 
