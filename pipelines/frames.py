@@ -36,7 +36,7 @@ def _check_intrinsics(what: str, fx: float, fy: float, cx: float, cy: float, dis
         )
 
 
-def check_rigid_offset(what: str, transform: np.ndarray) -> None:
+def _check_rigid_offset(what: str, transform: np.ndarray) -> None:
     """ParameterError unless the (4, 4) `transform` is finite and moves points at most MAX_RIG_OFFSET_M along
     each axis."""
     transform = np.asarray(transform, dtype=np.float64)
@@ -82,7 +82,7 @@ class StereoCalibration:
                 f"right camera baseline_m must be in (0, {MAX_RIG_OFFSET_M:g}] metres, not {self.baseline_m!r}"
             )
         if self.right_from_left is not None:
-            check_rigid_offset("right camera right_from_left", self.right_from_left)
+            _check_rigid_offset("right camera right_from_left", self.right_from_left)
 
     @property
     def matrix(self) -> np.ndarray:
@@ -132,7 +132,7 @@ class CameraModel:
             raise ParameterError(
                 f"camera depth_scale must be {low:g}-{high:g} raw units per metre, not {self.depth_scale!r}"
             )
-        check_rigid_offset("camera camera_to_body", self.camera_to_body)
+        _check_rigid_offset("camera camera_to_body", self.camera_to_body)
 
     @property
     def distortion_array(self) -> np.ndarray:

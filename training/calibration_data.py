@@ -37,7 +37,7 @@ from iiw.pipelines.sample.options import RenderOptions
 # A finding this close to a true defect's line (metres) is on it: the localization benchmark's duplicate distance.
 MATCH_DISTANCE_M = 0.02
 _TRAJECTORIES = ("line", "zigzag")
-_STANDOFFS_M = (0.5, 1.0, 1.5, 2.0, 0.75)
+STANDOFFS_M = (0.5, 1.0, 1.5, 2.0, 0.75)
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ class LocatedFlight:
 
 def flight_options(seed: int, shape: FlightShape) -> tuple[str, RenderOptions]:
     """The trajectory and render options of the flight of `seed` flown as `shape`."""
-    options = RenderOptions(standoff_m=_STANDOFFS_M[seed % len(_STANDOFFS_M)], frame_rate_hz=shape.frame_rate_hz)
+    options = RenderOptions(standoff_m=STANDOFFS_M[seed % len(STANDOFFS_M)], frame_rate_hz=shape.frame_rate_hz)
     return _TRAJECTORIES[seed % 2], options
 
 

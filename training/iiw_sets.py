@@ -81,32 +81,23 @@ def sweep_examples(seeds) -> Iterator[Example]:
         yield Example(f"sweep/{seed}", sweep.images, sweep.crack_mask, sweep.scratch_mask, "rivets")
 
 
-def _project(points: np.ndarray, body_to_world: np.ndarray, camera) -> np.ndarray:
-    """(N, 2) pixels of (N, 3) world points seen from the (4, 4) body pose `body_to_world`."""
-    world_to_camera = np.linalg.inv(camera.camera_to_body) @ np.linalg.inv(body_to_world)
-    in_camera = points @ world_to_camera[:3, :3].T + world_to_camera[:3, 3]
-    pixels = in_camera @ camera.matrix.T
-    return pixels[:, :2] / pixels[:, 2:]
-
-
-# Standoffs of the randomised flights (metres), one per seed in turn: the range the findings benchmark flies.
-RANDOMISED_STANDOFFS_M = (0.5, 1.0, 1.5, 2.0, 0.75)
-
-
 def flight_frames(seeds, *, frames: int, randomised: bool = False) -> Iterator[tuple[Example, np.ndarray]]:
     """Frames of the sample flights (line and zigzag) of `seeds`, with crack masks drawn from the ground-truth
     polylines at their widths, scope 'rivets', and the (R, 2) pixel centres of the rivets well inside the view.
 
-    randomised: each seed's flight varies everything pipelines.sample.variation draws, at a standoff of
-    RANDOMISED_STANDOFFS_M taken in turn; otherwise the default 1 m flight."""
+    randomised: each seed's flight varies everything pipelines.sample.variation draws, at the standoff the
+    evidence model's flights give that seed (training.calibration_data.STANDOFFS_M, 0.5-2 m); otherwise the
+    default 1 m flight."""
+    from iiw.pipelines.evidence.visibility import project_points
     from iiw.pipelines.sample import Variation, generate_flight
     from iiw.pipelines.sample.options import RenderOptions
+    from training.calibration_data import STANDOFFS_M
 
     for seed in seeds:
         variation, options = None, None
         if randomised:
             variation = Variation.draw(seed)
-            options = RenderOptions(standoff_m=RANDOMISED_STANDOFFS_M[seed % len(RANDOMISED_STANDOFFS_M)])
+            options = RenderOptions(standoff_m=STANDOFFS_M[seed % len(STANDOFFS_M)])
         for trajectory in ("line", "zigzag"):
             flight = generate_flight(
                 trajectory=trajectory, seed=seed, frames=frames, options=options, variation=variation
@@ -118,13 +109,15 @@ def flight_frames(seeds, *, frames: int, randomised: bool = False) -> Iterator[t
                 shape = frame.colour.shape[:2]
                 # Masks follow the pose the frame was rendered from, not the recorded one with its navigation error.
                 pose = frame.body_to_world if flight.true_body_poses is None else flight.true_body_poses[frame.index]
-                camera_x = (pose @ camera.camera_to_body)[0, 3]
+                camera_to_world = pose @ camera.camera_to_body
+                camera_x = camera_to_world[0, 3]
                 lines = []
                 for crack in cracks:
                     polyline = np.array(crack["polyline"])
                     pixels_per_m = camera.fx / max(float(polyline[0, 0] - camera_x), 0.1)
-                    lines.append((_project(polyline, pose, camera), crack["width_mm"] / 1000 * pixels_per_m))
-                centres = _project(rivets, pose, camera)
+                    pixels = project_points(polyline, camera=camera, camera_to_world=camera_to_world)[:, :2]
+                    lines.append((pixels, crack["width_mm"] / 1000 * pixels_per_m))
+                centres = project_points(rivets, camera=camera, camera_to_world=camera_to_world)[:, :2]
                 inside = np.all((centres >= 4) & (centres < np.array(shape[::-1]) - 4), axis=1)
                 name = f"flight/{trajectory}-s{seed}/{frame.index}"
                 yield Example(name, frame.colour, polyline_mask(shape, lines), None, "rivets"), centres[inside]

@@ -12,7 +12,8 @@ import struct
 import cv2
 import numpy as np
 
-from iiw.pipelines.frames import MAX_POSITION_M
+from iiw.pipelines.errors import ParameterError
+from iiw.pipelines.frames import check_position
 from iiw.pipelines.geometry.poses import pose_matrix
 
 IMAGE = "sensor_msgs/msg/Image"
@@ -195,8 +196,10 @@ def transform_matrix(transform) -> np.ndarray:
     quaternion = np.array([q.x, q.y, q.z, q.w], dtype=np.float64)
     if not (np.all(np.isfinite(translation)) and np.all(np.isfinite(quaternion))) or np.linalg.norm(quaternion) < 1e-9:
         raise MessageError("holds a pose that is not finite or whose quaternion is zero")
-    if np.any(np.abs(translation) > MAX_POSITION_M):
-        raise MessageError(f"holds a position more than {MAX_POSITION_M:g} m from the world origin")
+    try:
+        check_position("position", translation)
+    except ParameterError as error:
+        raise MessageError(f"holds a pose whose {error}") from None
     return pose_matrix(translation, quaternion)
 
 

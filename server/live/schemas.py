@@ -3,71 +3,53 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from iiw.pipelines.errors import ParameterError
-from iiw.pipelines.frames import (
-    DEPTH_SCALE_RANGE,
-    MAX_DISTORTION_COEFFICIENT,
-    MAX_FOCAL_PX,
-    MAX_PRINCIPAL_POINT_PX,
-    CameraModel,
-    StereoCalibration,
-    check_position,
-    check_rigid_offset,
-)
+from iiw.pipelines.frames import DEPTH_SCALE_RANGE, CameraModel, StereoCalibration, check_position
 from iiw.pipelines.geometry.params import DEFAULT_LOCALIZATION
 
 # OpenCV's longest distortion model (k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4 tx ty).
 MAX_DISTORTION_COEFFICIENTS = 14
-# The bounds pipelines.frames.CameraModel keeps, checked here so a bad start message is refused by name.
-FocalPx = Annotated[float, Field(gt=0, le=MAX_FOCAL_PX)]
-PrincipalPointPx = Annotated[float, Field(ge=-MAX_PRINCIPAL_POINT_PX, le=MAX_PRINCIPAL_POINT_PX)]
-Distortion = Annotated[
-    list[Annotated[float, Field(ge=-MAX_DISTORTION_COEFFICIENT, le=MAX_DISTORTION_COEFFICIENT)]],
-    Field(default_factory=list, max_length=MAX_DISTORTION_COEFFICIENTS),
-]
 
 
 class LiveRightCamera(BaseModel):
     """The right camera of a rectified stereo pair: intrinsics (pixels), OpenCV distortion and baseline (metres,
     along +x)."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    fx: FocalPx
-    fy: FocalPx
-    cx: PrincipalPointPx
-    cy: PrincipalPointPx
+    model_config = ConfigDict(extra="forbid")
+    fx: float = Field(gt=0)
+    fy: float = Field(gt=0)
+    cx: float
+    cy: float
     baseline_m: float = Field(gt=0, le=10)
-    distortion: Distortion
+    distortion: list[float] = Field(default_factory=list, max_length=MAX_DISTORTION_COEFFICIENTS)
 
 
 class LiveCamera(BaseModel):
     """The vehicle's colour camera: intrinsics (pixels), image size, OpenCV distortion and the camera-to-body rig
     (4x4 row-major)."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    fx: FocalPx
-    fy: FocalPx
-    cx: PrincipalPointPx
-    cy: PrincipalPointPx
+    model_config = ConfigDict(extra="forbid")
+    fx: float = Field(gt=0)
+    fy: float = Field(gt=0)
+    cx: float
+    cy: float
     width: int = Field(gt=0, le=8192)
     height: int = Field(gt=0, le=8192)
     camera_to_body: list[list[float]] = Field(default_factory=lambda: np.eye(4).tolist())
-    distortion: Distortion
+    distortion: list[float] = Field(default_factory=list, max_length=MAX_DISTORTION_COEFFICIENTS)
     right: LiveRightCamera | None = None
 
     @field_validator("camera_to_body")
     @classmethod
     def _rigid(cls, value: list[list[float]]) -> list[list[float]]:
         matrix = np.asarray(value, dtype=np.float64)
-        try:
-            check_rigid_offset("camera_to_body", matrix)
-        except ParameterError as error:
-            raise ValueError(str(error)) from None
+        if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
+            raise ValueError("camera_to_body must be a 4x4 matrix of finite numbers")
         rotation = matrix[:3, :3]
         if not (
             np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3)

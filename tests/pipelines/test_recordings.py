@@ -552,3 +552,17 @@ def test_fr3_cabinet_keyframes():
     identity = [depth_agreement(camera, a.depth, b.depth, np.eye(4), np.eye(4)) for a, b in pairs]
     assert max(with_poses) < 0.07
     assert np.median(with_poses) < 0.5 * np.median(identity)
+
+
+def test_a_ros_pose_off_the_planet_is_a_message_error():
+    from types import SimpleNamespace
+
+    from iiw.pipelines.recordings.ros_messages import MessageError, transform_matrix
+
+    far = SimpleNamespace(
+        translation=SimpleNamespace(x=1e300, y=0.0, z=0.0), rotation=SimpleNamespace(x=0, y=0, z=0, w=1)
+    )
+    with pytest.raises(MessageError, match=r"holds a pose whose position \[1e\+300, 0\.0, 0\.0\] is not a place"):
+        transform_matrix(far)
+    far.translation.x = 1e6  # an Earth-centred frame is still a place
+    assert transform_matrix(far)[0, 3] == 1e6

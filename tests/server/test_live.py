@@ -148,11 +148,14 @@ def test_bad_start_and_bad_frames_are_refused_and_the_session_goes_on(short_flig
 @pytest.mark.parametrize(
     "camera, named",
     [
-        ({"fx": 1e300}, "camera.fx"),  # finite, but no projection through it stays finite
-        ({"fx": float("inf")}, "camera.fx"),
-        ({"cx": -1e9}, "camera.cx"),
-        ({"distortion": [0.1, 1e9]}, "camera.distortion"),
-        ({"camera_to_body": [[1, 0, 0, 1e6], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}, "camera.camera_to_body"),
+        ({"fx": 1e300}, "camera fx must be a focal length"),  # finite, but no projection through it stays finite
+        ({"fx": float("inf")}, "camera fx must be a focal length"),
+        ({"cx": -1e9}, "camera cx must be within"),
+        ({"distortion": [0.1, 1e9]}, "camera distortion coefficients must be"),
+        (
+            {"camera_to_body": [[1, 0, 0, 1e6], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]},
+            "camera camera_to_body's translation",
+        ),
     ],
 )
 def test_a_camera_past_any_real_one_is_refused_by_name(short_flight, migrated_settings, camera, named):
@@ -161,7 +164,8 @@ def test_a_camera_past_any_real_one_is_refused_by_name(short_flight, migrated_se
     with api_client(migrated_settings, role="inspector") as client, client.websocket_connect("/api/live") as socket:
         socket.send_text(json.dumps(start))  # json writes inf as Infinity, which a lenient parser would take
         answer = json.loads(socket.receive_text())
-    assert answer["type"] == "error" and answer["message"].startswith(f"start message: {named}"), answer
+    # Refused by the camera model's own bounds (pipelines.frames), which every source of a camera meets.
+    assert answer["type"] == "error" and answer["message"].startswith(named), answer
 
 
 def test_a_frame_posed_off_the_planet_is_refused_and_the_session_goes_on(short_flight, migrated_settings):
