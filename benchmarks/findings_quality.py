@@ -8,7 +8,8 @@ blur, depth bias, correlated depth noise, dropouts and pose error), written as a
 the way `iiw ingest` does it (server.flights.ingest.ingest_recording, default pipeline, a temporary SQLite
 database); its reported findings (what `iiw findings` exports) are scored with
 pipelines.geometry.evaluation.score_findings against every crack wholly in view in some frame: precision
-(matches over matches, duplicates and false findings), recall, duplicates, false findings by what they lie on
+(matches over matches, duplicates and false findings), recall, duplicates, missed cracks by why (merged into
+another finding, a finding below the reporting threshold, never detected), false findings by what they lie on
 (seam, scratch, paint chip, rivet, panel edge, background beyond the edge, nothing), mean 3D error, and lengths within 15 % for matched
 cracks over 20 mm; per standoff (0.5, 1, 1.5, 2 m). A long, dense case beside them: the first seeds of each set flown
 at 1 m with many more frames over the same path at 30 Hz (--dense-frames), since a flight of more frames must not
@@ -37,7 +38,13 @@ import numpy as np
 from machine import machine_description
 from sqlalchemy.orm import sessionmaker
 
-from iiw.pipelines.geometry.evaluation import FALSE_FINDING_CAUSES, score_findings, visible_defects
+from iiw.pipelines.geometry.evaluation import (
+    FALSE_FINDING_CAUSES,
+    MISS_CAUSES,
+    missed_causes,
+    score_findings,
+    visible_defects,
+)
 from iiw.pipelines.recordings import open_recording
 from iiw.pipelines.sample import Variation, generate_flight
 from iiw.pipelines.sample.options import DEFAULT_FRAME_RATE_HZ, RenderOptions
@@ -60,13 +67,14 @@ SHARED_DATA = ROOT.parent / "shared" / "data"
 
 
 def ingest_findings(factory, data_dir: Path, recording_path: Path, **open_options) -> tuple[list[dict], float]:
-    """Ingest a recording as `iiw ingest` does; its reported findings and the ingest's seconds per frame."""
+    """Ingest a recording as `iiw ingest` does; its findings, weak ones too (what `iiw findings --all` exports:
+    each says whether it is weak_evidence), and the ingest's seconds per frame."""
     recording = open_recording(recording_path, **open_options)
     started = time.perf_counter()
     flight_id = ingest_recording(factory, recording=recording, data_dir=data_dir)
     seconds = time.perf_counter() - started
     with factory() as session:
-        findings = export_json(session, flight=get_flight(session, flight_id))["findings"]
+        findings = export_json(session, flight=get_flight(session, flight_id), include_weak=True)["findings"]
     return findings, seconds / recording.frame_count
 
 
@@ -82,7 +90,8 @@ def run_flight(
         variation=Variation.draw(seed),
     )
     folder = flight.write(work / flight.name)
-    findings, seconds_per_frame = ingest_findings(factory, work / "data", folder)
+    every_finding, seconds_per_frame = ingest_findings(factory, work / "data", folder)
+    findings = [f for f in every_finding if not f["weak_evidence"]]
     truth = flight.ground_truth
     true_poses = flight.true_body_poses or flight.body_poses
     cracks = [d for d in truth["defects"] if d["kind"] == "crack"]
@@ -95,6 +104,12 @@ def run_flight(
         [f.get("length_mm") for f in cracks_found],
         ground_truth=truth,
         shown=shown,
+    )
+    missed = missed_causes(
+        shown,
+        matched=[j for _, j in score.matched],
+        reported=[f["position"] for f in cracks_found],
+        weak=[f["position"] for f in every_finding if f["weak_evidence"] and f["kind"] == "crack"],
     )
     return {
         "set": seed_set,
@@ -113,6 +128,8 @@ def run_flight(
         "partly_seen_cracks_found": score.partial,
         "false_findings": score.false_findings,
         "false_by_cause": score.false_by_cause,
+        "missed_by_cause": {c: sum(1 for m in missed.values() if m == c) for c in MISS_CAUSES},
+        "never_detected_lengths_mm": [shown[j]["length_mm"] for j, m in missed.items() if m == "never detected"],
         "errors_mm": [float(e) * 1000 for e in score.errors_m],
         "length_errors": list(score.length_errors),
         "ingest_seconds_per_frame": seconds_per_frame,
@@ -154,6 +171,7 @@ def summarise(rows: list[dict]) -> dict:
     false = sum(r["false_findings"] for r in rows)
     errors = [e for r in rows for e in r["errors_mm"]]
     lengths = np.abs([e for r in rows for e in r["length_errors"]])
+    never_detected = [length for r in rows for length in r["never_detected_lengths_mm"]]
     scored = found + duplicates + false
     return {
         "flights": len(rows),
@@ -164,6 +182,8 @@ def summarise(rows: list[dict]) -> dict:
         "false_by_cause": {c: sum(r["false_by_cause"][c] for r in rows) for c in FALSE_FINDING_CAUSES},
         "precision": found / scored if scored else float("nan"),
         "recall": found / shown if shown else float("nan"),
+        "missed_by_cause": {c: sum(r["missed_by_cause"][c] for r in rows) for c in MISS_CAUSES},
+        "never_detected_median_length_mm": float(np.median(never_detected)) if never_detected else float("nan"),
         "false_findings_per_flight": false / len(rows) if rows else float("nan"),
         "false_findings_per_true_crack_found": false / found if found else float("nan"),
         "mean_error_mm": float(np.mean(errors)) if errors else float("nan"),
@@ -173,8 +193,9 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def plot(summary: dict, path: Path) -> None:
-    """Precision and recall against standoff per seed set (left); false findings per flight by cause (right)."""
-    width, height = 1000, 420
+    """Precision and recall against standoff per seed set (left); false findings per flight by cause (middle); the
+    share of cracks in view left unreported at each standoff, by why (right)."""
+    width, height = 1480, 420
     image = np.full((height, width, 3), 255, np.uint8)
     black, grey = (0, 0, 0), (205, 205, 205)
     font = cv2.FONT_HERSHEY_SIMPLEX
@@ -234,8 +255,41 @@ def plot(summary: dict, path: Path) -> None:
     for k, (cause, shade) in enumerate(zip(causes, shades, strict=True)):
         cv2.rectangle(image, (bar_right - 10, top + 10 + 20 * k), (bar_right + 2, top + 22 + 20 * k), shade, -1)
         cv2.putText(image, cause, (bar_right + 8, top + 21 + 20 * k), font, 0.42, black, 1, cv2.LINE_AA)
+    _plot_misses(image, summary, colours, left=1100, right=1440, top=top, bottom=bottom)
     path.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(path), image)
+
+
+def _plot_misses(
+    image: np.ndarray, summary: dict, colours: dict, *, left: int, right: int, top: int, bottom: int
+) -> None:
+    """Stacked bars, a pair (development, held-out) a standoff: missed cracks over cracks in view, by MISS_CAUSES."""
+    black = (0, 0, 0)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    shades = {"merged": (0, 140, 255), "weak evidence": (0, 210, 240), "never detected": (90, 90, 90)}
+    scale = (bottom - top) / 0.6  # a bar the panel's height is 60 % of the cracks missed
+    cv2.putText(image, "cracks missed, share of those in view", (left - 40, top - 18), font, 0.5, black, 1)
+    for share in (0.2, 0.4, 0.6):
+        y = int(bottom - share * scale)
+        cv2.line(image, (left - 5, y), (right, y), (205, 205, 205), 1)
+        cv2.putText(image, f"{share:.1f}", (left - 35, y + 5), font, 0.45, black, 1, cv2.LINE_AA)
+    cv2.line(image, (left - 5, bottom), (right, bottom), black, 1)
+    step = (right - left) / len(STANDOFFS_M)
+    for k, standoff in enumerate(STANDOFFS_M):
+        for j, seed_set in enumerate(colours):
+            group = summary[seed_set]["by_standoff"][f"{standoff:g}"]
+            x0 = int(left + k * step + j * 30)
+            y = float(bottom)
+            for cause in MISS_CAUSES:
+                h = group["missed_by_cause"][cause] / max(group["cracks_shown"], 1) * scale
+                cv2.rectangle(image, (x0, int(y - h)), (x0 + 26, int(y)), shades[cause], -1)
+                y -= h
+            cv2.rectangle(image, (x0, int(y)), (x0 + 26, bottom), colours[seed_set], 1)
+        cv2.putText(image, f"{standoff:g} m", (int(left + k * step) + 8, bottom + 22), font, 0.45, black, 1)
+    for k, cause in enumerate(MISS_CAUSES):
+        cv2.rectangle(image, (left + 10, top + 8 + 20 * k), (left + 22, top + 20 + 20 * k), shades[cause], -1)
+        cv2.putText(image, cause, (left + 28, top + 19 + 20 * k), font, 0.42, black, 1, cv2.LINE_AA)
+    cv2.putText(image, "outline: set (blue dev, red held-out)", (left, bottom + 45), font, 0.42, black, 1)
 
 
 def main() -> None:
@@ -288,7 +342,8 @@ def main() -> None:
                 folder = SHARED_DATA / name
                 if not folder.is_dir():
                     continue
-                findings, seconds = ingest_findings(factory, work / "data", folder, format="tum")
+                every_finding, seconds = ingest_findings(factory, work / "data", folder, format="tum")
+                findings = [f for f in every_finding if not f["weak_evidence"]]
                 tum[name] = {"findings": len(findings), "ingest_seconds_per_frame": seconds}
                 print(f"{name}: {len(findings)} findings (every one a false alarm)", flush=True)
         # Back in the order of the jobs, whichever worker flew them.
@@ -340,7 +395,8 @@ def main() -> None:
             f"{seed_set} seeds ({'tuning may look' if seed_set == 'development' else 'no tuning may look'}): "
             f"precision {s['precision']:.2f}, recall {s['recall']:.2f}, {s['duplicates']} duplicates, "
             f"{s['false_findings_per_flight']:.1f} false findings a flight {s['false_by_cause']}, "
-            f"mean 3D error {s['mean_error_mm']:.1f} mm, lengths within 15 % {s['lengths_within_15_percent']:.2f}"
+            f"mean 3D error {s['mean_error_mm']:.1f} mm, lengths within 15 % {s['lengths_within_15_percent']:.2f}, "
+            f"missed {s['missed_by_cause']}"
         )
         d = summary[seed_set]["dense"]
         print(

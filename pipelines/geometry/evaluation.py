@@ -103,6 +103,11 @@ def score_localization(
 # What a finding that is no crack can lie on, in the order a tie is settled: "background" is off the panel (beyond
 # its edge or well off its plane), "nothing" is on the panel but near none of the others.
 FALSE_FINDING_CAUSES = ("seam", "scratch", "paint-chip", "rivet", "edge", "background", "nothing")
+# Why a crack in view went unreported, in the order a tie is settled: "merged" has a reported finding on its line
+# that was matched to another crack or lies beyond the gate from its midpoint (two cracks reported as one, or a
+# crack taken into something longer); "weak evidence" has a finding on its line below the reporting threshold;
+# "never detected" has none at all, reported or not.
+MISS_CAUSES = ("merged", "weak evidence", "never detected")
 # A finding further than this from the panel's plane lies on whatever is behind the panel.
 _OFF_PANEL_M = 0.05
 
@@ -200,6 +205,36 @@ def score_findings(
         false_by_cause=causes,
         length_errors=tuple(float(e) for e in length_errors),
     )
+
+
+def missed_causes(
+    shown: Sequence[dict],
+    *,
+    matched: Sequence[int],
+    reported: Sequence[Sequence[float]] | np.ndarray,
+    weak: Sequence[Sequence[float]] | np.ndarray,
+    on_line_m: float = 0.02,
+) -> dict[int, str]:
+    """The MISS_CAUSES of each `shown` crack (ground-truth records) whose index is not in `matched`, by index.
+
+    reported, weak: (N, 3) and (W, 3) world positions (metres) of the reported findings and of those below the
+    reporting threshold; a finding lies on a crack's line within on_line_m of it."""
+    reported_points = np.asarray(reported, dtype=np.float64).reshape(-1, 3)
+    weak_points = np.asarray(weak, dtype=np.float64).reshape(-1, 3)
+
+    def any_on(points: np.ndarray, polyline: Sequence[Sequence[float]]) -> bool:
+        return any(_distance_to_polyline(point, polyline) <= on_line_m for point in points)
+
+    causes = {}
+    for index in sorted(set(range(len(shown))) - set(matched)):
+        line = shown[index]["polyline"]
+        if any_on(reported_points, line):
+            causes[index] = "merged"
+        elif any_on(weak_points, line):
+            causes[index] = "weak evidence"
+        else:
+            causes[index] = "never detected"
+    return causes
 
 
 def _false_cause(point: np.ndarray, ground_truth: dict, within_m: float) -> str:

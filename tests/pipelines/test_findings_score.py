@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from iiw.pipelines.geometry.evaluation import score_findings
+from iiw.pipelines.geometry.evaluation import missed_causes, score_findings
 
 CRACK_A = {"id": 1, "kind": "crack", "polyline": [[1, 0, 1], [1, 0.04, 1]], "position": [1, 0.02, 1], "length_mm": 40}
 CRACK_B = {"id": 2, "kind": "crack", "polyline": [[1, 0.5, 1], [1, 0.5, 1.03]], "position": [1, 0.5, 1.015]}
@@ -73,3 +73,29 @@ def test_a_missed_crack_lowers_recall_and_its_duplicate_becomes_the_match():
 def test_no_findings():
     score = _score([])
     assert score.recall == 0.0 and np.isnan(score.precision) and score.false_findings == 0
+
+
+CRACK_C = {"id": 5, "kind": "crack", "polyline": [[1, 0.045, 1], [1, 0.08, 1]], "position": [1, 0.0625, 1]}
+CRACK_C["length_mm"] = 35
+CRACK_D = {"id": 6, "kind": "crack", "polyline": [[1, 0.7, 1], [1, 0.7, 1.03]], "position": [1, 0.7, 1.015]}
+CRACK_D["length_mm"] = 30
+
+
+def test_each_missed_crack_is_put_down_to_why():
+    # A and C lie end to end, 5 mm apart: one finding over both, at A's end next to C, is matched to A (the
+    # closer midpoint), so C is missed because it was merged into A's finding. B has only a weak finding on its
+    # line; D has none at all, and a weak finding 30 mm off its line is not on it.
+    shown = [CRACK_A, CRACK_B, CRACK_C, CRACK_D]
+    reported = [[1, 0.04, 1.0]]
+    score = score_findings(reported, [80.0], ground_truth={**TRUTH, "defects": shown}, shown=shown)
+    assert score.matched == ((0, 0),)
+    causes = missed_causes(
+        shown, matched=[j for _, j in score.matched], reported=reported, weak=[[1, 0.5, 1.01], [1, 0.73, 1.015]]
+    )
+    assert causes == {1: "weak evidence", 2: "merged", 3: "never detected"}
+
+
+def test_a_weak_finding_on_a_crack_with_a_reported_one_leaves_it_merged_not_weak():
+    causes = missed_causes([CRACK_A], matched=[], reported=[[1, 0.03, 1.0]], weak=[[1, 0.01, 1.0]])
+    assert causes == {0: "merged"}
+    assert missed_causes([CRACK_A], matched=[0], reported=[[1, 0.03, 1.0]], weak=[]) == {}
