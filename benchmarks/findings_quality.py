@@ -66,16 +66,21 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = ROOT.parent / "shared" / "data"
 
 
-def ingest_findings(factory, data_dir: Path, recording_path: Path, **open_options) -> tuple[list[dict], float]:
-    """Ingest a recording as `iiw ingest` does; its findings, weak ones too (what `iiw findings --all` exports:
-    each says whether it is weak_evidence), and the ingest's seconds per frame."""
+def ingest_findings(
+    factory, data_dir: Path, recording_path: Path, **open_options
+) -> tuple[list[dict], list[dict], float]:
+    """Ingest a recording as `iiw ingest` does; its reported findings (what `iiw findings` exports), the weak ones
+    that `iiw findings --all` adds, and the ingest's seconds per frame."""
     recording = open_recording(recording_path, **open_options)
     started = time.perf_counter()
     flight_id = ingest_recording(factory, recording=recording, data_dir=data_dir)
     seconds = time.perf_counter() - started
     with factory() as session:
-        findings = export_json(session, flight=get_flight(session, flight_id), include_weak=True)["findings"]
-    return findings, seconds / recording.frame_count
+        flight = get_flight(session, flight_id)
+        reported = export_json(session, flight=flight)["findings"]
+        listed = {f["id"] for f in reported}
+        weak = [f for f in export_json(session, flight=flight, include_weak=True)["findings"] if f["id"] not in listed]
+    return reported, weak, seconds / recording.frame_count
 
 
 def run_flight(
@@ -90,8 +95,7 @@ def run_flight(
         variation=Variation.draw(seed),
     )
     folder = flight.write(work / flight.name)
-    every_finding, seconds_per_frame = ingest_findings(factory, work / "data", folder)
-    findings = [f for f in every_finding if not f["weak_evidence"]]
+    findings, weak_findings, seconds_per_frame = ingest_findings(factory, work / "data", folder)
     truth = flight.ground_truth
     true_poses = flight.true_body_poses or flight.body_poses
     cracks = [d for d in truth["defects"] if d["kind"] == "crack"]
@@ -109,7 +113,7 @@ def run_flight(
         shown,
         matched=[j for _, j in score.matched],
         reported=[f["position"] for f in cracks_found],
-        weak=[f["position"] for f in every_finding if f["weak_evidence"] and f["kind"] == "crack"],
+        weak=[f["position"] for f in weak_findings if f["kind"] == "crack"],
     )
     return {
         "set": seed_set,
@@ -342,8 +346,7 @@ def main() -> None:
                 folder = SHARED_DATA / name
                 if not folder.is_dir():
                     continue
-                every_finding, seconds = ingest_findings(factory, work / "data", folder, format="tum")
-                findings = [f for f in every_finding if not f["weak_evidence"]]
+                findings, _, seconds = ingest_findings(factory, work / "data", folder, format="tum")
                 tum[name] = {"findings": len(findings), "ingest_seconds_per_frame": seconds}
                 print(f"{name}: {len(findings)} findings (every one a false alarm)", flush=True)
         # Back in the order of the jobs, whichever worker flew them.
